@@ -1,0 +1,2 @@
+//! File formats and output plumbing.
+pub mod atomic;

@@ -1,0 +1,341 @@
+//! Shared plotting helpers (plotters, PNG): a figure is a grid of panels, each panel a set
+//! of series on linear or logarithmic axes. Every figure granshear draws goes through
+//! [`write_figure`], so all PNGs share fonts, colours and the atomic-write rule (the PNG
+//! is drawn under a temporary name and renamed, like every other output).
+
+use std::path::Path;
+
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::prelude::*;
+
+use crate::io::atomic::partial_path;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("plotting {path}: {msg}")]
+    Draw { path: String, msg: String },
+    #[error("renaming finished plot into {path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Style {
+    Line,
+    Points,
+    LinePoints,
+    /// Dashed-looking thin line (drawn thinner and lighter), for guides such as power laws.
+    Guide,
+}
+
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub style: Style,
+    /// Optional symmetric error bars (same length as `points`), drawn for `Points`.
+    pub y_err: Option<Vec<f64>>,
+    /// Palette index; `None` picks by position in the panel.
+    pub color: Option<usize>,
+}
+
+impl Series {
+    pub fn new(label: impl Into<String>, points: Vec<(f64, f64)>, style: Style) -> Self {
+        Self {
+            label: label.into(),
+            points,
+            style,
+            y_err: None,
+            color: None,
+        }
+    }
+    pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
+        Self::new(label, points, Style::Line)
+    }
+    pub fn points(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
+        Self::new(label, points, Style::Points)
+    }
+    pub fn guide(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
+        Self::new(label, points, Style::Guide)
+    }
+    pub fn with_errors(mut self, y_err: Vec<f64>) -> Self {
+        self.y_err = Some(y_err);
+        self
+    }
+    pub fn with_color(mut self, c: usize) -> Self {
+        self.color = Some(c);
+        self
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub x_log: bool,
+    pub y_log: bool,
+    pub series: Vec<Series>,
+    /// Fixed axis ranges; `None` fits the data (with a small margin).
+    pub x_range: Option<(f64, f64)>,
+    pub y_range: Option<(f64, f64)>,
+}
+
+impl Panel {
+    pub fn new(title: impl Into<String>, x_label: impl Into<String>, y_label: impl Into<String>) -> Self {
+        Self {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            ..Default::default()
+        }
+    }
+    pub fn log_x(mut self) -> Self {
+        self.x_log = true;
+        self
+    }
+    pub fn log_y(mut self) -> Self {
+        self.y_log = true;
+        self
+    }
+    pub fn with(mut self, s: Series) -> Self {
+        self.series.push(s);
+        self
+    }
+    pub fn push(&mut self, s: Series) {
+        self.series.push(s);
+    }
+}
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+pub fn palette(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+fn data_range(panel: &Panel, axis_x: bool) -> (f64, f64) {
+    let log = if axis_x { panel.x_log } else { panel.y_log };
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for s in &panel.series {
+        for (i, &(x, y)) in s.points.iter().enumerate() {
+            let vals: [f64; 2] = if axis_x {
+                [x, x]
+            } else {
+                let e = s.y_err.as_ref().and_then(|e| e.get(i)).copied().unwrap_or(0.0);
+                [y - e, y + e]
+            };
+            for v in vals {
+                if !v.is_finite() || (log && v <= 0.0) {
+                    continue;
+                }
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+    }
+    if !lo.is_finite() {
+        return if log { (1e-3, 1.0) } else { (0.0, 1.0) };
+    }
+    if log {
+        if hi <= lo {
+            return (lo / 2.0, hi * 2.0);
+        }
+        let f = (hi / lo).powf(0.04);
+        (lo / f, hi * f)
+    } else {
+        if hi <= lo {
+            let d = if lo == 0.0 { 1.0 } else { lo.abs() * 0.1 };
+            return (lo - d, hi + d);
+        }
+        let m = 0.04 * (hi - lo);
+        (lo - m, hi + m)
+    }
+}
+
+fn draw_panel<DB, XR, YR>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    panel: &Panel,
+    xr: XR,
+    yr: YR,
+) -> Result<(), String>
+where
+    DB: DrawingBackend,
+    XR: AsRangedCoord<Value = f64>,
+    YR: AsRangedCoord<Value = f64>,
+    XR::CoordDescType: ValueFormatter<f64>,
+    YR::CoordDescType: ValueFormatter<f64>,
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(xr, yr)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_label.as_str())
+        .y_desc(panel.y_label.as_str())
+        .x_label_formatter(&|v| fmt_tick(*v))
+        .y_label_formatter(&|v| fmt_tick(*v))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let mut any_label = false;
+    for (k, s) in panel.series.iter().enumerate() {
+        let color = palette(s.color.unwrap_or(k));
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|(x, y)| {
+                x.is_finite() && y.is_finite() && (!panel.x_log || *x > 0.0) && (!panel.y_log || *y > 0.0)
+            })
+            .collect();
+        let label = s.label.clone();
+        let legend_color = color;
+        match s.style {
+            Style::Line | Style::LinePoints | Style::Guide => {
+                let style = if s.style == Style::Guide {
+                    ShapeStyle::from(&BLACK.mix(0.6)).stroke_width(1)
+                } else {
+                    ShapeStyle::from(&color).stroke_width(2)
+                };
+                let ann = chart
+                    .draw_series(LineSeries::new(pts.clone(), style))
+                    .map_err(|e| e.to_string())?;
+                if !label.is_empty() {
+                    any_label = true;
+                    let lc = if s.style == Style::Guide { BLACK.mix(0.6).to_rgba() } else { legend_color.to_rgba() };
+                    ann.label(label.clone()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], ShapeStyle::from(&lc).stroke_width(2))
+                    });
+                }
+                if s.style == Style::LinePoints {
+                    chart
+                        .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
+                        .map_err(|e| e.to_string())?;
+                }
+            }
+            Style::Points => {
+                if let Some(err) = &s.y_err {
+                    for (i, &(x, y)) in s.points.iter().enumerate() {
+                        let e = err.get(i).copied().unwrap_or(0.0);
+                        let lo = if panel.y_log { (y - e).max(y * 1e-3) } else { y - e };
+                        if x.is_finite() && y.is_finite() && (!panel.x_log || x > 0.0) && (!panel.y_log || y > 0.0) {
+                            chart
+                                .draw_series(std::iter::once(PathElement::new(
+                                    vec![(x, lo), (x, y + e)],
+                                    ShapeStyle::from(&color).stroke_width(1),
+                                )))
+                                .map_err(|e| e.to_string())?;
+                        }
+                    }
+                }
+                let ann = chart
+                    .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
+                    .map_err(|e| e.to_string())?;
+                if !label.is_empty() {
+                    any_label = true;
+                    ann.label(label).legend(move |(x, y)| Circle::new((x + 9, y), 3, legend_color.filled()));
+                }
+            }
+        }
+    }
+    if any_label {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.3))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn fmt_tick(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e4).contains(&a) {
+        format!("{v:.0e}")
+    } else if a >= 100.0 {
+        format!("{v:.0}")
+    } else {
+        let s = format!("{v:.3}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        s.to_string()
+    }
+}
+
+/// Draw `panels` on a grid of `cols` columns into a PNG at `path` (written atomically).
+pub fn write_figure(path: &Path, panels: &[Panel], cols: usize, panel_size: (u32, u32)) -> Result<(), PlotError> {
+    let cols = cols.max(1);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let tmp = partial_path(path);
+    let err = |msg: String| PlotError::Draw {
+        path: path.display().to_string(),
+        msg,
+    };
+    {
+        let root = BitMapBackend::new(&tmp, (panel_size.0 * cols as u32, panel_size.1 * rows as u32))
+            .into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+        let areas = root.split_evenly((rows, cols));
+        for (panel, area) in panels.iter().zip(areas.iter()) {
+            let (x0, x1) = panel.x_range.unwrap_or_else(|| data_range(panel, true));
+            let (y0, y1) = panel.y_range.unwrap_or_else(|| data_range(panel, false));
+            let r = match (panel.x_log, panel.y_log) {
+                (false, false) => draw_panel(area, panel, x0..x1, y0..y1),
+                (true, false) => draw_panel(area, panel, (x0..x1).log_scale(), y0..y1),
+                (false, true) => draw_panel(area, panel, x0..x1, (y0..y1).log_scale()),
+                (true, true) => draw_panel(area, panel, (x0..x1).log_scale(), (y0..y1).log_scale()),
+            };
+            r.map_err(err)?;
+        }
+        root.present().map_err(|e| err(e.to_string()))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|source| PlotError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_linear_and_log_panels() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.png");
+        let pts: Vec<(f64, f64)> = (1..50).map(|i| (i as f64, (i as f64).powf(-1.5))).collect();
+        let panels = vec![
+            Panel::new("lin", "x", "y").with(Series::line("a", pts.clone())),
+            Panel::new("log", "x", "y")
+                .log_x()
+                .log_y()
+                .with(Series::points("b", pts.clone()).with_errors(vec![1e-3; pts.len()]))
+                .with(Series::guide("x^-3/2", pts)),
+        ];
+        write_figure(&p, &panels, 2, (400, 300)).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        assert!(!partial_path(&p).exists());
+    }
+}
