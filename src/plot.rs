@@ -14,7 +14,7 @@ use crate::io::atomic::partial_path;
 pub enum PlotError {
     #[error("plotting {path}: {msg}")]
     Draw { path: String, msg: String },
-    #[error("renaming finished plot into {path}: {source}")]
+    #[error("renaming finished plot into {path}")]
     Io {
         path: String,
         #[source]
@@ -86,7 +86,11 @@ pub struct Panel {
 }
 
 impl Panel {
-    pub fn new(title: impl Into<String>, x_label: impl Into<String>, y_label: impl Into<String>) -> Self {
+    pub fn new(
+        title: impl Into<String>,
+        x_label: impl Into<String>,
+        y_label: impl Into<String>,
+    ) -> Self {
         Self {
             title: title.into(),
             x_label: x_label.into(),
@@ -135,7 +139,12 @@ fn data_range(panel: &Panel, axis_x: bool) -> (f64, f64) {
             let vals: [f64; 2] = if axis_x {
                 [x, x]
             } else {
-                let e = s.y_err.as_ref().and_then(|e| e.get(i)).copied().unwrap_or(0.0);
+                let e = s
+                    .y_err
+                    .as_ref()
+                    .and_then(|e| e.get(i))
+                    .copied()
+                    .unwrap_or(0.0);
                 [y - e, y + e]
             };
             for v in vals {
@@ -203,7 +212,10 @@ where
             .iter()
             .copied()
             .filter(|(x, y)| {
-                x.is_finite() && y.is_finite() && (!panel.x_log || *x > 0.0) && (!panel.y_log || *y > 0.0)
+                x.is_finite()
+                    && y.is_finite()
+                    && (!panel.x_log || *x > 0.0)
+                    && (!panel.y_log || *y > 0.0)
             })
             .collect();
         let label = s.label.clone();
@@ -220,9 +232,16 @@ where
                     .map_err(|e| e.to_string())?;
                 if !label.is_empty() {
                     any_label = true;
-                    let lc = if s.style == Style::Guide { BLACK.mix(0.6).to_rgba() } else { legend_color.to_rgba() };
+                    let lc = if s.style == Style::Guide {
+                        BLACK.mix(0.6).to_rgba()
+                    } else {
+                        legend_color.to_rgba()
+                    };
                     ann.label(label.clone()).legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 18, y)], ShapeStyle::from(&lc).stroke_width(2))
+                        PathElement::new(
+                            vec![(x, y), (x + 18, y)],
+                            ShapeStyle::from(&lc).stroke_width(2),
+                        )
                     });
                 }
                 if s.style == Style::LinePoints {
@@ -235,8 +254,16 @@ where
                 if let Some(err) = &s.y_err {
                     for (i, &(x, y)) in s.points.iter().enumerate() {
                         let e = err.get(i).copied().unwrap_or(0.0);
-                        let lo = if panel.y_log { (y - e).max(y * 1e-3) } else { y - e };
-                        if x.is_finite() && y.is_finite() && (!panel.x_log || x > 0.0) && (!panel.y_log || y > 0.0) {
+                        let lo = if panel.y_log {
+                            (y - e).max(y * 1e-3)
+                        } else {
+                            y - e
+                        };
+                        if x.is_finite()
+                            && y.is_finite()
+                            && (!panel.x_log || x > 0.0)
+                            && (!panel.y_log || y > 0.0)
+                        {
                             chart
                                 .draw_series(std::iter::once(PathElement::new(
                                     vec![(x, lo), (x, y + e)],
@@ -251,7 +278,8 @@ where
                     .map_err(|e| e.to_string())?;
                 if !label.is_empty() {
                     any_label = true;
-                    ann.label(label).legend(move |(x, y)| Circle::new((x + 9, y), 3, legend_color.filled()));
+                    ann.label(label)
+                        .legend(move |(x, y)| Circle::new((x + 9, y), 3, legend_color.filled()));
                 }
             }
         }
@@ -271,20 +299,36 @@ where
 fn fmt_tick(v: f64) -> String {
     let a = v.abs();
     if v == 0.0 {
-        "0".into()
-    } else if !(1e-3..1e4).contains(&a) {
-        format!("{v:.0e}")
-    } else if a >= 100.0 {
-        format!("{v:.0}")
+        return "0".into();
+    }
+    if !(1e-3..1e4).contains(&a) {
+        let s = format!("{v:.3e}");
+        // 1.200e-4 -> 1.2e-4
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        let m = if m.contains('.') {
+            m.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            m
+        };
+        return format!("{m}e{e}");
+    }
+    // Four significant digits, trailing zeros trimmed.
+    let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
     } else {
-        let s = format!("{v:.3}");
-        let s = s.trim_end_matches('0').trim_end_matches('.');
-        s.to_string()
+        s
     }
 }
 
 /// Draw `panels` on a grid of `cols` columns into a PNG at `path` (written atomically).
-pub fn write_figure(path: &Path, panels: &[Panel], cols: usize, panel_size: (u32, u32)) -> Result<(), PlotError> {
+pub fn write_figure(
+    path: &Path,
+    panels: &[Panel],
+    cols: usize,
+    panel_size: (u32, u32),
+) -> Result<(), PlotError> {
     let cols = cols.max(1);
     let rows = panels.len().div_ceil(cols).max(1);
     let tmp = partial_path(path);
@@ -293,8 +337,11 @@ pub fn write_figure(path: &Path, panels: &[Panel], cols: usize, panel_size: (u32
         msg,
     };
     {
-        let root = BitMapBackend::new(&tmp, (panel_size.0 * cols as u32, panel_size.1 * rows as u32))
-            .into_drawing_area();
+        let root = BitMapBackend::new(
+            &tmp,
+            (panel_size.0 * cols as u32, panel_size.1 * rows as u32),
+        )
+        .into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
         let areas = root.split_evenly((rows, cols));
         for (panel, area) in panels.iter().zip(areas.iter()) {

@@ -4,9 +4,14 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod analysis;
+mod sim;
 
 #[derive(Parser)]
-#[command(name = "granshear", version, about = "Frictionless granular matter under oscillatory shear (SLLOD / Lees-Edwards), validated against LAMMPS")]
+#[command(
+    name = "granshear",
+    version,
+    about = "Frictionless granular matter under oscillatory shear (SLLOD / Lees-Edwards), validated against LAMMPS"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -14,6 +19,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Prepare a packing and shear it through the scene's stages (built-in scene without a file).
+    Run(sim::RunArgs),
+    /// Prepare the packing of a scene only (writes packing.data and prepare.json).
+    Prepare(sim::SceneArg),
+    /// Print the box, the schedule and the expected cost of a scene.
+    Info(sim::SceneArg),
     /// Fit a table of runs: scaling collapse or jamming point.
     #[command(subcommand)]
     Fit(analysis::FitCmd),
@@ -27,6 +38,9 @@ enum Command {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(a) => sim::run(a),
+        Command::Prepare(a) => sim::prepare(a),
+        Command::Info(a) => sim::info(a),
         Command::Fit(c) => analysis::fit(c),
         Command::Avalanches(a) => analysis::avalanches(a),
         Command::Model(c) => analysis::model(c),

@@ -1,2 +1,5 @@
 //! File formats and output plumbing.
 pub mod atomic;
+pub mod data;
+pub mod dump;
+pub mod trace;

@@ -1,0 +1,84 @@
+//! The MD state that every driver (shear integrators, FIRE, damped relaxation) works on:
+//! the grains, their neighbour list, the force field and the scratch memory of the force
+//! loop. Keeping these together means a driver asks for forces with one call and the
+//! neighbour-list bookkeeping (rebuild test, wrap) happens in one place.
+
+use crate::forces::{self, Dashpot, ForceField, ForceWorkspace, PairSums};
+use crate::neighbor::{NeighborError, NeighborList};
+use crate::system::System;
+
+#[derive(Debug, Clone)]
+pub struct Engine {
+    pub sys: System,
+    pub nl: NeighborList,
+    pub ff: ForceField,
+    /// Force on each grain from the last evaluation.
+    pub force: Vec<[f64; 3]>,
+    /// Image offset at γ = 0 (the tilt the configuration started with).
+    pub offset0: f64,
+    ws: ForceWorkspace,
+}
+
+impl Engine {
+    pub fn new(sys: System, ff: ForceField, skin: f64) -> Self {
+        let n = sys.n();
+        let offset0 = sys.space.offset;
+        Self {
+            sys,
+            nl: NeighborList::new(skin),
+            ff,
+            force: vec![[0.0; 3]; n],
+            offset0,
+            ws: ForceWorkspace::default(),
+        }
+    }
+
+    /// Set the Lees–Edwards offset for strain γ.
+    pub fn set_strain(&mut self, gamma: f64) {
+        self.sys.space.offset = self.offset0 + gamma * self.sys.space.l;
+    }
+
+    /// Rebuild the neighbour list if the rebuild criterion asks for it. Returns whether it
+    /// was rebuilt (then `nl.wrapped()` lists the grains moved across the y boundary).
+    pub fn refresh_neighbors(&mut self) -> Result<bool, NeighborError> {
+        if self.nl.needs_rebuild(&self.sys) {
+            self.nl.build(&mut self.sys)?;
+            Ok(true)
+        } else {
+            Ok(false)
+        }
+    }
+
+    /// Evaluate forces with the dashpot seeing `self.sys.mom` plus the given rates (see
+    /// `forces::Dashpot`); `eta_scale = 0` switches the dashpot off (FIRE).
+    pub fn compute_forces(&mut self, stream_rate: f64, image_vx: f64, eta_scale: f64) -> PairSums {
+        let mut ff = self.ff;
+        ff.eta *= eta_scale;
+        let dash = Dashpot {
+            mom: &self.sys.mom,
+            stream_rate,
+            image_vx,
+        };
+        forces::compute(
+            &ff,
+            &self.sys,
+            dash,
+            &self.nl,
+            &mut self.ws,
+            &mut self.force,
+        )
+    }
+
+    /// Touching pairs of the last force evaluation (see `ForceWorkspace::last_contacts`).
+    pub fn last_contacts(&self) -> Vec<(usize, usize)> {
+        self.ws.last_contacts(&self.nl)
+    }
+
+    /// Largest net force on any grain, `max_i |F_i|`.
+    pub fn max_force(&self) -> f64 {
+        self.force
+            .iter()
+            .map(|f| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt())
+            .fold(0.0, f64::max)
+    }
+}

@@ -1,0 +1,183 @@
+//! FIRE energy minimisation (Bitzek et al., PRL 97, 170201 (2006), with the corrections of
+//! Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020): semi-implicit Euler steps,
+//! mixing after the velocity update, half-step back-off on uphill moves).
+//!
+//! It relaxes the elastic energy only (the dashpot is off: FIRE's velocities are not
+//! physical). It stops when the largest net force on a grain is at most `force_tol` and
+//! the largest grain kinetic energy is at most `ke_tol`, or fails at `max_steps`.
+//! All global sums are taken in fixed chunks, so the path is the same for any thread count.
+
+use rayon::prelude::*;
+
+use crate::engine::Engine;
+use crate::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
+
+#[derive(Debug, Clone, Copy)]
+pub struct FireParams {
+    pub dt_init: f64,
+    pub dt_max: f64,
+    pub dt_min: f64,
+    pub n_delay: u32,
+    pub f_inc: f64,
+    pub f_dec: f64,
+    pub alpha0: f64,
+    pub f_alpha: f64,
+}
+
+impl FireParams {
+    /// Defaults scaled to the MD time step (LAMMPS' fire defaults: dtmax = 10 dt, dtmin =
+    /// 0.02 dt; here dtmax = 5 dt, since the explicit contact stiffness near jamming makes
+    /// 10 dt = 2 τ step over the stable range).
+    pub fn for_dt(dt: f64) -> Self {
+        Self {
+            dt_init: dt,
+            dt_max: 5.0 * dt,
+            dt_min: 0.02 * dt,
+            n_delay: 5,
+            f_inc: 1.1,
+            f_dec: 0.5,
+            alpha0: 0.25,
+            f_alpha: 0.99,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct FireOutcome {
+    pub steps: u64,
+    pub converged: bool,
+    pub max_force: f64,
+    pub max_grain_ke: f64,
+}
+
+fn chunked_sum(partials: &[[f64; 3]]) -> [f64; 3] {
+    let mut s = [0.0; 3];
+    for p in partials {
+        for c in 0..3 {
+            s[c] += p[c];
+        }
+    }
+    s
+}
+
+/// Run FIRE on `eng` (no shear: the image offset stays as it is). Momenta are used as the
+/// FIRE velocities and are zero on return.
+pub fn fire(
+    eng: &mut Engine,
+    p: &FireParams,
+    force_tol: f64,
+    ke_tol: f64,
+    max_steps: u64,
+    mut progress: impl FnMut(u64, f64),
+) -> Result<FireOutcome, NeighborError> {
+    let n = eng.sys.n();
+    let m = eng.sys.mass;
+    eng.sys.zero_momenta();
+    let mut dt = p.dt_init;
+    let mut alpha = p.alpha0;
+    let mut npos = 0u32;
+    let mut partials = vec![[0.0; 3]; n.div_ceil(CHUNK)];
+    let mut step = 0u64;
+    loop {
+        eng.refresh_neighbors()?;
+        eng.compute_forces(0.0, 0.0, 0.0);
+        let fmax = eng.max_force();
+        let kmax = eng.sys.max_grain_ke();
+        if step.is_multiple_of(100) {
+            progress(step, fmax);
+        }
+        if fmax <= force_tol && kmax <= ke_tol {
+            eng.sys.zero_momenta();
+            return Ok(FireOutcome {
+                steps: step,
+                converged: true,
+                max_force: fmax,
+                max_grain_ke: kmax,
+            });
+        }
+        if step >= max_steps {
+            eng.sys.zero_momenta();
+            return Ok(FireOutcome {
+                steps: step,
+                converged: false,
+                max_force: fmax,
+                max_grain_ke: kmax,
+            });
+        }
+        // P = F·v, over fixed chunks.
+        eng.sys
+            .mom
+            .par_chunks(CHUNK)
+            .zip(eng.force.par_chunks(CHUNK))
+            .zip(partials.par_iter_mut())
+            .with_min_len(MIN_TASK_CHUNKS)
+            .for_each(|((vc, fc), out)| {
+                let mut s = 0.0;
+                for (v, f) in vc.iter().zip(fc) {
+                    s += v[0] * f[0] + v[1] * f[1] + v[2] * f[2];
+                }
+                *out = [s, 0.0, 0.0];
+            });
+        let power = chunked_sum(&partials)[0];
+        if power > 0.0 {
+            npos += 1;
+            if npos > p.n_delay {
+                dt = (dt * p.f_inc).min(p.dt_max);
+                alpha *= p.f_alpha;
+            }
+        } else {
+            npos = 0;
+            dt = (dt * p.f_dec).max(p.dt_min);
+            alpha = p.alpha0;
+            let back = 0.5 * dt / m;
+            for (r, v) in eng.sys.pos.iter_mut().zip(eng.sys.mom.iter_mut()) {
+                for c in 0..3 {
+                    r[c] -= back * v[c];
+                    v[c] = 0.0;
+                }
+            }
+        }
+        // p += dt F, then mixing p ← (1−α) p + α |p| F̂ (momenta serve as velocities).
+        let h = dt;
+        eng.sys
+            .mom
+            .par_chunks_mut(CHUNK)
+            .zip(eng.force.par_chunks(CHUNK))
+            .zip(partials.par_iter_mut())
+            .with_min_len(MIN_TASK_CHUNKS)
+            .for_each(|((vc, fc), out)| {
+                let (mut vv, mut ff) = (0.0, 0.0);
+                for (v, f) in vc.iter_mut().zip(fc) {
+                    for c in 0..3 {
+                        v[c] += h * f[c];
+                        vv += v[c] * v[c];
+                        ff += f[c] * f[c];
+                    }
+                }
+                *out = [vv, ff, 0.0];
+            });
+        let s = chunked_sum(&partials);
+        let (vnorm, fnorm) = (s[0].sqrt(), s[1].sqrt());
+        let mix = if fnorm > 0.0 {
+            alpha * vnorm / fnorm
+        } else {
+            0.0
+        };
+        let dtm = dt / m;
+        eng.sys
+            .mom
+            .par_chunks_mut(CHUNK)
+            .zip(eng.sys.pos.par_chunks_mut(CHUNK))
+            .zip(eng.force.par_chunks(CHUNK))
+            .with_min_len(MIN_TASK_CHUNKS)
+            .for_each(|((vc, rc), fc)| {
+                for ((v, r), f) in vc.iter_mut().zip(rc.iter_mut()).zip(fc) {
+                    for c in 0..3 {
+                        v[c] = (1.0 - alpha) * v[c] + mix * f[c];
+                        r[c] += dtm * v[c];
+                    }
+                }
+            });
+        step += 1;
+    }
+}

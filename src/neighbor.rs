@@ -1,0 +1,420 @@
+//! Cell list + Verlet list with a skin, under Lees–Edwards boundaries.
+//!
+//! **Layout.** A half list (each pair once, stored in the row of the smaller id), in ELL
+//! form: row `i` occupies slots `[i·w, i·w + count[i])` of one flat array, `w` the longest
+//! row of this build. Each slot is one `u32` packing the neighbour id and the image code,
+//! `(j << 5) | code`, code = (n_x+1) + 3(n_y+1) + 9(n_z+1) for the image of `j` at
+//! `r_j + (n_x L + n_y·offset, n_y L, n_z L)`. Rows are sorted by `j`. Storing the image
+//! means the pair loop needs no rounding: it subtracts one of 27 shift vectors, which are
+//! recomputed each step from the current offset.
+//!
+//! **Why a half list with a transposed index.** Determinism under rayon requires that each
+//! grain's force be summed in an order independent of the thread count. The force kernel
+//! therefore computes each pair force once into its slot (rows in parallel), and then each
+//! grain gathers its own force: first `−f` from the pairs where it is the larger id (the
+//! "column" index built here, ascending partner id), then `+f` from its own row (ascending
+//! partner id). The sum runs over neighbours in ascending id, whatever the thread count
+//! and whenever the list was built (slots of non-touching pairs hold exact zeros). This
+//! costs one pair evaluation per contact, like a serial newton-on half list, plus a cheap
+//! gather pass, instead of the doubled pair work of a full list.
+//!
+//! **Rebuild criterion.** Positions are wrapped into the primary cell only at a build
+//! (as LAMMPS does), so between builds they are continuous. With `δ_i = r_i − r_i(b) −
+//! Δγ y_i(b) e_x` the non-affine displacement since the build and `Δγ` the strain since the
+//! build (the change of the image offset over L), the separation of any stored image pair
+//! changes by `δ_i − δ_j + Δγ y_ij(b) e_x`. A pair that was farther than `d_ij + skin` at the
+//! build cannot touch now as long as `2 max|δ| (1 + |Δγ|) + |Δγ| d_max < skin`; the list is
+//! rebuilt as soon as that fails. The affine part is subtracted so that large strains
+//! (γ₀ = 1 sweeps the offset over two box lengths) do not force a rebuild every few steps,
+//! while the change of the image offset still enters through the `|Δγ|` terms.
+
+use rayon::prelude::*;
+
+use crate::space::{Image, LeBox};
+use crate::system::System;
+
+/// Rows per parallel task. Fixed, so that the work split never depends on the thread count.
+pub const CHUNK: usize = 64;
+
+/// Fewest chunks a parallel task takes: small systems then run inline on the calling
+/// thread, where waking a second thread would cost more than the work. Splitting never
+/// changes results, since chunk partials are always combined in chunk order.
+pub const MIN_TASK_CHUNKS: usize = 8;
+
+#[derive(Debug, thiserror::Error)]
+pub enum NeighborError {
+    #[error(
+        "box edge L = {l} is too small for the neighbour cut-off {cut} (largest diameter plus skin): need L > 2 × cut-off, i.e. more grains or a smaller skin"
+    )]
+    BoxTooSmall { l: f64, cut: f64 },
+}
+
+/// Decode an image code.
+#[inline]
+pub fn image_of(code: u32) -> Image {
+    let c = code as i32;
+    [c % 3 - 1, (c / 3) % 3 - 1, c / 9 - 1]
+}
+
+/// Encode an image (inverse of [`image_of`]).
+#[inline]
+pub fn code_of(n: Image) -> u32 {
+    ((n[0] + 1) + 3 * (n[1] + 1) + 9 * (n[2] + 1)) as u32
+}
+
+#[derive(Debug, Clone)]
+pub struct NeighborList {
+    pub skin: f64,
+    width: usize,
+    count: Vec<u32>,
+    slots: Vec<u32>,
+    col_start: Vec<u32>,
+    col_slot: Vec<u32>,
+    ref_pos: Vec<[f64; 3]>,
+    ref_offset: f64,
+    /// The offset reduced into [-L/2, L/2) at the build; stored images refer to it.
+    off_ref: f64,
+    d_max: f64,
+    built: bool,
+    /// Number of builds so far.
+    pub builds: u64,
+    cell_start: Vec<u32>,
+    cell_atoms: Vec<u32>,
+    cell_of: Vec<u32>,
+    wrapped: Vec<(u32, i32)>,
+}
+
+impl NeighborList {
+    pub fn new(skin: f64) -> Self {
+        Self {
+            skin,
+            width: 0,
+            count: Vec::new(),
+            slots: Vec::new(),
+            col_start: Vec::new(),
+            col_slot: Vec::new(),
+            ref_pos: Vec::new(),
+            ref_offset: 0.0,
+            off_ref: 0.0,
+            d_max: 0.0,
+            built: false,
+            builds: 0,
+            cell_start: Vec::new(),
+            cell_atoms: Vec::new(),
+            cell_of: Vec::new(),
+            wrapped: Vec::new(),
+        }
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+    pub fn counts(&self) -> &[u32] {
+        &self.count
+    }
+    pub fn slots(&self) -> &[u32] {
+        &self.slots
+    }
+    pub fn col_start(&self) -> &[u32] {
+        &self.col_start
+    }
+    pub fn col_slots(&self) -> &[u32] {
+        &self.col_slot
+    }
+
+    /// Number of stored pairs.
+    pub fn len(&self) -> usize {
+        self.count.iter().map(|&c| c as usize).sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The 27 image shift vectors under the box's current offset, indexed by image code.
+    pub fn shift_table(&self, space: &LeBox) -> [[f64; 3]; 27] {
+        let off = self.off_ref + (space.offset - self.ref_offset);
+        let l = space.l;
+        let mut t = [[0.0; 3]; 27];
+        for (c, s) in t.iter_mut().enumerate() {
+            let n = image_of(c as u32);
+            *s = [
+                n[0] as f64 * l + n[1] as f64 * off,
+                n[1] as f64 * l,
+                n[2] as f64 * l,
+            ];
+        }
+        t
+    }
+
+    /// The y image count of each code, as f64 (the kernel multiplies it by the image velocity).
+    pub fn image_y_table() -> [f64; 27] {
+        let mut t = [0.0; 27];
+        for (c, s) in t.iter_mut().enumerate() {
+            *s = image_of(c as u32)[1] as f64;
+        }
+        t
+    }
+
+    /// All stored pairs `(i, j, image of j)`, i < j.
+    pub fn pairs(&self) -> impl Iterator<Item = (usize, usize, Image)> + '_ {
+        let w = self.width;
+        (0..self.count.len()).flat_map(move |i| {
+            let c = self.count[i] as usize;
+            self.slots[i * w..i * w + c]
+                .iter()
+                .map(move |&v| (i, (v >> 5) as usize, image_of(v & 31)))
+        })
+    }
+
+    /// Largest squared non-affine displacement since the last build.
+    fn max_disp2(&self, sys: &System) -> f64 {
+        let dg = (sys.space.offset - self.ref_offset) / sys.space.l;
+        sys.pos
+            .par_chunks(CHUNK)
+            .zip(self.ref_pos.par_chunks(CHUNK))
+            .with_min_len(MIN_TASK_CHUNKS)
+            .map(|(p, r)| {
+                let mut m: f64 = 0.0;
+                for (a, b) in p.iter().zip(r) {
+                    let dx = a[0] - b[0] - dg * b[1];
+                    let dy = a[1] - b[1];
+                    let dz = a[2] - b[2];
+                    m = m.max(dx * dx + dy * dy + dz * dz);
+                }
+                m
+            })
+            .reduce(|| 0.0, f64::max)
+    }
+
+    /// Whether the list must be rebuilt before the next force evaluation.
+    pub fn needs_rebuild(&self, sys: &System) -> bool {
+        if !self.built || self.ref_pos.len() != sys.n() {
+            return true;
+        }
+        let dg = ((sys.space.offset - self.ref_offset) / sys.space.l).abs();
+        let m = self.max_disp2(sys).sqrt();
+        2.0 * m * (1.0 + dg) + dg * self.d_max >= self.skin
+    }
+
+    /// Grains moved across the y boundary by the last build, with their y image count
+    /// `n_y` (+1: left through the top). A lab-frame integrator needs them for LAMMPS'
+    /// `remap v`; peculiar momenta are unchanged by a wrap.
+    pub fn wrapped(&self) -> &[(u32, i32)] {
+        &self.wrapped
+    }
+
+    /// Wrap all positions into the primary cell and build the list.
+    pub fn build(&mut self, sys: &mut System) -> Result<(), NeighborError> {
+        let space = sys.space;
+        let l = space.l;
+        self.wrapped.clear();
+        for (i, r) in sys.pos.iter_mut().enumerate() {
+            let ny = space.wrap(r);
+            if ny != 0 {
+                self.wrapped.push((i as u32, ny));
+            }
+        }
+        let n = sys.n();
+        self.d_max = sys.max_diameter();
+        let cut = self.d_max + self.skin;
+        if l <= 2.0 * cut {
+            return Err(NeighborError::BoxTooSmall { l, cut });
+        }
+        let off = space.reduced_offset();
+        let ncell = (l / cut).floor() as usize;
+        let brute = ncell < 3;
+        if !brute {
+            self.bin(sys, ncell);
+        }
+        let skin = self.skin;
+        let pos = &sys.pos;
+        let diam = &sys.diam;
+        let cells = CellView {
+            ncell,
+            cs: l / ncell as f64,
+            start: &self.cell_start,
+            atoms: &self.cell_atoms,
+            cell_of: &self.cell_of,
+        };
+        let scan = |i: usize, emit: &mut dyn FnMut(u32)| {
+            let ri = pos[i];
+            let di = diam[i];
+            let mut test = |j: usize, ny: i32, nz: i32| {
+                let rj = pos[j];
+                let mut dx = ri[0] - rj[0] - ny as f64 * off;
+                let nx = (dx / l).round();
+                dx -= nx * l;
+                let dy = ri[1] - rj[1] - ny as f64 * l;
+                let dz = ri[2] - rj[2] - nz as f64 * l;
+                let rc = 0.5 * (di + diam[j]) + skin;
+                if dx * dx + dy * dy + dz * dz < rc * rc {
+                    emit(((j as u32) << 5) | code_of([nx as i32, ny, nz]));
+                }
+            };
+            if brute {
+                for j in i + 1..n {
+                    let dy = ri[1] - pos[j][1];
+                    let ny = (dy / l).round() as i32;
+                    let dz = ri[2] - pos[j][2];
+                    let nz = (dz / l).round() as i32;
+                    test(j, ny, nz);
+                }
+            } else {
+                cells.for_each_candidate(i, ri, off, cut, |j, ny, nz| {
+                    if j > i {
+                        test(j, ny, nz)
+                    }
+                });
+            }
+        };
+
+        // Pass 1: row lengths.
+        self.count.resize(n, 0);
+        self.count
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .with_min_len(MIN_TASK_CHUNKS)
+            .for_each(|(c, cnt)| {
+                for (k, out) in cnt.iter_mut().enumerate() {
+                    let mut m = 0u32;
+                    scan(c * CHUNK + k, &mut |_| m += 1);
+                    *out = m;
+                }
+            });
+        let w = self.count.iter().copied().max().unwrap_or(0) as usize;
+        self.width = w.max(1);
+        let w = self.width;
+        // Pass 2: fill and sort each row by neighbour id.
+        self.slots.resize(n * w, 0);
+        self.slots
+            .par_chunks_mut(CHUNK * w)
+            .enumerate()
+            .with_min_len(MIN_TASK_CHUNKS)
+            .for_each(|(c, rows)| {
+                for (k, row) in rows.chunks_mut(w).enumerate() {
+                    let mut m = 0usize;
+                    scan(c * CHUNK + k, &mut |v| {
+                        row[m] = v;
+                        m += 1;
+                    });
+                    row[..m].sort_unstable();
+                }
+            });
+        // Column (transposed) index, ascending row id within each column.
+        self.col_start.clear();
+        self.col_start.resize(n + 1, 0);
+        for i in 0..n {
+            for &v in &self.slots[i * w..i * w + self.count[i] as usize] {
+                self.col_start[(v >> 5) as usize + 1] += 1;
+            }
+        }
+        for i in 0..n {
+            self.col_start[i + 1] += self.col_start[i];
+        }
+        let total = self.col_start[n] as usize;
+        self.col_slot.resize(total, 0);
+        let mut fill: Vec<u32> = self.col_start[..n].to_vec();
+        for i in 0..n {
+            for (s, &v) in self.slots[i * w..i * w + self.count[i] as usize]
+                .iter()
+                .enumerate()
+            {
+                let j = (v >> 5) as usize;
+                self.col_slot[fill[j] as usize] = (i * w + s) as u32;
+                fill[j] += 1;
+            }
+        }
+        self.ref_pos.clear();
+        self.ref_pos.extend_from_slice(&sys.pos);
+        self.ref_offset = space.offset;
+        self.off_ref = off;
+        self.built = true;
+        self.builds += 1;
+        Ok(())
+    }
+
+    /// Counting sort of the grains into cells (ascending id within a cell).
+    fn bin(&mut self, sys: &System, ncell: usize) {
+        let l = sys.space.l;
+        let cs = l / ncell as f64;
+        let nc3 = ncell * ncell * ncell;
+        let idx = |x: f64| ((x / cs) as usize).min(ncell - 1);
+        self.cell_of.clear();
+        self.cell_of.extend(
+            sys.pos
+                .iter()
+                .map(|r| (idx(r[0]) + ncell * (idx(r[1]) + ncell * idx(r[2]))) as u32),
+        );
+        self.cell_start.clear();
+        self.cell_start.resize(nc3 + 1, 0);
+        for &c in &self.cell_of {
+            self.cell_start[c as usize + 1] += 1;
+        }
+        for c in 0..nc3 {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.cell_atoms.resize(sys.n(), 0);
+        let mut fill: Vec<u32> = self.cell_start[..nc3].to_vec();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            self.cell_atoms[fill[c as usize] as usize] = i as u32;
+            fill[c as usize] += 1;
+        }
+    }
+}
+
+struct CellView<'a> {
+    ncell: usize,
+    cs: f64,
+    start: &'a [u32],
+    atoms: &'a [u32],
+    cell_of: &'a [u32],
+}
+
+impl CellView<'_> {
+    /// Every grain `j` in the cells that can hold an image within `cut` of grain `i`,
+    /// with the y and z image counts of that cell row. Across the y boundary the row of
+    /// cells is displaced by the image offset, so the x range is located from `x_i` shifted
+    /// by `n_y·offset` rather than from the cell index.
+    fn for_each_candidate(
+        &self,
+        i: usize,
+        ri: [f64; 3],
+        off: f64,
+        cut: f64,
+        mut f: impl FnMut(usize, i32, i32),
+    ) {
+        let nc = self.ncell as i64;
+        let c = self.cell_of[i] as i64;
+        let cy = (c / nc) % nc;
+        let cz = c / (nc * nc);
+        for dz in -1..=1 {
+            let (z, nz) = wrap_cell(cz + dz, nc);
+            for dy in -1..=1 {
+                let (y, ny) = wrap_cell(cy + dy, nc);
+                let xc = ri[0] - ny as f64 * off;
+                let lo = ((xc - cut) / self.cs).floor() as i64;
+                let hi = ((xc + cut) / self.cs).floor() as i64;
+                for cxr in lo..=hi {
+                    let x = cxr.rem_euclid(nc);
+                    let cell = (x + nc * (y + nc * z)) as usize;
+                    for &j in &self.atoms[self.start[cell] as usize..self.start[cell + 1] as usize]
+                    {
+                        f(j as usize, ny, nz);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[inline]
+fn wrap_cell(c: i64, nc: i64) -> (i64, i32) {
+    if c < 0 {
+        (c + nc, -1)
+    } else if c >= nc {
+        (c - nc, 1)
+    } else {
+        (c, 0)
+    }
+}

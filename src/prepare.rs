@@ -1,0 +1,195 @@
+//! Making the packing a shear run starts from: random placement and relaxation (FIRE or
+//! the paper's damped MD), or a configuration read from a LAMMPS data file.
+//!
+//! The paper places grains at random and waits until the kinetic energy of every grain is
+//! below 1e-14 k d0^(1+Δ). Damping acts only at contacts, so a grain without contacts
+//! (below jamming, or a rattler in its cage) only slows down when it hits something, like
+//! a granular gas; damped relaxation therefore offers an optional weak global drag, used
+//! during preparation only. FIRE additionally requires the largest net force on a grain
+//! to be below a tolerance. Both stop with a clear error at their step cap. A packing
+//! ends at rest: momenta are zeroed once the criterion holds.
+
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::engine::Engine;
+use crate::forces::{contact_pairs, rattlers_and_z};
+use crate::integrate::SllodLeapfrog;
+use crate::minimize::{fire, FireParams};
+use crate::neighbor::NeighborError;
+use crate::protocol::Schedule;
+use crate::scene::{PrepMethod, Preparation};
+use crate::space::{box_edge, LeBox};
+use crate::system::System;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PrepError {
+    #[error(transparent)]
+    Neighbor(#[from] NeighborError),
+    #[error(
+        "{method} relaxation did not converge within preparation.max_steps = {steps}: largest grain kinetic energy {ke:.3e} (threshold {ke_tol:.1e}), largest net force {f:.3e}{hint}"
+    )]
+    NotConverged {
+        method: &'static str,
+        steps: u64,
+        ke: f64,
+        ke_tol: f64,
+        f: f64,
+        hint: &'static str,
+    },
+}
+
+/// What the preparation did and where it ended.
+#[derive(Debug, Clone, Serialize)]
+pub struct PrepReport {
+    pub method: &'static str,
+    pub steps: u64,
+    pub wall_s: f64,
+    pub n: usize,
+    pub phi: f64,
+    pub l: f64,
+    /// Pressure of the relaxed packing (k d0^(Δ−2)).
+    pub pressure: f64,
+    /// Mean contact number without rattlers.
+    pub z: f64,
+    pub rattlers: usize,
+    pub max_force: f64,
+    /// Largest grain kinetic energy when the criterion was met (before zeroing momenta).
+    pub max_grain_ke: f64,
+    pub max_overlap: f64,
+    pub neighbor_builds: u64,
+}
+
+/// N grains of the given species in equal numbers (species s holds ids s·N/S .. (s+1)·N/S),
+/// placed uniformly at random in the cube of volume fraction φ.
+pub fn random_system(n: usize, phi: f64, diameters: &[f64], seed: u64) -> System {
+    let ns = diameters.len();
+    let per = n / ns;
+    let species: Vec<u32> = (0..n).map(|i| (i / per).min(ns - 1) as u32).collect();
+    let diam: Vec<f64> = species.iter().map(|&s| diameters[s as usize]).collect();
+    let l = box_edge(&diam, phi);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let pos = (0..n)
+        .map(|_| {
+            [
+                rng.gen::<f64>() * l,
+                rng.gen::<f64>() * l,
+                rng.gen::<f64>() * l,
+            ]
+        })
+        .collect();
+    System {
+        space: LeBox::new(l),
+        pos,
+        mom: vec![[0.0; 3]; n],
+        diam,
+        species,
+        species_diameters: diameters.to_vec(),
+        mass: 1.0,
+    }
+}
+
+/// Relax `eng` in place by the scene's method (FIRE or damped MD).
+pub fn relax(
+    eng: &mut Engine,
+    prep: &Preparation,
+    dt: f64,
+    mut progress: impl FnMut(u64, f64),
+) -> Result<PrepReport, PrepError> {
+    let t0 = Instant::now();
+    let (method, steps, ke_end) = match prep.method {
+        PrepMethod::Fire | PrepMethod::File => {
+            let out = fire(
+                eng,
+                &FireParams::for_dt(dt),
+                prep.force_tolerance,
+                prep.ke_threshold,
+                prep.max_steps,
+                &mut progress,
+            )?;
+            if !out.converged {
+                return Err(PrepError::NotConverged {
+                    method: "FIRE",
+                    steps: out.steps,
+                    ke: out.max_grain_ke,
+                    ke_tol: prep.ke_threshold,
+                    f: out.max_force,
+                    hint: " (raise preparation.max_steps or preparation.force_tolerance)",
+                });
+            }
+            ("fire", out.steps, out.max_grain_ke)
+        }
+        PrepMethod::Damped => {
+            let sched = Schedule::new(dt, &[]);
+            let mut integ = SllodLeapfrog::new();
+            let mut step = 0u64;
+            loop {
+                integ.step(eng, &sched, step, prep.drag)?;
+                step += 1;
+                let ke = eng.sys.max_grain_ke();
+                if step.is_multiple_of(100) {
+                    progress(step, ke);
+                }
+                if ke < prep.ke_threshold {
+                    break;
+                }
+                if step >= prep.max_steps {
+                    return Err(PrepError::NotConverged {
+                        method: "damped-MD",
+                        steps: step,
+                        ke,
+                        ke_tol: prep.ke_threshold,
+                        f: eng.max_force(),
+                        hint: if prep.drag == 0.0 {
+                            " (free grains only cool by collisions: set preparation.drag, e.g. 0.01, or raise preparation.max_steps)"
+                        } else {
+                            " (raise preparation.max_steps or preparation.drag)"
+                        },
+                    });
+                }
+            }
+            let ke = eng.sys.max_grain_ke();
+            eng.sys.zero_momenta();
+            ("damped", step, ke)
+        }
+    };
+    let mut report = static_report(eng)?;
+    report.method = method;
+    report.steps = steps;
+    report.wall_s = t0.elapsed().as_secs_f64();
+    report.max_grain_ke = ke_end;
+    Ok(report)
+}
+
+/// Pressure, contacts and residual force of the engine's current configuration, with the
+/// momenta as they are (zero for a packing at rest).
+pub fn static_report(eng: &mut Engine) -> Result<PrepReport, NeighborError> {
+    let max_ke = eng.sys.max_grain_ke();
+    eng.refresh_neighbors()?;
+    let pair = eng.compute_forces(0.0, 0.0, 1.0);
+    let v = eng.sys.space.volume();
+    let mut kin = 0.0;
+    for p in &eng.sys.mom {
+        kin += (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) / eng.sys.mass;
+    }
+    let pressure = (pair.virial[0] + pair.virial[1] + pair.virial[2] + kin) / (3.0 * v);
+    let (rattler, z) = rattlers_and_z(eng.sys.n(), &contact_pairs(&eng.sys, &eng.nl));
+    Ok(PrepReport {
+        method: "none",
+        steps: 0,
+        wall_s: 0.0,
+        n: eng.sys.n(),
+        phi: eng.sys.phi(),
+        l: eng.sys.space.l,
+        pressure,
+        z,
+        rattlers: rattler.iter().filter(|r| **r).count(),
+        max_force: eng.max_force(),
+        max_grain_ke: max_ke,
+        max_overlap: pair.max_overlap,
+        neighbor_builds: eng.nl.builds,
+    })
+}

@@ -1,0 +1,342 @@
+//! The step loop of one scene: prepare (or read) the packing, shear it through the stages,
+//! observe, and write the run folder. Data flows one way: scene → engine → step loop →
+//! observers → files.
+//!
+//! Run folder: `packing.data` (the configuration shear starts from), `trace.csv`,
+//! `cycles.csv`, `summary.json`, `final.data`, `snapshots.lammpstrj`, `trace.png`. Every
+//! file is written under a temporary name and renamed when complete.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::engine::Engine;
+use crate::forces::{rattlers_and_z, ForceField};
+use crate::integrate::SllodLeapfrog;
+use crate::io::atomic::{write_string_atomic, AtomicFile};
+use crate::io::data::{read_data, write_data, DataError};
+use crate::io::dump::write_frame;
+use crate::io::trace::{write_cycles, TraceWriter};
+use crate::neighbor::NeighborError;
+use crate::observe::{stage_result, CycleAccumulator, CycleResult, StageResult};
+use crate::plot::{write_figure, Panel, PlotError, Series};
+use crate::prepare::{random_system, relax, static_report, PrepError, PrepReport};
+use crate::protocol::Schedule;
+use crate::scene::{PrepMethod, Scene, SceneError};
+
+pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Prep(#[from] PrepError),
+    #[error(transparent)]
+    Neighbor(#[from] NeighborError),
+    #[error("writing {path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// Progress reports for a front end (the engine itself never prints).
+#[derive(Debug, Clone, Copy)]
+pub enum Progress {
+    /// Relaxation step and its current residual (force for FIRE, grain KE for damped MD).
+    Prepare { step: u64, residual: f64 },
+    /// Shear step out of the total.
+    Shear { step: u64, total: u64 },
+}
+
+/// Build the engine of a scene: a random packing (not yet relaxed) or the data file.
+/// Returns the engine and whether it still needs relaxing.
+pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
+    let ff = ForceField {
+        law: scene.law(),
+        k: scene.k,
+        eta: scene.eta,
+    };
+    match scene.preparation.method {
+        PrepMethod::File => {
+            let path = scene.preparation.file.as_ref().expect("validated");
+            let data = read_data(path)?;
+            let mut sys = data.system;
+            if let Some(v) = data.velocities {
+                // Lab velocities → peculiar momenta, with the streaming profile of the
+                // first stage at t = 0 (zero for the cosine protocol).
+                let sched = Schedule::new(scene.dt, &scene.stage_specs());
+                let rate0 = sched.rate(0.0);
+                for (i, vi) in v.iter().enumerate() {
+                    let y = sys.pos[i][1];
+                    sys.mom[i] = [
+                        sys.mass * (vi[0] - rate0 * y),
+                        sys.mass * vi[1],
+                        sys.mass * vi[2],
+                    ];
+                }
+            }
+            Ok((Engine::new(sys, ff, scene.neighbor.skin), false))
+        }
+        PrepMethod::Fire | PrepMethod::Damped => {
+            let sys = random_system(
+                scene.n.expect("validated") as usize,
+                scene.phi.expect("validated"),
+                &scene.species.diameters,
+                scene.seed,
+            );
+            Ok((Engine::new(sys, ff, scene.neighbor.skin), true))
+        }
+    }
+}
+
+/// Prepare the packing of a scene (relaxed, at rest) and report on it.
+pub fn prepare(
+    scene: &Scene,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Engine, PrepReport), RunError> {
+    let start = initial_engine(scene)?;
+    relax_start(scene, start, progress)
+}
+
+/// Relax the engine of `initial_engine` if it needs it.
+pub fn relax_start(
+    scene: &Scene,
+    (mut eng, needs): (Engine, bool),
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Engine, PrepReport), RunError> {
+    let report = if needs {
+        relax(&mut eng, &scene.preparation, scene.dt, |step, residual| {
+            progress(Progress::Prepare { step, residual })
+        })?
+    } else {
+        let mut r = static_report(&mut eng)?;
+        r.method = "file";
+        r
+    };
+    Ok((eng, report))
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Timing {
+    pub prepare_s: f64,
+    pub shear_s: f64,
+    pub total_s: f64,
+    pub shear_steps: u64,
+    /// Grains × shear steps per second of shear wall time.
+    pub atom_steps_per_s: f64,
+    pub neighbor_builds: u64,
+    pub threads: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    pub engine: &'static str,
+    pub engine_version: &'static str,
+    pub units: &'static str,
+    pub conventions: &'static str,
+    pub scene: Scene,
+    pub n: usize,
+    pub phi: f64,
+    pub box_l: f64,
+    pub preparation: PrepReport,
+    pub schedule: Schedule,
+    pub stages: Vec<StageResult>,
+    pub timing: Timing,
+    pub out_dir: PathBuf,
+}
+
+pub const UNITS: &str = "reduced: m = k = d0 = 1, tau = sqrt(m d0^(1-Delta)/k); stress and moduli in k d0^(Delta-2); energy in k d0^(1+Delta)";
+pub const CONVENTIONS: &str = "P_ab = V^-1 [sum_{i<j} r_ij,a f_ij,b + sum_i p_i,a p_i,b/m], V = L^3; S = -P_xy; P = tr(P)/3; dashpot on the full relative normal velocity (streaming part included); G' = omega/(pi gamma0^2) int S (gamma - <gamma>) dt, G'' = 1/(pi gamma0^2) int S gamma_dot dt over whole cycles";
+
+/// Lab-frame velocities at the half step after the last drift, from peculiar momenta:
+/// `v = p/m + γ̇ y e_x`.
+fn lab_velocities(eng: &Engine, rate: f64) -> Vec<[f64; 3]> {
+    let inv_m = 1.0 / eng.sys.mass;
+    eng.sys
+        .mom
+        .iter()
+        .zip(&eng.sys.pos)
+        .map(|(p, r)| [p[0] * inv_m + rate * r[1], p[1] * inv_m, p[2] * inv_m])
+        .collect()
+}
+
+/// Run a scene into `out_dir` (created if needed).
+pub fn run(
+    scene: &Scene,
+    out_dir: &Path,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunSummary, RunError> {
+    let t_all = Instant::now();
+    // Read any input file before anything is created, so bad input leaves no trace.
+    let start = initial_engine(scene)?;
+    std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
+    let (mut eng, prep) = relax_start(scene, start, progress)?;
+    let title = format!(
+        "granshear {ENGINE_VERSION}, scene \"{}\": N = {}, phi = {}, Delta = {}, k = {}, eta = {}, dt = {}",
+        scene.name,
+        eng.sys.n(),
+        eng.sys.phi(),
+        scene.delta,
+        scene.k,
+        scene.eta,
+        scene.dt
+    );
+    let packing = out_dir.join("packing.data");
+    write_data(
+        &packing,
+        &eng.sys,
+        None,
+        &format!("{title}; prepared packing (gamma = 0, at rest)"),
+    )
+    .map_err(io_err(&packing))?;
+
+    let sched = Schedule::new(scene.dt, &scene.stage_specs());
+    let total = sched.total_steps();
+    let trace_path = out_dir.join("trace.csv");
+    let mut trace = TraceWriter::create(&trace_path, &title).map_err(io_err(&trace_path))?;
+    let snap_path = out_dir.join("snapshots.lammpstrj");
+    let mut snaps = AtomicFile::create(&snap_path).map_err(io_err(&snap_path))?;
+    write_frame(&mut snaps, 0, &eng.sys, None, &[]).map_err(io_err(&snap_path))?;
+
+    let mut integ = SllodLeapfrog::new();
+    let mut cycles: Vec<CycleResult> = Vec::new();
+    let mut stages: Vec<StageResult> = Vec::new();
+    let mut plot_pts: Vec<[f64; 5]> = Vec::new();
+    let sample = scene.output.sample_every;
+    let t_shear = Instant::now();
+    let builds0 = eng.nl.builds;
+    for (si, clock) in sched.stages.iter().enumerate() {
+        let mut acc = CycleAccumulator::new(si, clock, scene.dt);
+        for n in clock.start_step..clock.start_step + clock.steps() {
+            let obs = integ.step(&mut eng, &sched, n, 0.0)?;
+            if n % sample == 0 {
+                let (_, z) = rattlers_and_z(eng.sys.n(), &eng.last_contacts());
+                acc.sample_z(z);
+                let cyc = (n - clock.start_step) / clock.steps_per_cycle;
+                trace.row(&obs, z, si, cyc).map_err(io_err(&trace_path))?;
+                plot_pts.push([
+                    obs.t,
+                    obs.gamma,
+                    obs.shear_stress(),
+                    obs.pressure(),
+                    si as f64,
+                ]);
+            }
+            if let Some(c) = acc.push_obs(&obs) {
+                cycles.push(c);
+            }
+            let done = n + 1;
+            let snap_due =
+                scene.output.snapshot_every > 0 && done % scene.output.snapshot_every == 0;
+            if snap_due || done == clock.start_step + clock.steps() {
+                let rate = (sched.strain(done as f64) - sched.strain(n as f64)) / scene.dt;
+                let v = lab_velocities(&eng, rate);
+                write_frame(&mut snaps, done, &eng.sys, Some(&v), &[])
+                    .map_err(io_err(&snap_path))?;
+            }
+            if done % 1000 == 0 || done == total {
+                progress(Progress::Shear { step: done, total });
+            }
+        }
+        stages.push(stage_result(si, clock, &cycles));
+    }
+    let shear_s = t_shear.elapsed().as_secs_f64();
+    trace.finish().map_err(io_err(&trace_path))?;
+    snaps.commit().map_err(io_err(&snap_path))?;
+    let cyc_path = out_dir.join("cycles.csv");
+    write_cycles(&cyc_path, &title, &cycles).map_err(io_err(&cyc_path))?;
+    let fin = out_dir.join("final.data");
+    let rate = if total > 0 {
+        (sched.strain(total as f64) - sched.strain(total as f64 - 1.0)) / scene.dt
+    } else {
+        0.0
+    };
+    let v = lab_velocities(&eng, rate);
+    write_data(
+        &fin,
+        &eng.sys,
+        Some(&v),
+        &format!("{title}; final configuration after {total} shear steps (lab velocities at the last half step)"),
+    )
+    .map_err(io_err(&fin))?;
+    if scene.output.plots && !plot_pts.is_empty() {
+        draw_trace(&out_dir.join("trace.png"), &plot_pts, sched.stages.len())?;
+    }
+    let summary = RunSummary {
+        engine: "granshear",
+        engine_version: ENGINE_VERSION,
+        units: UNITS,
+        conventions: CONVENTIONS,
+        scene: scene.clone(),
+        n: eng.sys.n(),
+        phi: eng.sys.phi(),
+        box_l: eng.sys.space.l,
+        preparation: prep,
+        schedule: sched,
+        stages,
+        timing: Timing {
+            prepare_s: 0.0,
+            shear_s,
+            total_s: t_all.elapsed().as_secs_f64(),
+            shear_steps: total,
+            atom_steps_per_s: if shear_s > 0.0 {
+                total as f64 * eng.sys.n() as f64 / shear_s
+            } else {
+                0.0
+            },
+            neighbor_builds: eng.nl.builds - builds0,
+            threads: rayon::current_num_threads(),
+        },
+        out_dir: out_dir.to_path_buf(),
+    };
+    let mut summary = summary;
+    summary.timing.prepare_s = summary.preparation.wall_s;
+    let js = out_dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
+    write_string_atomic(&js, &(text + "\n")).map_err(io_err(&js))?;
+    Ok(summary)
+}
+
+/// trace.png: S against γ (the loop of the paper's Fig. st_ga), S(t) and P(t).
+fn draw_trace(path: &Path, pts: &[[f64; 5]], nstages: usize) -> Result<(), RunError> {
+    let stride = pts.len().div_ceil(20000).max(1);
+    let mut loop_p = Panel::new("S against strain", "gamma", "S [k d0^(Delta-2)]");
+    let mut st = Panel::new("Shear stress", "t [tau]", "S [k d0^(Delta-2)]");
+    let mut pt = Panel::new("Pressure", "t [tau]", "P [k d0^(Delta-2)]");
+    for s in 0..nstages {
+        let sel: Vec<&[f64; 5]> = pts
+            .iter()
+            .step_by(stride)
+            .filter(|p| p[4] as usize == s)
+            .collect();
+        let label = if nstages > 1 {
+            format!("stage {s}")
+        } else {
+            String::new()
+        };
+        loop_p.push(
+            Series::line(label.clone(), sel.iter().map(|p| (p[1], p[2])).collect()).with_color(s),
+        );
+        st.push(
+            Series::line(label.clone(), sel.iter().map(|p| (p[0], p[2])).collect()).with_color(s),
+        );
+        pt.push(Series::line(label, sel.iter().map(|p| (p[0], p[3])).collect()).with_color(s));
+    }
+    write_figure(path, &[loop_p, st, pt], 3, (520, 420))?;
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! Relaxed random packings above and below jamming.
+mod common;
+
+use granshear::contact::ContactLaw;
+use granshear::engine::Engine;
+use granshear::forces::ForceField;
+use granshear::prepare::{random_system, relax};
+use granshear::scene::{PrepMethod, Preparation};
+
+fn packing(
+    phi: f64,
+    method: PrepMethod,
+    drag: f64,
+    seed: u64,
+) -> (Engine, granshear::prepare::PrepReport) {
+    let sys = random_system(256, phi, &common::MIX, seed);
+    let mut eng = Engine::new(
+        sys,
+        ForceField {
+            law: ContactLaw::Hooke,
+            k: 1.0,
+            eta: 1.0,
+        },
+        0.2,
+    );
+    let prep = Preparation {
+        method,
+        drag,
+        max_steps: 400_000,
+        ..Preparation::default()
+    };
+    let rep = relax(&mut eng, &prep, 0.2, |_, _| {}).expect("relaxation ends within its step cap");
+    (eng, rep)
+}
+
+#[test]
+fn fire_packing_above_jamming_is_jammed_and_at_rest() {
+    for seed in [1, 2] {
+        let (eng, rep) = packing(0.66, PrepMethod::Fire, 0.0, seed);
+        println!("phi 0.66 seed {seed}: {rep:?}");
+        assert!(rep.max_grain_ke < 1e-14);
+        assert!(eng.sys.max_grain_ke() < 1e-14);
+        assert!(rep.max_force <= 1e-12);
+        assert!(rep.pressure > 1e-6, "P = {}", rep.pressure);
+        assert!(
+            rep.z > 6.0,
+            "Z = {} without {} rattlers",
+            rep.z,
+            rep.rattlers
+        );
+    }
+}
+
+/// The paper's damped MD, with a weak global drag: with the dashpot alone a rattler that
+/// has lost its contacts crosses its cage in ~1e5 steps at the speeds left near the
+/// threshold, and only cools at each rare collision (measured with seed 3: after 4e5
+/// steps the largest grain KE was still 3.0e-12, on a grain with net force 4e-15).
+#[test]
+fn damped_md_packing_above_jamming_reaches_the_paper_threshold() {
+    let (_eng, rep) = packing(0.66, PrepMethod::Damped, 0.01, 3);
+    println!("damped phi 0.66: {rep:?}");
+    assert!(rep.max_grain_ke < 1e-14);
+    assert!(rep.pressure > 1e-6, "P = {}", rep.pressure);
+    assert!(rep.z > 6.0, "Z = {}", rep.z);
+}
+
+#[test]
+fn packing_below_jamming_has_no_pressure() {
+    let (_e, rep) = packing(0.60, PrepMethod::Fire, 0.0, 4);
+    println!("phi 0.60 FIRE: {rep:?}");
+    assert!(rep.pressure < 1e-6, "P = {}", rep.pressure);
+    // Damped MD below jamming needs the global drag to stop the free grains.
+    let (_e, rep) = packing(0.60, PrepMethod::Damped, 0.05, 4);
+    println!("phi 0.60 damped+drag: {rep:?}");
+    assert!(rep.pressure < 1e-6, "P = {}", rep.pressure);
+    assert!(rep.max_grain_ke < 1e-14);
+}
