@@ -98,11 +98,18 @@ fn compute_law<L: Law>(
 ) -> PairSums {
     let n = sys.n();
     let w = nl.width();
+    // Per image code: shift of the image (x, y, z) and its extra x velocity, padded to 32
+    // entries so that `code & 31` indexes without a bounds check.
     let shift = nl.shift_table(&sys.space);
     let ny_tab = NeighborList::image_y_table();
-    let mut img_v = [0.0; 27];
+    let mut img = [[0.0f64; 4]; 32];
     for c in 0..27 {
-        img_v[c] = ny_tab[c] * dash.image_vx;
+        img[c] = [
+            shift[c][0],
+            shift[c][1],
+            shift[c][2],
+            ny_tab[c] * dash.image_vx,
+        ];
     }
     ws.pair_f.resize(n * w, [0.0; 3]);
     let nchunks = n.div_ceil(CHUNK);
@@ -122,18 +129,19 @@ fn compute_law<L: Law>(
         .enumerate()
         .with_min_len(MIN_TASK_CHUNKS)
         .for_each(|(c, (((pf, sl), cnt), part))| {
-            let mut acc = PairSums::default();
+            let (mut wxx, mut wyy, mut wzz, mut wxy, mut wxz, mut wyz) =
+                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let (mut energy, mut contacts, mut max_overlap) = (0.0, 0u64, 0.0f64);
             for (kk, &m) in cnt.iter().enumerate() {
                 let i = c * CHUNK + kk;
                 let ri = pos[i];
                 let pi = mom[i];
                 let di = diam[i];
                 let base = kk * w;
-                for s in base..base + m as usize {
-                    let v = sl[s];
+                let m = m as usize;
+                for (&v, f) in sl[base..base + m].iter().zip(pf[base..base + m].iter_mut()) {
                     let j = (v >> 5) as usize;
-                    let code = (v & 31) as usize;
-                    let sh = &shift[code];
+                    let sh = &img[(v & 31) as usize];
                     let rj = &pos[j];
                     let dx = ri[0] - rj[0] - sh[0];
                     let dy = ri[1] - rj[1] - sh[1];
@@ -141,7 +149,7 @@ fn compute_law<L: Law>(
                     let rsq = dx * dx + dy * dy + dz * dz;
                     let dij = 0.5 * (di + diam[j]);
                     if rsq >= dij * dij {
-                        pf[s] = [0.0; 3];
+                        *f = [0.0; 3];
                         continue;
                     }
                     let r = rsq.sqrt();
@@ -149,27 +157,30 @@ fn compute_law<L: Law>(
                     let (nx, nyv, nz) = (dx * rinv, dy * rinv, dz * rinv);
                     let overlap = dij - r;
                     let pj = &mom[j];
-                    let vx = (pi[0] - pj[0]) * inv_m + srate * dy - img_v[code];
+                    let vx = (pi[0] - pj[0]) * inv_m + srate * dy - sh[3];
                     let vy = (pi[1] - pj[1]) * inv_m;
                     let vz = (pi[2] - pj[2]) * inv_m;
                     let vn = vx * nx + vy * nyv + vz * nz;
                     let fmag = L::force(k, overlap) - eta * vn;
                     let (fx, fy, fz) = (fmag * nx, fmag * nyv, fmag * nz);
-                    pf[s] = [fx, fy, fz];
-                    acc.virial[0] += dx * fx;
-                    acc.virial[1] += dy * fy;
-                    acc.virial[2] += dz * fz;
-                    acc.virial[3] += dx * fy;
-                    acc.virial[4] += dx * fz;
-                    acc.virial[5] += dy * fz;
-                    acc.energy += L::energy(k, overlap);
-                    acc.contacts += 1;
-                    if overlap > acc.max_overlap {
-                        acc.max_overlap = overlap;
-                    }
+                    *f = [fx, fy, fz];
+                    wxx += dx * fx;
+                    wyy += dy * fy;
+                    wzz += dz * fz;
+                    wxy += dx * fy;
+                    wxz += dx * fz;
+                    wyz += dy * fz;
+                    energy += L::energy(k, overlap);
+                    contacts += 1;
+                    max_overlap = max_overlap.max(overlap);
                 }
             }
-            *part = acc;
+            *part = PairSums {
+                virial: [wxx, wyy, wzz, wxy, wxz, wyz],
+                energy,
+                contacts,
+                max_overlap,
+            };
         });
 
     // Pass 2: each grain gathers its force in ascending neighbour id.

@@ -9,6 +9,7 @@ pub mod io;
 pub mod minimize;
 pub mod neighbor;
 pub mod observe;
+pub mod par;
 pub mod plot;
 pub mod prepare;
 pub mod protocol;

@@ -20,6 +20,7 @@ use crate::io::dump::write_frame;
 use crate::io::trace::{write_cycles, TraceWriter};
 use crate::neighbor::NeighborError;
 use crate::observe::{stage_result, CycleAccumulator, CycleResult, StageResult};
+use crate::par::on_pool;
 use crate::plot::{write_figure, Panel, PlotError, Series};
 use crate::prepare::{random_system, relax, static_report, PrepError, PrepReport};
 use crate::protocol::Schedule;
@@ -107,7 +108,7 @@ pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
 /// Prepare the packing of a scene (relaxed, at rest) and report on it.
 pub fn prepare(
     scene: &Scene,
-    progress: &mut dyn FnMut(Progress),
+    progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<(Engine, PrepReport), RunError> {
     let start = initial_engine(scene)?;
     relax_start(scene, start, progress)
@@ -117,7 +118,7 @@ pub fn prepare(
 pub fn relax_start(
     scene: &Scene,
     (mut eng, needs): (Engine, bool),
-    progress: &mut dyn FnMut(Progress),
+    progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<(Engine, PrepReport), RunError> {
     let report = if needs {
         relax(&mut eng, &scene.preparation, scene.dt, |step, residual| {
@@ -179,12 +180,22 @@ fn lab_velocities(eng: &Engine, rate: f64) -> Vec<[f64; 3]> {
 pub fn run(
     scene: &Scene,
     out_dir: &Path,
-    progress: &mut dyn FnMut(Progress),
+    progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunSummary, RunError> {
     let t_all = Instant::now();
     // Read any input file before anything is created, so bad input leaves no trace.
     let start = initial_engine(scene)?;
     std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
+    on_pool(|| shear_run(scene, out_dir, start, progress, t_all))
+}
+
+fn shear_run(
+    scene: &Scene,
+    out_dir: &Path,
+    start: (Engine, bool),
+    progress: &mut (dyn FnMut(Progress) + Send),
+    t_all: Instant,
+) -> Result<RunSummary, RunError> {
     let (mut eng, prep) = relax_start(scene, start, progress)?;
     let title = format!(
         "granshear {ENGINE_VERSION}, scene \"{}\": N = {}, phi = {}, Delta = {}, k = {}, eta = {}, dt = {}",

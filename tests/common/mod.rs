@@ -22,7 +22,7 @@ pub fn relaxed_packing(n: usize, phi: f64, law: ContactLaw, seed: u64) -> Engine
     let sys = random_system(n, phi, &MIX, seed);
     let mut eng = Engine::new(sys, ff(law, 1.0), 0.2);
     let prep = Preparation::default();
-    relax(&mut eng, &prep, 0.2, |_, _| {}).expect("packing relaxes");
+    granshear::par::on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {}).expect("packing relaxes"));
     eng
 }
 
