@@ -313,6 +313,7 @@ class Model:
     def forces(self, n):
         f = [[0.0, 0.0, 0.0] for _ in range(self.n)]
         self.ncontact = 0
+        self.wxy = 0.0
         for i, j, k, xg in self.pairs:
             d = [self.x[i][a] - xg[a] for a in range(3)]
             rsq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
@@ -340,12 +341,34 @@ class Model:
                 fne = kn * math.sqrt(dR) * delta
             fntot = fne + (-eta * vnnr)
             F = [fntot * nx[0], fntot * nx[1], fntot * nx[2]]
+            self.wxy += d[0] * F[1]                    # ev_tally_xyz: v[3] = delx*fy
             for a in range(3):
                 f[i][a] += F[a]
                 f[j][a] -= F[a]
         for i in range(self.n):
             f[i][0] += self.body_force(i, n)
         return f
+
+    # --- observables at output time (compute temp/deform + compute pressure)
+    def observables(self):
+        hr = self.h_rate
+        if "kinetic_lab_frame" in self.wrong:
+            hr = 0.0
+        if "kinetic_rate_prev" in self.wrong:
+            hr = self.disp_rate(self.step - 1)[1] if self.step > 0 else 0.0
+        kxy = 0.0
+        ksum = 0.0
+        for i in range(self.n):
+            lam = self.x2lamda(self.x[i])
+            vs0 = 0.0 * lam[0] + hr * lam[1] + 0.0 * lam[2] + 0.0
+            vt = [self.v[i][0] - vs0, self.v[i][1] - 0.0, self.v[i][2] - 0.0]
+            kxy += self.m[i] * vt[0] * vt[1]
+            ksum += (vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2]) * self.m[i]
+        vol = self.L * self.L * self.L
+        dof = 3.0 * self.n - 3.0
+        tfactor = 1.0 / (dof * 1.0)
+        t = ksum * tfactor
+        return (kxy + self.wxy) * (1.0 / vol) * 1.0, t * 0.5 * dof * 1.0
 
     # --- integration
     def setup(self):
@@ -441,6 +464,9 @@ def compare(frames, thermo, model):
                 first_bad = step
         if step in thermo:
             worst["xy"] = max(worst["xy"], abs(thermo[step]["Xy"] - model.xy))
+            pxy, ke = model.observables()
+            worst["pxy"] = max(worst.get("pxy", 0.0), abs(thermo[step]["Pxy"] - pxy) / max(abs(pxy), 1e-300))
+            worst["ke"] = max(worst.get("ke", 0.0), abs(thermo[step]["KinEng"] - ke) / max(abs(ke), 1e-300))
     return worst, first_bad
 
 
@@ -471,7 +497,7 @@ SCENARIOS = {
 }
 WRONG = ["tilt_current", "ghost_rate_new", "h_rate_at_setup", "remap_v_off", "remap_uses_new_rate",
          "dashpot_full_step", "body_force_prev_time", "flip_remaps_v", "no_lamda_roundtrip",
-         "no_tilt_adjust"]
+         "no_tilt_adjust", "kinetic_lab_frame", "kinetic_rate_prev"]
 
 
 def main():
@@ -492,14 +518,15 @@ def main():
         masses = [frames[0][1][i + 1]["mass"] for i in range(len(grains))]
         law, kn, eta = read_coeffs(os.path.join(REPO, "lammps_inputs", "coeffs", f"{p['law']}_4species.in"))
         print(f"== {name}: {p}")
-        print(f"   {'model':24s} {'max|dx|':>10s} {'max|dv|':>10s} {'max|df|':>10s} {'max|dxy|':>10s}  first step > 1e-12")
+        print(f"   {'model':24s} {'max|dx|':>10s} {'max|dv|':>10s} {'max|df|':>10s} {'max|dxy|':>10s} {'rel Pxy':>9s} {'rel KE':>9s}  first step > 1e-12")
         for wrong in [()] + [(w,) for w in WRONG]:
             m = Model(L, 0.0, [(t, list(x), list(v)) for t, x, v in grains], masses, law, kn, eta, p, wrong)
             m.setup()
             worst, bad = compare(frames, thermo, m)
             label = "LAMMPS order (spec)" if not wrong else "wrong: " + wrong[0]
             extra = f"   (y-wraps done by a flip: {m.flip_y_wraps})" if not wrong else ""
-            print(f"   {label:24s} {worst['x']:10.2e} {worst['v']:10.2e} {worst['f']:10.2e} {worst['xy']:10.2e}  {bad}{extra}")
+            print(f"   {label:24s} {worst['x']:10.2e} {worst['v']:10.2e} {worst['f']:10.2e} {worst['xy']:10.2e} "
+                  f"{worst['pxy']:9.1e} {worst['ke']:9.1e}  {bad}{extra}")
     return 0
 
 
