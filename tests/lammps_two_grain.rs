@@ -360,6 +360,7 @@ fn check_fixture(file: &str, law: &str) -> f64 {
         "{file} {law}: force law at LAMMPS' positions: {err_used:e}"
     );
     for (g, a) in data.grains.iter().zip([a1, a2]) {
+        assert_eq!(a["type"], g.ty as f64, "{file}: type");
         assert_eq!(a["radius"], 0.5 * g.d, "{file}: radius is not d/2");
         assert!(
             (a["mass"] - 1.0).abs() <= 4.0 * f64::EPSILON,
@@ -419,5 +420,161 @@ fn two_grain_hertz_every_type_pair() {
 fn two_grain_through_tilted_boundary() {
     for law in ["hooke", "hertz"] {
         check_fixture("two_grain_tilted_1_4.data", law);
+    }
+}
+
+/// The deck family runs end to end on a tiny system and writes the trace it documents:
+/// header lines, one row per sampled step from step 0, 12 columns at full precision,
+/// t = step·dt and γ(t) of the protocol, S = −Pxy consistent with the thermo output.
+#[test]
+fn deck_runs_and_writes_its_trace() {
+    for (protocol, law) in [("cosine", "hooke"), ("sine", "hertz")] {
+        let dir = tempfile::tempdir().unwrap();
+        let trace = dir.path().join("trace.txt");
+        let log = dir.path().join("log.lammps");
+        let out = Command::new(lmp())
+            .current_dir(repo())
+            .args([
+                "-in",
+                "lammps_inputs/in.oscillatory_shear",
+                "-screen",
+                "none",
+                "-nocite",
+            ])
+            .arg("-log")
+            .arg(&log)
+            .args([
+                "-var",
+                "data",
+                "tests/fixtures/lammps/two_grain_tilted_1_4.data",
+            ])
+            .args(["-var", "law", law, "-var", "protocol", protocol])
+            .args([
+                "-var", "gamma0", "0.01", "-var", "omega", "0.5", "-var", "dt", "0.1",
+            ])
+            .args([
+                "-var",
+                "steps",
+                "6",
+                "-var",
+                "every",
+                "2",
+                "-var",
+                "thermo_every",
+                "2",
+            ])
+            .arg("-var")
+            .arg("out")
+            .arg(&trace)
+            .output()
+            .expect("could not start LAMMPS");
+        let log_text = fs::read_to_string(&log).unwrap_or_default();
+        assert!(
+            out.status.success(),
+            "deck failed ({protocol}, {law}):\n{log_text}"
+        );
+        let text = fs::read_to_string(&trace).expect("no trace written");
+        let head: Vec<&str> = text.lines().filter(|l| l.starts_with('#')).collect();
+        assert_eq!(head.len(), 3, "three header lines expected:\n{text}");
+        assert!(
+            head[0].contains(&format!("protocol {protocol}"))
+                && head[0].contains(&format!("law {law}"))
+        );
+        let rows: Vec<Vec<f64>> = text
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(|l| l.split_whitespace().map(|s| s.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), 4, "steps 0, 2, 4, 6 expected:\n{text}");
+        // thermo columns: Step v_t v_gam Pxy Press KinEng v_ncontacts Xy
+        let mut thermo: HashMap<i64, Vec<f64>> = HashMap::new();
+        let mut in_thermo = false;
+        for l in log_text.lines() {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            if w.first() == Some(&"Step") {
+                in_thermo = true;
+            } else if w.first() == Some(&"Loop") {
+                in_thermo = false;
+            } else if in_thermo && w.len() == 8 {
+                if let Ok(step) = w[0].parse::<i64>() {
+                    thermo.insert(step, w[1..].iter().map(|s| s.parse().unwrap()).collect());
+                }
+            }
+        }
+        for r in &rows {
+            assert_eq!(r.len(), 12, "12 columns expected: {r:?}");
+            let step = r[0];
+            assert_eq!(r[1], step * 0.1, "t = elapsed*dt");
+            let wt = 0.5 * (step * 0.1);
+            let gamma = match protocol {
+                "cosine" => 0.01 * (1.0 - wt.cos()),
+                _ => 0.01 * wt.sin(),
+            };
+            assert!(
+                (r[2] - gamma).abs() <= 1e-15 * gamma.abs().max(1e-300),
+                "gamma {} vs {gamma}",
+                r[2]
+            );
+            let th = &thermo[&(step as i64)];
+            assert_eq!(
+                r[5], -th[2],
+                "trace S must be -Pxy of thermo at step {step}"
+            );
+            assert_eq!(r[6], th[3], "trace P must be thermo press at step {step}");
+            assert_eq!(r[7], th[4], "trace KE must be thermo ke at step {step}");
+            assert_eq!(r[4], th[6], "trace xy must be thermo xy at step {step}");
+            assert_eq!(r[8], 1.0, "the fixture has one contact");
+        }
+    }
+}
+
+/// The step-order spec (docs/lammps_step_order.md) reproduces LAMMPS bit for bit on the
+/// experiments of lammps_inputs/experiments/step_order.py, and the wrong variants do not.
+#[test]
+fn step_order_spec_matches_lammps() {
+    let out = Command::new("python3")
+        .current_dir(repo())
+        .arg("lammps_inputs/experiments/step_order.py")
+        .env("GRANSHEAR_LMP", lmp())
+        .output()
+        .expect("could not run python3 lammps_inputs/experiments/step_order.py");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "step_order.py failed:\n{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let spec_rows: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("LAMMPS order (spec)"))
+        .collect();
+    assert_eq!(spec_rows.len(), 4, "four scenarios expected:\n{text}");
+    for row in &spec_rows {
+        let nums: Vec<f64> = row
+            .split_whitespace()
+            .skip(3)
+            .take(6)
+            .map(|s| s.parse().unwrap())
+            .collect();
+        assert_eq!(
+            &nums[..4],
+            &[0.0; 4],
+            "positions, velocities, forces, tilt must be bitwise equal: {row}"
+        );
+        assert!(
+            nums[4] <= 1e-14 && nums[5] <= 1e-14,
+            "Pxy and KE to round-off: {row}"
+        );
+    }
+    assert!(
+        spec_rows[3].contains("y-wraps done by a flip: 1"),
+        "flip scenario lost its crossing grain"
+    );
+    for row in text
+        .lines()
+        .filter(|l| l.contains("wrong: tilt_current") || l.contains("wrong: dashpot_full_step"))
+    {
+        let df: f64 = row.split_whitespace().nth(4).unwrap().parse().unwrap();
+        assert!(df > 1e-6, "a wrong variant matched LAMMPS: {row}");
     }
 }
