@@ -293,6 +293,8 @@ class Model:
     def decide(self):
         if self.flip_pending is not None:
             return True
+        if "reneighbor_every_step" in self.wrong:
+            return True
         c, ch = self.corners(), self.corners_hold
         d1 = d2 = 0.0
         for a, b in zip(c, ch):
@@ -497,7 +499,7 @@ SCENARIOS = {
 }
 WRONG = ["tilt_current", "ghost_rate_new", "h_rate_at_setup", "remap_v_off", "remap_uses_new_rate",
          "dashpot_full_step", "body_force_prev_time", "flip_remaps_v", "no_lamda_roundtrip",
-         "no_tilt_adjust", "kinetic_lab_frame", "kinetic_rate_prev"]
+         "no_tilt_adjust", "kinetic_lab_frame", "kinetic_rate_prev", "reneighbor_every_step"]
 
 
 def main():
