@@ -47,6 +47,9 @@ pub struct CycleAccumulator {
     stage: usize,
     clock: StageClock,
     dt: f64,
+    /// Steps between pushed samples (1 for the engine; the sampling interval of a trace
+    /// read back from LAMMPS); the cycle is complete after steps_per_cycle/stride pushes.
+    stride: u64,
     cycle: u64,
     k: u64,
     t_start: f64,
@@ -61,10 +64,17 @@ pub struct CycleAccumulator {
 
 impl CycleAccumulator {
     pub fn new(stage: usize, clock: &StageClock, dt: f64) -> Self {
+        Self::with_stride(stage, clock, dt, 1)
+    }
+
+    /// Accumulate samples taken every `stride` steps (`stride` must divide the steps of a
+    /// cycle: the caller checks).
+    pub fn with_stride(stage: usize, clock: &StageClock, dt: f64, stride: u64) -> Self {
         Self {
             stage,
             clock: clock.clone(),
-            dt,
+            dt: dt * stride as f64,
+            stride,
             cycle: 0,
             k: 0,
             t_start: clock.start_step as f64 * dt,
@@ -94,12 +104,12 @@ impl CycleAccumulator {
         self.s_s += s;
         self.s_z += z_all;
         self.k += 1;
-        if self.k < self.clock.steps_per_cycle {
+        if self.k < self.clock.steps_per_cycle / self.stride {
             return None;
         }
         let g0 = self.clock.gamma0;
         let w = self.clock.omega;
-        let nc = self.clock.steps_per_cycle as f64;
+        let nc = (self.clock.steps_per_cycle / self.stride) as f64;
         let res = CycleResult {
             stage: self.stage,
             cycle: self.cycle,

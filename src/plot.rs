@@ -175,11 +175,21 @@ fn data_range(panel: &Panel, axis_x: bool) -> (f64, f64) {
     }
 }
 
+/// A tick that is zero up to the round-off of the tick arithmetic prints as 0.
+fn snap(v: f64, span: f64) -> f64 {
+    if v.abs() < 1e-9 * span {
+        0.0
+    } else {
+        v
+    }
+}
+
 fn draw_panel<DB, XR, YR>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     panel: &Panel,
     xr: XR,
     yr: YR,
+    (xspan, yspan): (f64, f64),
 ) -> Result<(), String>
 where
     DB: DrawingBackend,
@@ -199,8 +209,8 @@ where
         .configure_mesh()
         .x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
-        .x_label_formatter(&|v| fmt_tick(*v))
-        .y_label_formatter(&|v| fmt_tick(*v))
+        .x_label_formatter(&|v| fmt_tick(snap(*v, xspan)))
+        .y_label_formatter(&|v| fmt_tick(snap(*v, yspan)))
         .light_line_style(WHITE.mix(0.0))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -347,11 +357,21 @@ pub fn write_figure(
         for (panel, area) in panels.iter().zip(areas.iter()) {
             let (x0, x1) = panel.x_range.unwrap_or_else(|| data_range(panel, true));
             let (y0, y1) = panel.y_range.unwrap_or_else(|| data_range(panel, false));
+            let spans = (
+                if panel.x_log { 0.0 } else { x1 - x0 },
+                if panel.y_log { 0.0 } else { y1 - y0 },
+            );
             let r = match (panel.x_log, panel.y_log) {
-                (false, false) => draw_panel(area, panel, x0..x1, y0..y1),
-                (true, false) => draw_panel(area, panel, (x0..x1).log_scale(), y0..y1),
-                (false, true) => draw_panel(area, panel, x0..x1, (y0..y1).log_scale()),
-                (true, true) => draw_panel(area, panel, (x0..x1).log_scale(), (y0..y1).log_scale()),
+                (false, false) => draw_panel(area, panel, x0..x1, y0..y1, spans),
+                (true, false) => draw_panel(area, panel, (x0..x1).log_scale(), y0..y1, spans),
+                (false, true) => draw_panel(area, panel, x0..x1, (y0..y1).log_scale(), spans),
+                (true, true) => draw_panel(
+                    area,
+                    panel,
+                    (x0..x1).log_scale(),
+                    (y0..y1).log_scale(),
+                    spans,
+                ),
             };
             r.map_err(err)?;
         }

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::engine::Engine;
 use crate::forces::{rattlers_and_z, ForceField};
-use crate::integrate::SllodLeapfrog;
+use crate::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use crate::io::atomic::{write_string_atomic, AtomicFile};
 use crate::io::data::{read_data, write_data, DataError};
 use crate::io::dump::write_frame;
@@ -24,7 +24,7 @@ use crate::par::on_pool;
 use crate::plot::{write_figure, Panel, PlotError, Series};
 use crate::prepare::{random_system, relax, static_report, PrepError, PrepReport};
 use crate::protocol::Schedule;
-use crate::scene::{PrepMethod, Scene, SceneError};
+use crate::scene::{IntegratorKind, PrepMethod, Scene, SceneError};
 
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
@@ -164,18 +164,6 @@ pub struct RunSummary {
 pub const UNITS: &str = "reduced: m = k = d0 = 1, tau = sqrt(m d0^(1-Delta)/k); stress and moduli in k d0^(Delta-2); energy in k d0^(1+Delta)";
 pub const CONVENTIONS: &str = "P_ab = V^-1 [sum_{i<j} r_ij,a f_ij,b + sum_i p_i,a p_i,b/m], V = L^3; S = -P_xy; P = tr(P)/3; dashpot on the full relative normal velocity (streaming part included); G' = omega/(pi gamma0^2) int S (gamma - <gamma>) dt, G'' = 1/(pi gamma0^2) int S gamma_dot dt over whole cycles";
 
-/// Lab-frame velocities at the half step after the last drift, from peculiar momenta:
-/// `v = p/m + γ̇ y e_x`.
-fn lab_velocities(eng: &Engine, rate: f64) -> Vec<[f64; 3]> {
-    let inv_m = 1.0 / eng.sys.mass;
-    eng.sys
-        .mom
-        .iter()
-        .zip(&eng.sys.pos)
-        .map(|(p, r)| [p[0] * inv_m + rate * r[1], p[1] * inv_m, p[2] * inv_m])
-        .collect()
-}
-
 /// Run a scene into `out_dir` (created if needed).
 pub fn run(
     scene: &Scene,
@@ -224,7 +212,13 @@ fn shear_run(
     let mut snaps = AtomicFile::create(&snap_path).map_err(io_err(&snap_path))?;
     write_frame(&mut snaps, 0, &eng.sys, None, &[]).map_err(io_err(&snap_path))?;
 
-    let mut integ = SllodLeapfrog::new();
+    let mut integ = match scene.integrator {
+        IntegratorKind::Sllod => Stepper::Sllod(SllodLeapfrog::new()),
+        IntegratorKind::Lammps => {
+            LammpsVerlet::to_lab_frame(&mut eng, &sched);
+            Stepper::Lammps(LammpsVerlet::new(scene.lammps_body_force))
+        }
+    };
     let mut cycles: Vec<CycleResult> = Vec::new();
     let mut stages: Vec<StageResult> = Vec::new();
     let mut plot_pts: Vec<[f64; 5]> = Vec::new();
@@ -234,7 +228,7 @@ fn shear_run(
     for (si, clock) in sched.stages.iter().enumerate() {
         let mut acc = CycleAccumulator::new(si, clock, scene.dt);
         for n in clock.start_step..clock.start_step + clock.steps() {
-            let obs = integ.step(&mut eng, &sched, n, 0.0)?;
+            let obs = integ.step(&mut eng, &sched, n)?;
             if n % sample == 0 {
                 let (_, z) = rattlers_and_z(eng.sys.n(), &eng.last_contacts());
                 acc.sample_z(z);
@@ -255,9 +249,8 @@ fn shear_run(
             let snap_due =
                 scene.output.snapshot_every > 0 && done % scene.output.snapshot_every == 0;
             if snap_due || done == clock.start_step + clock.steps() {
-                let rate = (sched.strain(done as f64) - sched.strain(n as f64)) / scene.dt;
-                let v = lab_velocities(&eng, rate);
-                write_frame(&mut snaps, done, &eng.sys, Some(&v), &[])
+                let v = integ.lab_velocities(&eng, &sched, done);
+                write_frame(&mut snaps, integ.state_step(n), &eng.sys, Some(&v), &[])
                     .map_err(io_err(&snap_path))?;
             }
             if done % 1000 == 0 || done == total {
@@ -272,12 +265,7 @@ fn shear_run(
     let cyc_path = out_dir.join("cycles.csv");
     write_cycles(&cyc_path, &title, &cycles).map_err(io_err(&cyc_path))?;
     let fin = out_dir.join("final.data");
-    let rate = if total > 0 {
-        (sched.strain(total as f64) - sched.strain(total as f64 - 1.0)) / scene.dt
-    } else {
-        0.0
-    };
-    let v = lab_velocities(&eng, rate);
+    let v = integ.lab_velocities(&eng, &sched, total);
     write_data(
         &fin,
         &eng.sys,

@@ -47,6 +47,10 @@ pub enum IntegratorKind {
     /// granshear's SLLOD leapfrog (`integrate::SllodLeapfrog`).
     #[default]
     Sllod,
+    /// LAMMPS' own step order (`integrate::LammpsVerlet`): velocity Verlet, `fix deform …
+    /// remap v`, the SLLOD body force of `fix addforce` (unless `lammps_body_force = false`),
+    /// LAMMPS' re-neighbouring test. For step-by-step comparison with LAMMPS.
+    Lammps,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -192,6 +196,10 @@ pub struct Scene {
     pub seed: u64,
     #[serde(default)]
     pub integrator: IntegratorKind,
+    /// LAMMPS-order mode only: add the SLLOD body force m γ̈ y (the deck's `sllod_force`);
+    /// without it the mode integrates Newtonian Lees–Edwards, as LAMMPS alone does.
+    #[serde(default = "d_true")]
+    pub lammps_body_force: bool,
     #[serde(default)]
     pub species: Species,
     #[serde(default)]

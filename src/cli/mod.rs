@@ -4,7 +4,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod analysis;
+mod lammps;
 mod sim;
+mod validate;
 
 #[derive(Parser)]
 #[command(
@@ -25,6 +27,13 @@ enum Command {
     Prepare(sim::SceneArg),
     /// Print the box, the schedule and the expected cost of a scene.
     Info(sim::SceneArg),
+    /// LAMMPS hand-over: export a scene as data file + deck + command line.
+    #[command(subcommand)]
+    Lammps(lammps::LammpsCmd),
+    /// Analyse a LAMMPS trace of the deck like a granshear run (G', G'', P, Z per cycle).
+    Analyze(lammps::AnalyzeArgs),
+    /// Run granshear and LAMMPS on the same configurations and compare (validation/REPORT.md).
+    Validate(validate::ValidateArgs),
     /// Fit a table of runs: scaling collapse or jamming point.
     #[command(subcommand)]
     Fit(analysis::FitCmd),
@@ -41,6 +50,9 @@ pub fn main() -> ExitCode {
         Command::Run(a) => sim::run(a),
         Command::Prepare(a) => sim::prepare(a),
         Command::Info(a) => sim::info(a),
+        Command::Lammps(c) => lammps::lammps(c),
+        Command::Analyze(a) => lammps::analyze_cmd(a),
+        Command::Validate(a) => validate::run(a),
         Command::Fit(c) => analysis::fit(c),
         Command::Avalanches(a) => analysis::avalanches(a),
         Command::Model(c) => analysis::model(c),

@@ -138,3 +138,49 @@ pub fn write_cycles(path: &Path, title: &str, cycles: &[CycleResult]) -> std::io
     }
     f.commit()
 }
+
+/// A numeric CSV table as granshear writes it (`#` comment lines, a header whose names
+/// may carry a bracketed unit, which is stripped: `S[k*d0^(Delta-2)]` → `S`).
+#[derive(Debug, Clone)]
+pub struct Table {
+    pub columns: Vec<String>,
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Table {
+    pub fn col(&self, name: &str) -> Option<Vec<f64>> {
+        let k = self.columns.iter().position(|c| c == name)?;
+        Some(self.rows.iter().map(|r| r[k]).collect())
+    }
+}
+
+pub fn read_table(path: &Path) -> Result<Table, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.starts_with('#') && !l.trim().is_empty());
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| format!("{}: no header row", path.display()))?;
+    let columns: Vec<String> = header
+        .split(',')
+        .map(|c| c.split('[').next().unwrap_or("").trim().to_string())
+        .collect();
+    let mut rows = Vec::new();
+    for (ln, l) in lines {
+        let r: Result<Vec<f64>, _> = l.split(',').map(|t| t.trim().parse::<f64>()).collect();
+        let r = r.map_err(|_| format!("{} line {}: not a numeric row", path.display(), ln + 1))?;
+        if r.len() != columns.len() {
+            return Err(format!(
+                "{} line {}: {} fields for {} columns",
+                path.display(),
+                ln + 1,
+                r.len(),
+                columns.len()
+            ));
+        }
+        rows.push(r);
+    }
+    Ok(Table { columns, rows })
+}

@@ -29,56 +29,10 @@
 
 use rayon::prelude::*;
 
+use super::StepObs;
 use crate::engine::Engine;
-use crate::forces::PairSums;
 use crate::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
 use crate::protocol::Schedule;
-
-/// Everything observed at one force-evaluation time t_n.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct StepObs {
-    pub step: u64,
-    pub t: f64,
-    pub gamma: f64,
-    pub gamma_dot: f64,
-    pub pair: PairSums,
-    /// Kinetic tensor `Σ p_a p_b / m` of peculiar momenta at t_n (xx, yy, zz, xy, xz, yz).
-    pub kinetic: [f64; 6],
-    pub volume: f64,
-    pub n: usize,
-}
-
-impl StepObs {
-    /// Pressure tensor `P_ab = V⁻¹ [Σ_{i<j} r_ij,a f_ij,b + Σ_i p_a p_b / m]`.
-    pub fn pressure_tensor(&self) -> [f64; 6] {
-        let mut p = [0.0; 6];
-        for (c, v) in p.iter_mut().enumerate() {
-            *v = (self.pair.virial[c] + self.kinetic[c]) / self.volume;
-        }
-        p
-    }
-    /// Shear stress S = −P_xy (Eq. S:calc with V = L³; LAMMPS' −pxy).
-    pub fn shear_stress(&self) -> f64 {
-        -(self.pair.virial[3] + self.kinetic[3]) / self.volume
-    }
-    /// Pressure P = tr(P)/3 (Eq. P:calc with V = L³; LAMMPS' press).
-    pub fn pressure(&self) -> f64 {
-        let t = self.pair.virial[0]
-            + self.pair.virial[1]
-            + self.pair.virial[2]
-            + self.kinetic[0]
-            + self.kinetic[1]
-            + self.kinetic[2];
-        t / (3.0 * self.volume)
-    }
-    pub fn kinetic_energy(&self) -> f64 {
-        0.5 * (self.kinetic[0] + self.kinetic[1] + self.kinetic[2])
-    }
-    /// Mean contact number counting every touching pair, `2 N_c / N`.
-    pub fn z_all(&self) -> f64 {
-        2.0 * self.pair.contacts as f64 / self.n as f64
-    }
-}
 
 /// The SLLOD leapfrog (module docs). Holds only per-step scratch.
 #[derive(Debug, Default, Clone)]

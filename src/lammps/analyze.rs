@@ -1,0 +1,156 @@
+//! The same per-cycle analysis as a granshear run, applied to a LAMMPS trace written by the
+//! deck: G′, G″, mean P, S and Z_all per whole cycle (`observe::CycleAccumulator`), so that
+//! a user who runs the decks with `mpirun` on many nodes gets the numbers granshear would
+//! report. Z without rattlers needs the contact network: with dump frames (`id type
+//! diameter x y z`), it is computed from positions for each frame and averaged per cycle.
+
+use crate::forces::rattlers_and_z;
+use crate::io::dump::DumpFrame;
+use crate::observe::{stage_result, CycleAccumulator, CycleResult, StageResult};
+use crate::protocol::{Schedule, StageSpec, Waveform};
+use crate::space::LeBox;
+
+use super::trace::LammpsTrace;
+
+#[derive(Debug, thiserror::Error)]
+pub enum AnalyzeError {
+    #[error("LAMMPS trace: parameter `{0}` missing from the `# granshear LAMMPS trace:` line")]
+    Missing(&'static str),
+    #[error("LAMMPS trace: {0}")]
+    Bad(String),
+}
+
+/// Result of analysing one LAMMPS trace.
+#[derive(Debug, Clone)]
+pub struct LammpsAnalysis {
+    pub schedule: Schedule,
+    pub cycles: Vec<CycleResult>,
+    pub stage: StageResult,
+    pub natoms: usize,
+    pub stride: u64,
+    /// Relative difference between the ω of the trace and a whole-step cycle (0 when the
+    /// run came from `granshear lammps export`).
+    pub omega_mismatch: f64,
+}
+
+pub fn analyze(
+    trace: &LammpsTrace,
+    frames: Option<&[DumpFrame]>,
+) -> Result<LammpsAnalysis, AnalyzeError> {
+    let f = |k: &'static str| trace.param_f64(k).ok_or(AnalyzeError::Missing(k));
+    let gamma0 = f("gamma0")?;
+    let omega = f("omega")?;
+    let dt = f("dt")?;
+    let natoms = f("natoms")? as usize;
+    let steps = f("steps")? as u64;
+    let waveform = match trace.param("protocol") {
+        Some("cosine") => Waveform::Cosine,
+        Some("sine") => Waveform::Sine,
+        Some(o) => {
+            return Err(AnalyzeError::Bad(format!(
+                "protocol `{o}`: allowed cosine or sine"
+            )))
+        }
+        None => return Err(AnalyzeError::Missing("protocol")),
+    };
+    let rows = &trace.rows;
+    if rows[0].step != 0 {
+        return Err(AnalyzeError::Bad(format!(
+            "first sample at step {}: the trace must start at step 0",
+            rows[0].step
+        )));
+    }
+    let stride = if rows.len() > 1 {
+        rows[1].step - rows[0].step
+    } else {
+        1
+    };
+    let one = Schedule::new(
+        dt,
+        &[StageSpec {
+            waveform,
+            gamma0,
+            omega,
+            cycles: 1,
+            warmup: 0,
+        }],
+    );
+    let nc = one.stages[0].steps_per_cycle;
+    let cycles_total = steps / nc;
+    if cycles_total == 0 {
+        return Err(AnalyzeError::Bad(format!(
+            "{steps} steps: less than one cycle of {nc} steps"
+        )));
+    }
+    if stride == 0 || nc % stride != 0 {
+        return Err(AnalyzeError::Bad(format!(
+            "sampling every {stride} steps does not divide a cycle of {nc} steps"
+        )));
+    }
+    let schedule = Schedule::new(
+        dt,
+        &[StageSpec {
+            waveform,
+            gamma0,
+            omega,
+            cycles: cycles_total,
+            warmup: 0,
+        }],
+    );
+    let clock = &schedule.stages[0];
+    let omega_mismatch = ((clock.omega - omega) / omega).abs();
+    let mut acc = CycleAccumulator::with_stride(0, clock, dt, stride);
+    let mut cycles = Vec::new();
+    for r in rows.iter().take_while(|r| r.step < cycles_total * nc) {
+        if let Some(fr) = frames {
+            if let Some(frame) = fr.iter().find(|fr| fr.timestep == r.step) {
+                if let Some(z) = frame_z(frame) {
+                    acc.sample_z(z);
+                }
+            }
+        }
+        let z_all = 2.0 * r.contacts / natoms as f64;
+        if let Some(c) = acc.push(r.gamma, r.gamma_dot, r.s, r.p, z_all) {
+            cycles.push(c);
+        }
+    }
+    if cycles.len() as u64 != cycles_total {
+        return Err(AnalyzeError::Bad(format!(
+            "trace holds {} complete cycles, the run has {cycles_total} (truncated file?)",
+            cycles.len()
+        )));
+    }
+    let stage = stage_result(0, clock, &cycles);
+    Ok(LammpsAnalysis {
+        schedule,
+        cycles,
+        stage,
+        natoms,
+        stride,
+        omega_mismatch,
+    })
+}
+
+/// Z without rattlers of one dump frame (positions and diameters), by brute force over
+/// pairs with the minimum image under the frame's tilt.
+pub fn frame_z(frame: &DumpFrame) -> Option<f64> {
+    let pos = frame.positions()?;
+    let dc = frame.column("diameter")?;
+    let diam: Vec<f64> = frame.rows.iter().map(|r| r[dc]).collect();
+    let space = LeBox {
+        l: frame.hi[0] - frame.lo[0],
+        offset: frame.xy,
+    };
+    let n = pos.len();
+    let mut contacts = Vec::new();
+    for i in 0..n {
+        for j in i + 1..n {
+            let (d, _) = space.min_image(pos[i], pos[j]);
+            let dij = 0.5 * (diam[i] + diam[j]);
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < dij * dij {
+                contacts.push((i, j));
+            }
+        }
+    }
+    Some(rattlers_and_z(n, &contacts).1)
+}

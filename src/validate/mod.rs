@@ -1,0 +1,579 @@
+//! The cross-validation harness (`granshear validate`): for each case one prepared
+//! configuration is run by LAMMPS (the deck) and by granshear, and the traces, pressure and
+//! moduli are compared. See validation/REPORT.md for the cases, targets and results.
+//!
+//! Per case (law × protocol × amplitude × N):
+//! - **LAMMPS-order mode** (`integrator = "lammps"`) against LAMMPS at Δt = 0.2, same data
+//!   file, same skin: targets at small amplitude max|ΔS|/max|S| ≤ 1e-6, |ΔP|/P ≤ 1e-8,
+//!   |ΔG′|/G′ ≤ 1e-6; at large amplitude, over ≥ 8 seeds, the mean of the paired G′
+//!   differences within 3 standard errors of zero (or every difference at round-off, when
+//!   the trajectories never part), and the step at which the traces part is reported.
+//! - **SLLOD mode** (granshear's own leapfrog) against LAMMPS at Δt = 0.2, 0.1, 0.05
+//!   (small amplitude): the difference must shrink at the order derived in the report.
+
+pub mod report;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::contact::ContactLaw;
+use crate::io::data::write_data;
+use crate::io::trace::read_table;
+use crate::lammps::analyze::analyze;
+use crate::lammps::deck::{lammps_version, write_deck};
+use crate::lammps::{
+    coeffs_include, find_lmp, read_lammps_trace, run_lmp, DeckParams, LammpsError,
+};
+use crate::protocol::{Schedule, StageSpec, Waveform};
+use crate::run::{self, RunError};
+use crate::scene::{
+    IntegratorKind, NeighborCfg, OutputCfg, PrepMethod, Preparation, Scene, Species, StageCfg,
+};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ValidateError {
+    #[error(transparent)]
+    Lammps(#[from] LammpsError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error("{0}")]
+    Other(String),
+    #[error("writing {path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Neighbour skin of both codes (LAMMPS' fastest here, docs/lammps.md); the LAMMPS-order
+/// mode takes LAMMPS' re-neighbouring decisions, which depend on it.
+pub const SKIN: f64 = 0.1;
+pub const OMEGA: f64 = 1e-2;
+pub const DTS: [f64; 3] = [0.2, 0.1, 0.05];
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Amplitude {
+    Small,
+    Large,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Case {
+    pub name: String,
+    pub law: ContactLaw,
+    pub protocol: Waveform,
+    pub phi: f64,
+    pub gamma0: f64,
+    pub n: usize,
+    pub kind: Amplitude,
+    pub seeds: Vec<u64>,
+    /// Also run the SLLOD mode at the three time steps.
+    pub convergence: bool,
+}
+
+fn law_name(l: ContactLaw) -> &'static str {
+    match l {
+        ContactLaw::Hooke => "hooke",
+        ContactLaw::Hertz => "hertz",
+    }
+}
+
+/// The cases of `--quick` (the CI set) or `--full`.
+pub fn cases(full: bool) -> Vec<Case> {
+    let mut v = Vec::new();
+    let sizes: &[usize] = if full { &[256, 1000] } else { &[256] };
+    let small = [(0.66, 1e-5), (0.70, 1e-4)];
+    for &n in sizes {
+        for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+            for protocol in [Waveform::Cosine, Waveform::Sine] {
+                for &(phi, g0) in &small {
+                    v.push(Case {
+                        name: format!(
+                            "{}_{}_phi{phi}_g{g0:e}_n{n}",
+                            law_name(law),
+                            protocol.name()
+                        ),
+                        law,
+                        protocol,
+                        phi,
+                        gamma0: g0,
+                        n,
+                        kind: Amplitude::Small,
+                        seeds: vec![1],
+                        convergence: n == 256,
+                    });
+                }
+            }
+        }
+    }
+    let large: Vec<(ContactLaw, Waveform, f64, usize)> = if full {
+        let mut l = Vec::new();
+        for &n in sizes {
+            for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+                for protocol in [Waveform::Cosine, Waveform::Sine] {
+                    for g0 in [1e-2, 1e-1] {
+                        l.push((law, protocol, g0, n));
+                    }
+                }
+            }
+        }
+        l
+    } else {
+        vec![(ContactLaw::Hooke, Waveform::Cosine, 1e-2, 256)]
+    };
+    for (law, protocol, g0, n) in large {
+        v.push(Case {
+            name: format!("{}_{}_phi0.66_g{g0:e}_n{n}", law_name(law), protocol.name()),
+            law,
+            protocol,
+            phi: 0.66,
+            gamma0: g0,
+            n,
+            kind: Amplitude::Large,
+            seeds: (1..=8).collect(),
+            convergence: false,
+        });
+    }
+    v
+}
+
+/// Comparison of one granshear trace with one LAMMPS trace.
+#[derive(Debug, Clone, Serialize)]
+pub struct Diff {
+    pub steps: usize,
+    /// max |ΔS| / max |S|.
+    pub ds_rel: f64,
+    /// max |ΔS| / (max S − min S): the same difference against the oscillating part.
+    pub ds_rel_range: f64,
+    /// max |ΔP| / |P|.
+    pub dp_rel: f64,
+    /// RMS of ΔS over steps ≥ 2, over the range of S, and RMS of ΔP over steps ≥ 2, over
+    /// the mean P: the norms whose convergence in Δt is measured. The maxima above cannot
+    /// converge pointwise: the dashpot force switches on and off at δ = 0, so the stress
+    /// jumps at every contact event, and the two codes' event times differ by O(Δt).
+    /// Steps 0 and 1 are left out because LAMMPS' `fix deform` has no rate before its first
+    /// end of step: its ghost images across y then carry no streaming velocity (sine
+    /// protocol), a stress error at two instants that does not shrink with Δt. The
+    /// LAMMPS-order mode reproduces both; the SLLOD mode does neither.
+    pub ds_rms_range: f64,
+    pub dp_rms_rel: f64,
+    pub g_storage_lammps: f64,
+    pub g_storage_granshear: f64,
+    pub dg_storage_rel: f64,
+    pub g_loss_lammps: f64,
+    pub g_loss_granshear: f64,
+    pub dg_loss_rel: f64,
+    /// First step at which |ΔS| > 1e-6 max|S| (None: never).
+    pub first_part: Option<u64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SeedResult {
+    pub seed: u64,
+    pub lammps_mode: Diff,
+    /// SLLOD mode against LAMMPS at each of `DTS` (convergence cases), or at 0.2 only.
+    pub sllod: Vec<(f64, Diff)>,
+    /// Same case with the SLLOD body force left out of both codes (first small case only).
+    pub no_body_force: Option<NoBodyForce>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct NoBodyForce {
+    /// LAMMPS without `fix addforce` against LAMMPS with it: relative change of G′ and max ΔS.
+    pub lammps_dg_rel: f64,
+    pub lammps_ds_rel: f64,
+    /// granshear's LAMMPS-order mode without the body force against LAMMPS without it.
+    pub mode_vs_lammps: Diff,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct CaseResult {
+    pub case: Case,
+    pub seeds: Vec<SeedResult>,
+    pub wall_s: f64,
+}
+
+pub struct Options {
+    pub full: bool,
+    /// Where REPORT.md, results.json and figures/ go.
+    pub out: PathBuf,
+    /// Scratch folder for packings and traces.
+    pub work: PathBuf,
+    pub lmp: PathBuf,
+    /// Only cases whose name contains this.
+    pub filter: Option<String>,
+}
+
+impl Options {
+    pub fn new(full: bool, out: PathBuf, work: PathBuf) -> Result<Self, ValidateError> {
+        Ok(Self {
+            full,
+            out,
+            work,
+            lmp: find_lmp()?,
+            filter: None,
+        })
+    }
+}
+
+pub struct Traces {
+    pub t: Vec<f64>,
+    pub s: Vec<f64>,
+    pub p: Vec<f64>,
+}
+
+fn io_err(p: &Path) -> impl FnOnce(std::io::Error) -> ValidateError + '_ {
+    move |source| ValidateError::Io {
+        path: p.display().to_string(),
+        source,
+    }
+}
+
+fn base_scene(case: &Case, seed: u64) -> Scene {
+    Scene {
+        name: format!("{}_s{seed}", case.name),
+        n: Some(case.n as u64),
+        phi: Some(case.phi),
+        delta: case.law.delta(),
+        k: 1.0,
+        eta: 1.0,
+        dt: 0.2,
+        seed,
+        integrator: IntegratorKind::Sllod,
+        lammps_body_force: true,
+        species: Species::default(),
+        preparation: Preparation::default(),
+        stages: vec![],
+        output: OutputCfg {
+            sample_every: 1,
+            snapshot_every: 0,
+            plots: false,
+        },
+        neighbor: NeighborCfg { skin: SKIN },
+    }
+}
+
+/// A granshear run of the case from `data` at time step `dt`.
+fn granshear_run(
+    case: &Case,
+    data: &Path,
+    dt: f64,
+    integrator: IntegratorKind,
+    body_force: bool,
+    dir: &Path,
+) -> Result<(Traces, f64, f64), ValidateError> {
+    let mut s = base_scene(case, 0);
+    s.name = "run".into();
+    s.n = None;
+    s.phi = None;
+    s.dt = dt;
+    s.integrator = integrator;
+    s.lammps_body_force = body_force;
+    s.preparation = Preparation {
+        method: PrepMethod::File,
+        file: Some(data.to_path_buf()),
+        ..Preparation::default()
+    };
+    s.stages = vec![StageCfg {
+        protocol: case.protocol,
+        gamma0: case.gamma0,
+        omega: OMEGA,
+        cycles: 1,
+        warmup: 0,
+    }];
+    s.validate()
+        .map_err(|e| ValidateError::Other(e.to_string()))?;
+    let sum = run::run(&s, dir, &mut |_| {})?;
+    let tab = read_table(&dir.join("trace.csv")).map_err(ValidateError::Other)?;
+    let get = |c: &str| {
+        tab.col(c)
+            .ok_or_else(|| ValidateError::Other(format!("trace.csv lacks {c}")))
+    };
+    let tr = Traces {
+        t: get("t")?,
+        s: get("S")?,
+        p: get("P")?,
+    };
+    Ok((tr, sum.stages[0].g_storage, sum.stages[0].g_loss))
+}
+
+/// A LAMMPS run of the case from `data` at time step `dt`.
+fn lammps_run(
+    case: &Case,
+    data: &Path,
+    coeffs: &Path,
+    dt: f64,
+    body_force: bool,
+    dir: &Path,
+    lmp: &Path,
+) -> Result<(Traces, f64, f64), ValidateError> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let (deck, hook) = write_deck(dir)?;
+    let sched = Schedule::new(
+        dt,
+        &[StageSpec {
+            waveform: case.protocol,
+            gamma0: case.gamma0,
+            omega: OMEGA,
+            cycles: 1,
+            warmup: 0,
+        }],
+    );
+    let st = &sched.stages[0];
+    let out = dir.join("trace.txt");
+    let params = DeckParams {
+        data: data.to_path_buf(),
+        law: case.law,
+        coeffs: coeffs.to_path_buf(),
+        gamma0: case.gamma0,
+        omega: st.omega,
+        steps: sched.total_steps(),
+        protocol: case.protocol,
+        dt,
+        every: 1,
+        out: out.clone(),
+        skin: SKIN,
+        sllod_force: body_force,
+        ramp: true,
+        flip: false,
+        hook,
+        dump_every: 0,
+        dump: dir.join("snap.dump"),
+        final_data: None,
+    };
+    run_lmp(lmp, dir, &params, &deck, &dir.join("log.lammps"))?;
+    let tr = read_lammps_trace(&out)?;
+    let an = analyze(&tr, None).map_err(|e| ValidateError::Other(e.to_string()))?;
+    let traces = Traces {
+        t: tr.rows.iter().map(|r| r.t).collect(),
+        s: tr.rows.iter().map(|r| r.s).collect(),
+        p: tr.rows.iter().map(|r| r.p).collect(),
+    };
+    Ok((traces, an.stage.g_storage, an.stage.g_loss))
+}
+
+/// Compare granshear (`g`) against LAMMPS (`l`) over the steps both have (LAMMPS writes
+/// one more, its step `total`).
+pub fn diff(g: &(Traces, f64, f64), l: &(Traces, f64, f64)) -> Diff {
+    let n = g.0.s.len().min(l.0.s.len());
+    let smax = l.0.s[..n].iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+    let (smin_v, smax_v) = l.0.s[..n]
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let (mut ds, mut dp) = (0.0f64, 0.0f64);
+    let (mut s2, mut p2, mut pm) = (0.0f64, 0.0f64, 0.0f64);
+    let mut first = None;
+    for k in 0..n {
+        let d = (g.0.s[k] - l.0.s[k]).abs();
+        let e = (g.0.p[k] - l.0.p[k]).abs();
+        ds = ds.max(d);
+        dp = dp.max(e / l.0.p[k].abs());
+        if k >= 2 {
+            s2 += d * d;
+            p2 += e * e;
+            pm += l.0.p[k].abs();
+        }
+        if first.is_none() && d > 1e-6 * smax {
+            first = Some(k as u64);
+        }
+    }
+    let m = n.saturating_sub(2).max(1) as f64;
+    Diff {
+        steps: n,
+        ds_rel: ds / smax,
+        ds_rel_range: ds / (smax_v - smin_v),
+        dp_rel: dp,
+        ds_rms_range: (s2 / m).sqrt() / (smax_v - smin_v),
+        dp_rms_rel: (p2 / m).sqrt() / (pm / m),
+        g_storage_lammps: l.1,
+        g_storage_granshear: g.1,
+        dg_storage_rel: ((g.1 - l.1) / l.1).abs(),
+        g_loss_lammps: l.2,
+        g_loss_granshear: g.2,
+        dg_loss_rel: ((g.2 - l.2) / l.2).abs(),
+        first_part: first,
+    }
+}
+
+/// Run every case (progress lines go to `log`).
+pub fn run_all(
+    opts: &Options,
+    log: &mut dyn FnMut(&str),
+) -> Result<Vec<CaseResult>, ValidateError> {
+    std::fs::create_dir_all(&opts.work).map_err(io_err(&opts.work))?;
+    let mut results = Vec::new();
+    let mut ablation_done = false;
+    for case in cases(opts.full) {
+        if let Some(f) = &opts.filter {
+            if !case.name.contains(f.as_str()) {
+                continue;
+            }
+        }
+        let t0 = Instant::now();
+        let mut seeds = Vec::new();
+        for &seed in &case.seeds {
+            let dir = opts.work.join(&case.name).join(format!("seed{seed}"));
+            std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+            // One packing, relaxed by granshear (FIRE), shared by every run of the seed.
+            let scene = base_scene(&case, seed);
+            let (eng, _rep) = run::prepare(&scene, &mut |_| {})?;
+            let data = dir.join("packing.data");
+            write_data(
+                &data,
+                &eng.sys,
+                None,
+                &format!("validation packing {} seed {seed}", case.name),
+            )
+            .map_err(io_err(&data))?;
+            let coeffs = dir.join("coeffs.in");
+            crate::io::atomic::write_string_atomic(
+                &coeffs,
+                &coeffs_include(case.law, 1.0, 1.0, &eng.sys.species_diameters),
+            )
+            .map_err(io_err(&coeffs))?;
+            let lam = lammps_run(
+                &case,
+                &data,
+                &coeffs,
+                0.2,
+                true,
+                &dir.join("lammps_dt0.2"),
+                &opts.lmp,
+            )?;
+            let mode = granshear_run(
+                &case,
+                &data,
+                0.2,
+                IntegratorKind::Lammps,
+                true,
+                &dir.join("lammps_mode"),
+            )?;
+            let lammps_mode = diff(&mode, &lam);
+            let dts: &[f64] = if case.convergence { &DTS } else { &DTS[..1] };
+            let mut sllod = Vec::new();
+            for &dt in dts {
+                let l = if dt == 0.2 {
+                    None
+                } else {
+                    Some(lammps_run(
+                        &case,
+                        &data,
+                        &coeffs,
+                        dt,
+                        true,
+                        &dir.join(format!("lammps_dt{dt}")),
+                        &opts.lmp,
+                    )?)
+                };
+                let g = granshear_run(
+                    &case,
+                    &data,
+                    dt,
+                    IntegratorKind::Sllod,
+                    true,
+                    &dir.join(format!("sllod_dt{dt}")),
+                )?;
+                sllod.push((dt, diff(&g, l.as_ref().unwrap_or(&lam))));
+            }
+            let no_body_force = if !ablation_done && case.kind == Amplitude::Small {
+                ablation_done = true;
+                let l0 = lammps_run(
+                    &case,
+                    &data,
+                    &coeffs,
+                    0.2,
+                    false,
+                    &dir.join("lammps_nobody"),
+                    &opts.lmp,
+                )?;
+                let g0 = granshear_run(
+                    &case,
+                    &data,
+                    0.2,
+                    IntegratorKind::Lammps,
+                    false,
+                    &dir.join("lammps_mode_nobody"),
+                )?;
+                let d = diff(&l0, &lam);
+                Some(NoBodyForce {
+                    lammps_dg_rel: d.dg_storage_rel,
+                    lammps_ds_rel: d.ds_rel_range,
+                    mode_vs_lammps: diff(&g0, &l0),
+                })
+            } else {
+                None
+            };
+            if seed == case.seeds[0] {
+                report::overlay(
+                    &opts.out.join("figures").join(format!("{}.png", case.name)),
+                    &case,
+                    &mode.0,
+                    &lam.0,
+                )
+                .map_err(|e| ValidateError::Other(e.to_string()))?;
+            }
+            log(&format!(
+                "{} seed {seed}: LAMMPS-order |dS|/max|S| {:.2e}, |dP|/P {:.2e}, |dG'|/G' {:.2e}; SLLOD dt=0.2 |dG'|/G' {:.2e}",
+                case.name, lammps_mode.ds_rel, lammps_mode.dp_rel, lammps_mode.dg_storage_rel, sllod[0].1.dg_storage_rel
+            ));
+            seeds.push(SeedResult {
+                seed,
+                lammps_mode,
+                sllod,
+                no_body_force,
+            });
+        }
+        results.push(CaseResult {
+            case,
+            seeds,
+            wall_s: t0.elapsed().as_secs_f64(),
+        });
+    }
+    Ok(results)
+}
+
+/// Statistics of the paired G′ differences of a large-amplitude case.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Paired {
+    pub n: usize,
+    pub mean: f64,
+    pub se: f64,
+    /// Largest |ΔG′|/G′ over the seeds.
+    pub max_rel: f64,
+    pub pass: bool,
+}
+
+pub fn paired(values: &[(f64, f64)]) -> Paired {
+    // values: (granshear, lammps) per seed
+    let d: Vec<f64> = values.iter().map(|(g, l)| g - l).collect();
+    let n = d.len();
+    let mean = d.iter().sum::<f64>() / n as f64;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0).max(1.0);
+    let se = (var / n as f64).sqrt();
+    let max_rel = values
+        .iter()
+        .map(|(g, l)| ((g - l) / l).abs())
+        .fold(0.0, f64::max);
+    // When the trajectories never part, every difference is round-off and the t-test on
+    // round-off is meaningless: then the codes agree outright.
+    let pass = n >= 8 && (mean.abs() <= 3.0 * se || max_rel <= 1e-9);
+    Paired {
+        n,
+        mean,
+        se,
+        max_rel,
+        pass,
+    }
+}
+
+pub fn versions(opts: &Options) -> (String, String) {
+    (
+        lammps_version(&opts.lmp),
+        crate::run::ENGINE_VERSION.to_string(),
+    )
+}

@@ -1,0 +1,87 @@
+//! The `--quick` cross-validation set against the real LAMMPS (CI): the N = 256
+//! small-amplitude cases (both laws, both protocols, γ0 = 1e-5 at φ = 0.66 and 1e-4 at
+//! φ = 0.70) and one large-amplitude case over 8 seeds, with the targets of
+//! validation/REPORT.md. LAMMPS missing is a failure, not a skip.
+use granshear::validate::{cases, paired, report, run_all, Amplitude, Options};
+
+#[test]
+fn quick_validation_against_lammps_meets_its_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = Options::new(false, dir.path().join("report"), dir.path().join("work")).expect(
+        "LAMMPS is needed: run scripts/install-lammps (a skipped LAMMPS comparison is not a pass)",
+    );
+    let t0 = std::time::Instant::now();
+    let results = granshear::par::on_pool(|| run_all(&opts, &mut |l| eprintln!("{l}")))
+        .expect("validation runs");
+    assert_eq!(results.len(), cases(false).len());
+    assert_eq!(
+        results
+            .iter()
+            .filter(|r| r.case.kind == Amplitude::Small)
+            .count(),
+        8
+    );
+    for r in &results {
+        match r.case.kind {
+            Amplitude::Small => {
+                let d = &r.seeds[0].lammps_mode;
+                assert!(
+                    d.ds_rel <= 1e-6,
+                    "{}: max|dS|/max|S| = {:e}",
+                    r.case.name,
+                    d.ds_rel
+                );
+                assert!(d.dp_rel <= 1e-8, "{}: |dP|/P = {:e}", r.case.name, d.dp_rel);
+                assert!(
+                    d.dg_storage_rel <= 1e-6,
+                    "{}: |dG'|/G' = {:e}",
+                    r.case.name,
+                    d.dg_storage_rel
+                );
+                // The SLLOD leapfrog differs from LAMMPS at first order in dt (the report
+                // derives why): each halving of dt halves the difference.
+                let s = &r.seeds[0].sllod;
+                assert_eq!(s.len(), 3, "{}: convergence study", r.case.name);
+                for w in s.windows(2) {
+                    for (what, a, b) in [
+                        ("G'", w[0].1.dg_storage_rel, w[1].1.dg_storage_rel),
+                        ("RMS S", w[0].1.ds_rms_range, w[1].1.ds_rms_range),
+                        ("RMS P", w[0].1.dp_rms_rel, w[1].1.dp_rms_rel),
+                    ] {
+                        let order = (a / b).log2();
+                        assert!(
+                            (0.8..1.2).contains(&order),
+                            "{}: {what} difference {a:e} at dt {} -> {b:e} at dt {}: order {order}",
+                            r.case.name,
+                            w[0].0,
+                            w[1].0
+                        );
+                    }
+                }
+            }
+            Amplitude::Large => {
+                let v: Vec<(f64, f64)> = r
+                    .seeds
+                    .iter()
+                    .map(|s| {
+                        (
+                            s.lammps_mode.g_storage_granshear,
+                            s.lammps_mode.g_storage_lammps,
+                        )
+                    })
+                    .collect();
+                let p = paired(&v);
+                assert!(p.n >= 8);
+                assert!(
+                    p.pass,
+                    "{}: paired dG' mean {:e} vs s.e. {:e}",
+                    r.case.name, p.mean, p.se
+                );
+            }
+        }
+    }
+    report::write(&opts, &results, t0.elapsed().as_secs_f64(), "test", "test").unwrap();
+    let md = std::fs::read_to_string(opts.out.join("REPORT.md")).unwrap();
+    assert!(md.contains("All LAMMPS-order targets met: **yes**"));
+    assert!(opts.out.join("figures/convergence.png").is_file());
+}
