@@ -1,0 +1,642 @@
+//! Contact-network breakdown (Fig. conf): which contacts of the γ = 0 configuration are
+//! broken at a later strain, and a LAMMPS dump with a per-grain "lost a contact" flag for
+//! OVITO.
+//!
+//! Inputs, independent of the engine:
+//! - a contact CSV, one row per contact: `snapshot,gamma,i,j` (snapshot index ≥ 0, its strain
+//!   γ, grain ids i ≠ j; a row with empty i and j records a snapshot without contacts); the
+//!   snapshot with the smallest index is the reference;
+//! - or LAMMPS text dumps (`ITEM: TIMESTEP`, `NUMBER OF ATOMS`, `BOX BOUNDS` orthogonal
+//!   `pp pp pp` or triclinic `xy xz yz pp pp pp`, `ATOMS` with columns `id`, `type`,
+//!   `diameter` (or `radius`) and `x y z`, `xu yu zu` or scaled `xs ys zs`, in any order).
+//!   Contacts are computed from positions: grains i, j touch if r_ij < (d_i + d_j)/2, with
+//!   r_ij the minimum image under the box tilt (fractional coordinates rounded, valid while
+//!   the largest diameter is below half of every perpendicular box width), found with a cell
+//!   list in fractional coordinates. The strain of a dump frame is taken as γ = xy/ly (the
+//!   Lees–Edwards tilt of a box that started orthogonal).
+//!
+//! The broken fraction is |C0 \ C(γ)| / |C0| for the reference contact set C0.
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::io::Write;
+use std::path::Path;
+
+use super::{column_key, positive, AnalysisError};
+use crate::io::atomic::write_atomic;
+use crate::plot::{write_figure, Panel, Series};
+
+/// A periodic (possibly triclinic) LAMMPS box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimBox {
+    pub lo: [f64; 3],
+    /// Edge lengths lx, ly, lz.
+    pub len: [f64; 3],
+    pub xy: f64,
+    pub xz: f64,
+    pub yz: f64,
+    pub triclinic: bool,
+}
+
+impl SimBox {
+    /// Fractional coordinates of a Cartesian point.
+    pub fn to_frac(&self, r: [f64; 3]) -> [f64; 3] {
+        let [lx, ly, lz] = self.len;
+        let d = [r[0] - self.lo[0], r[1] - self.lo[1], r[2] - self.lo[2]];
+        let sz = d[2] / lz;
+        let sy = (d[1] - self.yz * sz) / ly;
+        let sx = (d[0] - self.xy * sy - self.xz * sz) / lx;
+        [sx, sy, sz]
+    }
+    pub fn to_cart_delta(&self, s: [f64; 3]) -> [f64; 3] {
+        let [lx, ly, lz] = self.len;
+        [
+            lx * s[0] + self.xy * s[1] + self.xz * s[2],
+            ly * s[1] + self.yz * s[2],
+            lz * s[2],
+        ]
+    }
+    /// Perpendicular widths of the box along its three lattice directions.
+    pub fn widths(&self) -> [f64; 3] {
+        let a = [self.len[0], 0.0, 0.0];
+        let b = [self.xy, self.len[1], 0.0];
+        let c = [self.xz, self.yz, self.len[2]];
+        let cross = |u: [f64; 3], v: [f64; 3]| {
+            [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ]
+        };
+        let norm = |u: [f64; 3]| (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+        let vol = self.len[0] * self.len[1] * self.len[2];
+        [
+            vol / norm(cross(b, c)),
+            vol / norm(cross(c, a)),
+            vol / norm(cross(a, b)),
+        ]
+    }
+    /// Strain of the frame, xy/ly.
+    pub fn gamma(&self) -> f64 {
+        self.xy / self.len[1]
+    }
+    fn bounds_text(&self) -> String {
+        let [lx, ly, lz] = self.len;
+        let (xlo, ylo, zlo) = (self.lo[0], self.lo[1], self.lo[2]);
+        if self.triclinic {
+            let (xy, xz, yz) = (self.xy, self.xz, self.yz);
+            let xlo_b = xlo + 0f64.min(xy).min(xz).min(xy + xz);
+            let xhi_b = xlo + lx + 0f64.max(xy).max(xz).max(xy + xz);
+            let ylo_b = ylo + 0f64.min(yz);
+            let yhi_b = ylo + ly + 0f64.max(yz);
+            format!("ITEM: BOX BOUNDS xy xz yz pp pp pp\n{xlo_b:.16e} {xhi_b:.16e} {xy:.16e}\n{ylo_b:.16e} {yhi_b:.16e} {xz:.16e}\n{zlo:.16e} {:.16e} {yz:.16e}\n", zlo + lz)
+        } else {
+            format!("ITEM: BOX BOUNDS pp pp pp\n{xlo:.16e} {:.16e}\n{ylo:.16e} {:.16e}\n{zlo:.16e} {:.16e}\n", xlo + lx, ylo + ly, zlo + lz)
+        }
+    }
+}
+
+/// One dump frame.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    pub timestep: u64,
+    pub sim_box: SimBox,
+    pub ids: Vec<u64>,
+    pub types: Vec<i64>,
+    pub diameters: Vec<f64>,
+    pub pos: Vec<[f64; 3]>,
+}
+
+pub fn read_dump(path: &Path) -> Result<Vec<Frame>, AnalysisError> {
+    let text = std::fs::read_to_string(path).map_err(|e| AnalysisError::io(path, e))?;
+    parse_dump(&text, &path.display().to_string())
+}
+
+/// Parse all frames of a LAMMPS text dump.
+pub fn parse_dump(text: &str, label: &str) -> Result<Vec<Frame>, AnalysisError> {
+    let lines: Vec<&str> = text.lines().collect();
+    let err = |line: usize, msg: String| AnalysisError::Format {
+        path: label.to_string(),
+        msg: format!("line {}: {msg}", line + 1),
+    };
+    let num = |line: usize, s: &str| -> Result<f64, AnalysisError> {
+        s.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| err(line, format!("`{s}` is not a finite number")))
+    };
+    let mut frames = Vec::new();
+    let mut i = 0;
+    while i < lines.len() {
+        if lines[i].trim().is_empty() {
+            i += 1;
+            continue;
+        }
+        let expect = |i: usize, item: &str| -> Result<(), AnalysisError> {
+            match lines.get(i) {
+                Some(l) if l.trim_start().starts_with(item) => Ok(()),
+                Some(l) => Err(err(i, format!("expected `{item}`, found `{}`", l.trim()))),
+                None => Err(err(i, format!("file ends where `{item}` was expected"))),
+            }
+        };
+        expect(i, "ITEM: TIMESTEP")?;
+        let timestep: u64 = lines
+            .get(i + 1)
+            .and_then(|l| l.trim().parse().ok())
+            .ok_or_else(|| err(i + 1, "bad timestep".into()))?;
+        expect(i + 2, "ITEM: NUMBER OF ATOMS")?;
+        let n: usize = lines
+            .get(i + 3)
+            .and_then(|l| l.trim().parse().ok())
+            .ok_or_else(|| err(i + 3, "bad number of atoms".into()))?;
+        expect(i + 4, "ITEM: BOX BOUNDS")?;
+        let head = lines[i + 4].trim();
+        let triclinic = head.contains("xy");
+        if !head
+            .split_whitespace()
+            .skip(if triclinic { 6 } else { 3 })
+            .take(3)
+            .all(|f| f == "pp")
+        {
+            return Err(err(
+                i + 4,
+                format!("only fully periodic boxes (pp pp pp) are supported, found `{head}`"),
+            ));
+        }
+        let mut b = [[0.0; 3]; 3];
+        for (k, row) in b.iter_mut().enumerate() {
+            let l = lines
+                .get(i + 5 + k)
+                .ok_or_else(|| err(i + 5 + k, "missing box line".into()))?;
+            let f: Vec<&str> = l.split_whitespace().collect();
+            let want = if triclinic { 3 } else { 2 };
+            if f.len() != want {
+                return Err(err(
+                    i + 5 + k,
+                    format!("box line needs {want} numbers, found `{}`", l.trim()),
+                ));
+            }
+            for (m, s) in f.iter().enumerate() {
+                row[m] = num(i + 5 + k, s)?;
+            }
+        }
+        let (xy, xz, yz) = if triclinic {
+            (b[0][2], b[1][2], b[2][2])
+        } else {
+            (0.0, 0.0, 0.0)
+        };
+        // LAMMPS writes bounding-box extents for triclinic boxes.
+        let xlo = b[0][0] - 0f64.min(xy).min(xz).min(xy + xz);
+        let xhi = b[0][1] - 0f64.max(xy).max(xz).max(xy + xz);
+        let ylo = b[1][0] - 0f64.min(yz);
+        let yhi = b[1][1] - 0f64.max(yz);
+        let sim_box = SimBox {
+            lo: [xlo, ylo, b[2][0]],
+            len: [xhi - xlo, yhi - ylo, b[2][1] - b[2][0]],
+            xy,
+            xz,
+            yz,
+            triclinic,
+        };
+        if sim_box.len.iter().any(|&l| !positive(l)) {
+            return Err(err(
+                i + 5,
+                format!("box has a non-positive edge: {:?}", sim_box.len),
+            ));
+        }
+        expect(i + 8, "ITEM: ATOMS")?;
+        let cols: Vec<String> = lines[i + 8]
+            .split_whitespace()
+            .skip(2)
+            .map(column_key)
+            .collect();
+        let find = |names: &[&str]| names.iter().find_map(|n| cols.iter().position(|c| c == n));
+        let id_c = find(&["id"]).ok_or_else(|| err(i + 8, "ATOMS needs an `id` column".into()))?;
+        let ty_c = find(&["type"]);
+        let (d_c, radius) = match (find(&["diameter"]), find(&["radius"])) {
+            (Some(c), _) => (c, false),
+            (None, Some(c)) => (c, true),
+            _ => {
+                return Err(err(
+                    i + 8,
+                    "ATOMS needs a `diameter` (or `radius`) column".into(),
+                ))
+            }
+        };
+        let (pc, scaled) = if let (Some(x), Some(y), Some(z)) =
+            (find(&["x"]), find(&["y"]), find(&["z"]))
+        {
+            ([x, y, z], false)
+        } else if let (Some(x), Some(y), Some(z)) = (find(&["xu"]), find(&["yu"]), find(&["zu"])) {
+            ([x, y, z], false)
+        } else if let (Some(x), Some(y), Some(z)) = (find(&["xs"]), find(&["ys"]), find(&["zs"])) {
+            ([x, y, z], true)
+        } else {
+            return Err(err(
+                i + 8,
+                "ATOMS needs position columns x y z (or xu yu zu, or xs ys zs)".into(),
+            ));
+        };
+        let mut fr = Frame {
+            timestep,
+            sim_box,
+            ids: Vec::with_capacity(n),
+            types: Vec::with_capacity(n),
+            diameters: Vec::with_capacity(n),
+            pos: Vec::with_capacity(n),
+        };
+        let mut seen = HashSet::new();
+        for k in 0..n {
+            let li = i + 9 + k;
+            let l = lines
+                .get(li)
+                .ok_or_else(|| err(li, format!("file ends after {k} of {n} atoms")))?;
+            let f: Vec<&str> = l.split_whitespace().collect();
+            if f.len() != cols.len() {
+                return Err(err(
+                    li,
+                    format!("{} fields, but ITEM: ATOMS names {}", f.len(), cols.len()),
+                ));
+            }
+            let id: u64 = f[id_c].parse().map_err(|_| {
+                err(
+                    li,
+                    format!("id `{}` is not a non-negative integer", f[id_c]),
+                )
+            })?;
+            if !seen.insert(id) {
+                return Err(err(li, format!("duplicate atom id {id}")));
+            }
+            let d = num(li, f[d_c])? * if radius { 2.0 } else { 1.0 };
+            if !positive(d) {
+                return Err(err(li, format!("diameter must be > 0, found {d}")));
+            }
+            let mut r = [num(li, f[pc[0]])?, num(li, f[pc[1]])?, num(li, f[pc[2]])?];
+            if scaled {
+                let c = sim_box.to_cart_delta(r);
+                r = [
+                    c[0] + sim_box.lo[0],
+                    c[1] + sim_box.lo[1],
+                    c[2] + sim_box.lo[2],
+                ];
+            }
+            fr.ids.push(id);
+            fr.types.push(ty_c.map_or(Ok(1), |c| {
+                f[c].parse::<i64>()
+                    .map_err(|_| err(li, format!("type `{}` is not an integer", f[c])))
+            })?);
+            fr.diameters.push(d);
+            fr.pos.push(r);
+        }
+        frames.push(fr);
+        i += 9 + n;
+    }
+    if frames.is_empty() {
+        return Err(AnalysisError::Format {
+            path: label.to_string(),
+            msg: "no frames (expected `ITEM: TIMESTEP`)".into(),
+        });
+    }
+    Ok(frames)
+}
+
+/// Contacts of a frame as sorted (id_i, id_j), id_i < id_j.
+pub fn frame_contacts(fr: &Frame) -> Result<Vec<(u64, u64)>, AnalysisError> {
+    let n = fr.ids.len();
+    let dmax = fr.diameters.iter().copied().fold(0.0, f64::max);
+    let w = fr.sim_box.widths();
+    if w.iter().any(|&x| dmax >= 0.5 * x) {
+        return Err(AnalysisError::Data(format!(
+            "largest diameter {dmax} is not below half the box widths {w:?}; minimum image undefined"
+        )));
+    }
+    let frac: Vec<[f64; 3]> = fr
+        .pos
+        .iter()
+        .map(|&r| {
+            let s = fr.sim_box.to_frac(r);
+            [
+                s[0] - s[0].floor(),
+                s[1] - s[1].floor(),
+                s[2] - s[2].floor(),
+            ]
+        })
+        .collect();
+    let nc: [usize; 3] = [0, 1, 2].map(|k| ((w[k] / dmax).floor() as usize).clamp(1, 200));
+    let mut out = Vec::new();
+    let test = |a: usize, b: usize, out: &mut Vec<(u64, u64)>| {
+        let mut ds = [
+            frac[b][0] - frac[a][0],
+            frac[b][1] - frac[a][1],
+            frac[b][2] - frac[a][2],
+        ];
+        for v in &mut ds {
+            *v -= v.round();
+        }
+        let d = fr.sim_box.to_cart_delta(ds);
+        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let dij = 0.5 * (fr.diameters[a] + fr.diameters[b]);
+        if r2 < dij * dij {
+            let (x, y) = (fr.ids[a], fr.ids[b]);
+            out.push((x.min(y), x.max(y)));
+        }
+    };
+    if nc.iter().any(|&c| c < 3) {
+        for a in 0..n {
+            for b in a + 1..n {
+                test(a, b, &mut out);
+            }
+        }
+    } else {
+        let cell_of = |s: [f64; 3]| -> [usize; 3] {
+            [0, 1, 2].map(|k| ((s[k] * nc[k] as f64) as usize).min(nc[k] - 1))
+        };
+        let flat = |c: [usize; 3]| (c[0] * nc[1] + c[1]) * nc[2] + c[2];
+        let mut cells: Vec<Vec<usize>> = vec![Vec::new(); nc[0] * nc[1] * nc[2]];
+        for (a, s) in frac.iter().enumerate() {
+            cells[flat(cell_of(*s))].push(a);
+        }
+        for (a, s) in frac.iter().enumerate() {
+            let c = cell_of(*s);
+            for dx in [nc[0] - 1, 0, 1] {
+                for dy in [nc[1] - 1, 0, 1] {
+                    for dz in [nc[2] - 1, 0, 1] {
+                        let cc = [
+                            (c[0] + dx) % nc[0],
+                            (c[1] + dy) % nc[1],
+                            (c[2] + dz) % nc[2],
+                        ];
+                        for &b in &cells[flat(cc)] {
+                            if b > a {
+                                test(a, b, &mut out);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
+}
+
+/// One later configuration compared with the reference.
+#[derive(Debug, Clone)]
+pub struct Breakdown {
+    /// Snapshot index (contact CSV) or timestep (dump).
+    pub label: u64,
+    pub gamma: f64,
+    pub reference_contacts: usize,
+    pub contacts: usize,
+    pub broken: usize,
+    /// Grains that lost at least one reference contact, per id (count of lost contacts).
+    pub lost: HashMap<u64, u32>,
+    pub grains: usize,
+}
+
+impl Breakdown {
+    pub fn fraction_broken(&self) -> f64 {
+        self.broken as f64 / self.reference_contacts.max(1) as f64
+    }
+}
+
+/// Compare a later contact set with the reference set.
+pub fn compare(
+    reference: &[(u64, u64)],
+    now: &[(u64, u64)],
+    label: u64,
+    gamma: f64,
+    grains: usize,
+) -> Breakdown {
+    let now_set: HashSet<(u64, u64)> = now.iter().copied().collect();
+    let mut lost: HashMap<u64, u32> = HashMap::new();
+    let mut broken = 0;
+    for &(i, j) in reference {
+        if !now_set.contains(&(i, j)) {
+            broken += 1;
+            *lost.entry(i).or_default() += 1;
+            *lost.entry(j).or_default() += 1;
+        }
+    }
+    Breakdown {
+        label,
+        gamma,
+        reference_contacts: reference.len(),
+        contacts: now.len(),
+        broken,
+        lost,
+        grains,
+    }
+}
+
+/// A snapshot of the contact CSV.
+#[derive(Debug, Clone)]
+pub struct ContactSnapshot {
+    pub snapshot: u64,
+    pub gamma: f64,
+    pub pairs: Vec<(u64, u64)>,
+}
+
+pub fn read_contact_csv(path: &Path) -> Result<Vec<ContactSnapshot>, AnalysisError> {
+    let text = std::fs::read_to_string(path).map_err(|e| AnalysisError::io(path, e))?;
+    parse_contact_csv(&text, &path.display().to_string())
+}
+
+/// Parse `snapshot,gamma,i,j` rows (header required, `#` comments, columns by name).
+pub fn parse_contact_csv(text: &str, label: &str) -> Result<Vec<ContactSnapshot>, AnalysisError> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let fmt = |msg: String| AnalysisError::Format {
+        path: label.to_string(),
+        msg,
+    };
+    let headers = rdr
+        .headers()
+        .map_err(|e| fmt(format!("cannot read the header: {e}")))?
+        .clone();
+    let keys: Vec<String> = headers.iter().map(column_key).collect();
+    let col = |n: &str| {
+        keys.iter().position(|k| k == n).ok_or_else(|| {
+            fmt(format!(
+                "missing column `{n}`; the contact CSV needs snapshot,gamma,i,j"
+            ))
+        })
+    };
+    let (cs, cg, ci, cj) = (col("snapshot")?, col("gamma")?, col("i")?, col("j")?);
+    let mut snaps: BTreeMap<u64, ContactSnapshot> = BTreeMap::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| fmt(format!("malformed CSV: {e}")))?;
+        let line = rec.position().map_or(0, |p| p.line());
+        let ferr = |c: &str, msg: String| AnalysisError::Field {
+            path: label.to_string(),
+            line,
+            column: c.to_string(),
+            msg,
+        };
+        let get = |k: usize| rec.get(k).unwrap_or("");
+        let s: u64 = get(cs).parse().map_err(|_| {
+            ferr(
+                "snapshot",
+                format!("`{}` is not a non-negative integer", get(cs)),
+            )
+        })?;
+        let g: f64 = get(cg)
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| ferr("gamma", format!("`{}` is not a finite number", get(cg))))?;
+        let e = snaps.entry(s).or_insert(ContactSnapshot {
+            snapshot: s,
+            gamma: g,
+            pairs: Vec::new(),
+        });
+        if e.gamma != g {
+            return Err(ferr(
+                "gamma",
+                format!(
+                    "snapshot {s} has gamma {g} here but {} on an earlier row",
+                    e.gamma
+                ),
+            ));
+        }
+        if get(ci).is_empty() && get(cj).is_empty() {
+            continue;
+        }
+        let i: u64 = get(ci).parse().map_err(|_| {
+            ferr(
+                "i",
+                format!("`{}` is not a non-negative integer grain id", get(ci)),
+            )
+        })?;
+        let j: u64 = get(cj).parse().map_err(|_| {
+            ferr(
+                "j",
+                format!("`{}` is not a non-negative integer grain id", get(cj)),
+            )
+        })?;
+        if i == j {
+            return Err(ferr(
+                "j",
+                format!("a grain cannot touch itself (i = j = {i})"),
+            ));
+        }
+        e.pairs.push((i.min(j), i.max(j)));
+    }
+    if snaps.len() < 2 {
+        return Err(fmt(format!(
+            "{} snapshot(s); need the reference and at least one later one",
+            snaps.len()
+        )));
+    }
+    Ok(snaps
+        .into_values()
+        .map(|mut s| {
+            s.pairs.sort_unstable();
+            s.pairs.dedup();
+            s
+        })
+        .collect())
+}
+
+/// Breakdown of every later snapshot against the first (smallest index).
+pub fn analyse_snapshots(snaps: &[ContactSnapshot]) -> Vec<Breakdown> {
+    let grains = snaps[0]
+        .pairs
+        .iter()
+        .flat_map(|&(i, j)| [i, j])
+        .collect::<HashSet<_>>()
+        .len();
+    snaps[1..]
+        .iter()
+        .map(|s| compare(&snaps[0].pairs, &s.pairs, s.snapshot, s.gamma, grains))
+        .collect()
+}
+
+/// Breakdown of later dump frames against a reference frame.
+pub fn analyse_frames(reference: &Frame, later: &[Frame]) -> Result<Vec<Breakdown>, AnalysisError> {
+    let c0 = frame_contacts(reference)?;
+    later
+        .iter()
+        .map(|f| {
+            Ok(compare(
+                &c0,
+                &frame_contacts(f)?,
+                f.timestep,
+                f.sim_box.gamma(),
+                f.ids.len(),
+            ))
+        })
+        .collect()
+}
+
+pub fn write_breakdown_csv(path: &Path, rows: &[Breakdown]) -> Result<(), AnalysisError> {
+    write_atomic(path, |w: &mut dyn Write| {
+        writeln!(w, "label,gamma,reference_contacts,contacts,broken,fraction_broken,grains_lost_contact,fraction_grains_lost")?;
+        for b in rows {
+            writeln!(w, "{},{:e},{},{},{},{:.6},{},{:.6}", b.label, b.gamma, b.reference_contacts, b.contacts, b.broken, b.fraction_broken(), b.lost.len(), b.lost.len() as f64 / b.grains.max(1) as f64)?;
+        }
+        Ok(())
+    })
+    .map_err(|e| AnalysisError::io(path, e))
+}
+
+/// LAMMPS dump of `frame` with per-grain `lost` (0/1: lost at least one reference contact)
+/// and `nlost` (how many), for OVITO.
+pub fn write_flag_dump(path: &Path, frame: &Frame, b: &Breakdown) -> Result<(), AnalysisError> {
+    write_atomic(path, |w: &mut dyn Write| {
+        writeln!(
+            w,
+            "ITEM: TIMESTEP\n{}\nITEM: NUMBER OF ATOMS\n{}",
+            frame.timestep,
+            frame.ids.len()
+        )?;
+        write!(w, "{}", frame.sim_box.bounds_text())?;
+        writeln!(w, "ITEM: ATOMS id type diameter x y z lost nlost")?;
+        for k in 0..frame.ids.len() {
+            let n = b.lost.get(&frame.ids[k]).copied().unwrap_or(0);
+            let r = frame.pos[k];
+            writeln!(
+                w,
+                "{} {} {} {:.10e} {:.10e} {:.10e} {} {}",
+                frame.ids[k],
+                frame.types[k],
+                frame.diameters[k],
+                r[0],
+                r[1],
+                r[2],
+                u8::from(n > 0),
+                n
+            )?;
+        }
+        Ok(())
+    })
+    .map_err(|e| AnalysisError::io(path, e))
+}
+
+pub fn figure(path: &Path, rows: &[Breakdown]) -> Result<(), AnalysisError> {
+    let pos: Vec<&Breakdown> = rows.iter().filter(|b| b.gamma > 0.0).collect();
+    let mut p = Panel::new(
+        "breakdown of the gamma = 0 contact network (Fig. conf)",
+        "gamma",
+        "fraction of gamma = 0 contacts broken",
+    );
+    if pos.len() == rows.len() && !rows.is_empty() {
+        p = p.log_x();
+    }
+    p.push(Series::points(
+        "contacts",
+        rows.iter()
+            .map(|b| (b.gamma, b.fraction_broken()))
+            .collect(),
+    ));
+    p.push(Series::points(
+        "grains that lost a contact",
+        rows.iter()
+            .map(|b| (b.gamma, b.lost.len() as f64 / b.grains.max(1) as f64))
+            .collect(),
+    ));
+    write_figure(path, &[p], 1, (800, 600))?;
+    Ok(())
+}

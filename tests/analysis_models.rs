@@ -1,0 +1,115 @@
+//! The paper's models against known answers: the element modulus F(x) against a direct
+//! integration of the element cycle, the EP model's γ0^(-1/2) window, the first-passage
+//! probabilities λ_2n, and the simulated mean-field exponent.
+
+use granshear::analysis::elastoplastic::{
+    element_modulus_numeric, f_element, f_moment, EpModel, FVariant,
+};
+use granshear::analysis::meanfield::{
+    fit_sizes, lambda_2n, lambda_sum, p_of_c, sample_realisations, MeanField, SizeHistogram,
+};
+
+#[test]
+fn element_modulus_matches_direct_cycle_integration() {
+    for x in [0.01, 0.5, 0.99, 1.0, 1.5, 1.99, 2.0, 3.0] {
+        let closed = f_element(x, FVariant::Direct);
+        let numeric = element_modulus_numeric(x, 4000);
+        assert!(
+            (closed - numeric).abs() < 1e-8,
+            "x = {x}: F = {closed}, cycle integral = {numeric}"
+        );
+    }
+    // The paper's printed F (= 1 for x >= 1) is not what the cycle gives for 1 <= x < 2.
+    for x in [1.0, 1.5, 1.99] {
+        let paper = f_element(x, FVariant::Paper);
+        let numeric = element_modulus_numeric(x, 4000);
+        assert!(
+            (paper - numeric).abs() > 0.01,
+            "x = {x}: paper F = {paper}, cycle = {numeric}"
+        );
+    }
+    // Small x: F ≈ −(2x)^(3/2)/(3π) < 0.
+    let x = 1e-4f64;
+    let asym = -(2.0 * x).powf(1.5) / (3.0 * std::f64::consts::PI);
+    assert!((f_element(x, FVariant::Direct) / asym - 1.0).abs() < 1e-3);
+    // Moments: the elastic tails alone are 2/sqrt(2) and 2; the yielding part is negative.
+    let (md, mp) = (f_moment(FVariant::Direct), f_moment(FVariant::Paper));
+    println!("int x^-3/2 F: direct {md:.12}, paper {mp:.12}");
+    assert!(md > 0.0 && md < 2f64.sqrt() && mp > md && mp < 2.0);
+}
+
+#[test]
+fn ep_model_has_half_power_window_and_flat_below_s0() {
+    let (s0, sc) = (1e-12, 1e-4); // s_c/s0 = 1e8
+    for v in [FVariant::Direct, FVariant::Paper] {
+        let m = EpModel::new(1.0, s0, sc, v).unwrap();
+        // Well inside s0/G0 << gamma0 << s_c/G0.
+        for g in [1e2 * s0, 3e2 * s0, 1e3 * s0, 3e3 * s0] {
+            let sl = m.slope(g);
+            println!("{v:?}: gamma0 = {g:e}, slope = {sl:.5}");
+            assert!(
+                (sl + 0.5).abs() <= 0.02,
+                "{v:?}: slope {sl} at gamma0 = {g:e}"
+            );
+        }
+        // Below s0: every element stays elastic, G = G0 and the slope vanishes.
+        for g in [1e-2 * s0, 1e-1 * s0, 0.3 * s0] {
+            let sl = m.slope(g);
+            assert!(sl.abs() < 1e-6, "{v:?}: slope {sl} at gamma0 = {g:e}");
+            assert!((m.g(g) - 1.0).abs() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn lambda_2n_sums_to_one_below_half() {
+    for p in [
+        0.05,
+        0.25,
+        0.4,
+        0.49,
+        p_of_c(0.9),
+        p_of_c(0.95),
+        p_of_c(0.99),
+    ] {
+        let s = lambda_sum(p);
+        assert!((s - 1.0).abs() < 1e-10, "p = {p}: sum = {s}");
+    }
+    // For p > 1/2 the walk escapes: the sum is (1 − |2p − 1|)/(2p) = (1 − p)/p.
+    let s = lambda_sum(0.6);
+    assert!((s - 0.4 / 0.6).abs() < 1e-10, "p = 0.6: {s}");
+    // First terms: λ_2 = (1/2p)(1/2)(4pq), λ_4 = (1/2p)(1/8)(4pq)^2.
+    let p = 0.3f64;
+    let q4 = 4.0 * p * (1.0 - p);
+    let l = lambda_2n(p, 2);
+    assert!(
+        (l[0] - 0.5 * q4 / (2.0 * p)).abs() < 1e-15
+            && (l[1] - q4 * q4 / 8.0 / (2.0 * p)).abs() < 1e-15
+    );
+}
+
+#[test]
+fn mean_field_exponent_is_three_halves() {
+    for c in [0.9, 0.95] {
+        let s = sample_realisations(100_000, c, 300_000, 7).unwrap();
+        let h = SizeHistogram::new(&s.sizes, 1, 8);
+        let fit = fit_sizes(&h, 10, true, 200.0).unwrap();
+        let (tau, se) = fit.fit.get("tau").unwrap();
+        println!(
+            "C = {c}: tau = {tau:.4} ± {se:.4}, n_c = {:?}, {} realisations",
+            fit.fit.get("n_c"),
+            s.realisations
+        );
+        assert!((tau - 1.5).abs() <= 0.05, "C = {c}: tau = {tau} ± {se}");
+    }
+}
+
+#[test]
+fn fixed_arrest_stress_falls_into_an_exact_cycle() {
+    let mut m = MeanField::new(20_000, 0.9, 0.0, 3).unwrap();
+    let cyc = m.find_cycle(3).expect("exact cycle with fixed sigma_a");
+    assert_eq!(cyc.period_slips % 20_000, 0);
+    // With disorder in sigma_a the same search finds nothing.
+    let mut d = MeanField::new(20_000, 0.9, 0.1, 3).unwrap();
+    assert!(d.find_cycle(3).is_none());
+}
