@@ -19,6 +19,8 @@ fn granshear(args: &[&str], cwd: &Path) -> Output {
 
 fn ok(o: &Output) -> String {
     let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    // Shown with --nocapture: docs/analysis.md quotes these summaries.
+    println!("{out}");
     assert!(
         o.status.success(),
         "failed: {}\nstdout: {out}\nstderr: {}",

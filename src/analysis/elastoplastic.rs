@@ -436,6 +436,21 @@ impl EpReport {
             })
         };
         let centre = (m.s0 * m.sc).sqrt() / m.g0;
+        let tol = self.slope_tol;
+        // Window edges from the two leading corrections; it exists if s_c/s0 > k π/(tol I)²/tol.
+        let predicted = |i: f64| {
+            let k = 2f64.powf(1.5) / (3.0 * PI * i);
+            let (lo, hi) = (k * m.s0 / tol / m.g0, (tol * i).powi(2) / PI * m.sc / m.g0);
+            let need = k * PI / (tol * i).powi(2) / tol;
+            if lo < hi {
+                format!(
+                    "{lo:.3e} .. {hi:.3e} (exists as s_c/s0 = {:.3e} > {need:.3e})",
+                    m.sc / m.s0
+                )
+            } else {
+                format!("none: needs s_c/s0 > {need:.3e}, here {:.3e}", m.sc / m.s0)
+            }
+        };
         let w = |x: Option<(f64, f64)>, model: &EpModel| {
             let c = format!(
                 "slope at the centre sqrt(s0 s_c)/G0 = {centre:.3e}: {:.4}",
@@ -453,7 +468,10 @@ impl EpReport {
              \x20 rho(s) = A s^(-3/2) exp(-s/s_c): A = {:.6e}, s_c = {:.6e}, s0 = {:.6e} k d0^(Delta-2) (s_c/s0 = {:.4e}), G0 = {}\n\
              \x20 G turns negative: direct F at {}; paper's F at {}\n\
              \x20 window where |d ln G/d ln gamma0 + 1/2| <= {}:\n    direct F: {}\n    paper's F: {}\n\
-             \x20 (paper's stated window s0/G0 << gamma0 << s_c/G0 = {:.3e} .. {:.3e})\n",
+             \x20 (paper's stated window s0/G0 << gamma0 << s_c/G0 = {:.3e} .. {:.3e})\n\
+             \x20 leading corrections (s0 << G0 gamma0 << s_c): slope = -1/2 - k s0/(G0 gamma0) - sqrt(pi G0 gamma0/s_c)/I, I = integral above, k = 2^(3/2)/(3 pi I)\n\
+             \x20   (the correction from s_c is O(sqrt(G0 gamma0/s_c)), not the paper's O(G0 gamma0/s_c)); predicted window for this tolerance:\n\
+             \x20   direct F {}; paper's F {}\n",
             self.moment_direct,
             self.moment_paper,
             f_element(1.0, FVariant::Direct),
@@ -469,7 +487,9 @@ impl EpReport {
             w(self.window_direct, &self.direct),
             w(self.window_paper, &self.paper),
             m.s0 / m.g0,
-            m.sc / m.g0
+            m.sc / m.g0,
+            predicted(self.moment_direct),
+            predicted(self.moment_paper)
         )
     }
 
@@ -512,6 +532,7 @@ impl EpReport {
             .map(|k| 1e-2 * 10f64.powf(k as f64 / 150.0))
             .collect();
         let mut pf = Panel::new("element modulus F(x), x = s/(G0 gamma0)", "x", "F(x)").log_x();
+        pf.y_range = Some((-0.2, 1.1));
         // The paper's F first, so that the direct F (identical for x < 1) is drawn on top.
         for (i, v) in [(1, FVariant::Paper), (0, FVariant::Direct)] {
             let pts: Vec<(f64, f64)> = xs.iter().map(|&x| (x, f_element(x, v))).collect();

@@ -818,6 +818,13 @@ impl MfResult {
                 Err(e) => s.push_str(&format!("  fit {name}: {e}\n")),
             }
         }
+        let lam = lambda_2n(p_of_c(ce), 1000);
+        s.push_str(&format!(
+            "  asymptote (lambda:final) / exact lambda_2n at n = 10, 100, 1000: {:.4}, {:.4}, {:.4}\n",
+            lambda_asymptote(ce, 10.0) / lam[9],
+            lambda_asymptote(ce, 100.0) / lam[99],
+            lambda_asymptote(ce, 1000.0) / lam[999]
+        ));
         s.push_str(&format!(
             "  parameter-free comparison, Pearson chi2 per bin (n >= n0, expected >= 5): Borel {:.3} ({} bins); lambda_2n with size = 2n {:.3} ({} bins); lambda_2n with size = n {:.3} ({} bins)\n",
             self.chi2_borel.0, self.chi2_borel.1, self.chi2_lambda_steps.0, self.chi2_lambda_steps.1, self.chi2_lambda_index.0, self.chi2_lambda_index.1
@@ -934,6 +941,15 @@ pub fn figure(path: &Path, results: &[MfResult]) -> Result<(), AnalysisError> {
             keep(
                 grid.iter()
                     .map(|&n| (n.round(), lam[n.round() as usize - 1]))
+                    .collect(),
+            ),
+        ))
+        .with(Series::line(
+            "asymptote (lambda:final) at size 2n",
+            keep(
+                grid.iter()
+                    .filter(|&&n| n >= 2.0)
+                    .map(|&n| (n, lambda_asymptote(ce, n / 2.0) / 2.0))
                     .collect(),
             ),
         ))

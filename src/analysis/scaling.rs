@@ -502,7 +502,7 @@ impl ScalingAnalysis {
                 let (cv, ce) = c.c();
                 let p = &self.fixed.values;
                 s.push_str(&format!(
-                    "  c (power-law fit of the collapsed data with x > x* = {}, {} points): c = {cv:.4} ± {ce:.4}{}\n    for reference, the fitted scaling function's local -d ln G/d ln x: {:.4} at x*, {:.4} at the largest x\n",
+                    "  c (power-law fit of the collapsed data with x > x* = {}, {} points): c = {cv:.4} ± {ce:.4}{}\n    for reference, the fitted scaling function's local c(x) = -d ln calG/d ln x: {:.4} at x*, {:.4} at the largest x\n",
                     c.x_star,
                     c.n_points,
                     bs.map_or(String::new(), |b| format!(", bootstrap s.e. {:.4}", b.c)),
