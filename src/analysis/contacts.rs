@@ -302,6 +302,9 @@ pub fn parse_dump(text: &str, label: &str) -> Result<Vec<Frame>, AnalysisError> 
 /// Contacts of a frame as sorted (id_i, id_j), id_i < id_j.
 pub fn frame_contacts(fr: &Frame) -> Result<Vec<(u64, u64)>, AnalysisError> {
     let n = fr.ids.len();
+    if n < 2 {
+        return Ok(Vec::new());
+    }
     let dmax = fr.diameters.iter().copied().fold(0.0, f64::max);
     let w = fr.sim_box.widths();
     if w.iter().any(|&x| dmax >= 0.5 * x) {

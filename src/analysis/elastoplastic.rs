@@ -222,6 +222,9 @@ impl EpModel {
         sc: f64,
         variant: FVariant,
     ) -> Result<Self, AnalysisError> {
+        if !positive(g0) {
+            return Err(AnalysisError::param("g0", g0, "must be finite and > 0"));
+        }
         if !positive(a) || !positive(sc) {
             return Err(AnalysisError::param(
                 "A, s_c",

@@ -46,12 +46,11 @@ pub fn h_tanh(a0: f64, a1: f64, x: f64) -> f64 {
 /// error (a jamming table needs P in every row).
 pub fn cells(rows: &[RunRow], p_th: f64) -> Result<Vec<Cell>, AnalysisError> {
     let mut map: BTreeMap<(u64, u64), (f64, usize, usize)> = BTreeMap::new();
-    for (i, r) in rows.iter().enumerate() {
+    for r in rows {
         let p = r.pressure.ok_or_else(|| {
             AnalysisError::Data(format!(
-                "row {} (data line {}) has no pressure; the jamming fit needs P in every row",
-                i + 1,
-                i + 2
+                "the run phi = {}, n = {}, seed = {} has an empty `pressure`; the jamming fit needs P in every row",
+                r.phi, r.n, r.seed
             ))
         })?;
         let e = map.entry((r.n, r.phi.to_bits())).or_insert((r.phi, 0, 0));

@@ -707,6 +707,13 @@ pub fn auto_sites(c: f64) -> usize {
 
 pub fn run(c: f64, o: &MfOptions) -> Result<MfResult, AnalysisError> {
     let sites = if o.sites == 0 { auto_sites(c) } else { o.sites };
+    if !(1..=100).contains(&o.bins_per_decade) {
+        return Err(AnalysisError::param(
+            "bins_per_decade",
+            o.bins_per_decade,
+            "must be 1..=100",
+        ));
+    }
     if o.avalanches < 100 {
         return Err(AnalysisError::param(
             "avalanches",

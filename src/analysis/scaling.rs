@@ -78,7 +78,7 @@ impl ScalingData {
         let mut d = Self::default();
         let mut sig = Vec::new();
         let mut skipped = 0;
-        for (i, r) in rows.iter().enumerate() {
+        for r in rows {
             match r.g_storage {
                 Some(g) if g > 0.0 && r.gamma0 > 0.0 => {
                     d.phi.push(r.phi);
@@ -87,9 +87,8 @@ impl ScalingData {
                     if weighted {
                         let e = r.g_storage_err.filter(|e| *e > 0.0).ok_or_else(|| {
                             AnalysisError::Data(format!(
-                                "weighted fit: row {} (data line {}) has no g_storage_err > 0",
-                                i + 1,
-                                i + 2
+                                "weighted fit: the run phi = {}, gamma0 = {}, seed = {} has no `g_storage_err` > 0",
+                                r.phi, r.gamma0, r.seed
                             ))
                         })?;
                         sig.push(e / g);
