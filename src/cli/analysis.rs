@@ -188,10 +188,8 @@ pub struct MfArgs {
     pub out: PathBuf,
 }
 
-/// Contact-network breakdown (Fig. conf). Not yet wired into `src/cli/mod.rs` (the lead adds
-/// a `Contacts(analysis::ContactsArgs)` verb calling [`contacts`]).
+/// Contact-network breakdown (Fig. conf): `granshear contacts REFERENCE [LATER...]`.
 #[derive(Args)]
-#[allow(dead_code)]
 pub struct ContactsArgs {
     /// Contact CSV (snapshot,gamma,i,j) or the reference LAMMPS dump (gamma = 0).
     pub reference: PathBuf,
@@ -411,7 +409,6 @@ pub fn model(c: ModelCmd) -> Result<()> {
 
 /// `contacts REFERENCE [LATER...]`: fraction of γ = 0 contacts broken, and a dump with the
 /// per-grain flag for the last later frame (dump input).
-#[allow(dead_code)]
 pub fn contacts(a: ContactsArgs) -> Result<()> {
     let is_csv = a
         .reference

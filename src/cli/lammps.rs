@@ -84,7 +84,7 @@ fn export(a: ExportArgs) -> Result<()> {
     let (deck, hook) = write_deck(&out)?;
     let sched = Schedule::new(scene.dt, &scene.stage_specs());
     let st = &sched.stages[0];
-    let every = if st.steps_per_cycle % scene.output.sample_every == 0 {
+    let every = if st.steps_per_cycle.is_multiple_of(scene.output.sample_every) {
         scene.output.sample_every
     } else {
         1
@@ -171,7 +171,7 @@ pub fn analyze_cmd(a: AnalyzeArgs) -> Result<()> {
         "schedule": res.schedule, "stage": res.stage,
     });
     write_string_atomic(
-        &out.join("analysis.json"),
+        out.join("analysis.json"),
         &(serde_json::to_string_pretty(&js)? + "\n"),
     )?;
     let pts: Vec<(f64, f64, f64, f64)> = trace

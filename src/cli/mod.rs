@@ -39,6 +39,8 @@ enum Command {
     Fit(analysis::FitCmd),
     /// Detect stress-drop avalanches in a stress trace and fit their size distribution.
     Avalanches(analysis::AvalanchesArgs),
+    /// Contact-network breakdown (Fig. conf): share of the gamma = 0 contacts broken, per snapshot.
+    Contacts(analysis::ContactsArgs),
     /// The paper's phenomenological models.
     #[command(subcommand)]
     Model(analysis::ModelCmd),
@@ -56,6 +58,7 @@ pub fn main() -> ExitCode {
         Command::Fit(c) => analysis::fit(c),
         Command::Avalanches(a) => analysis::avalanches(a),
         Command::Model(c) => analysis::model(c),
+        Command::Contacts(a) => analysis::contacts(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -82,7 +82,7 @@ pub fn analyze(
             "{steps} steps: less than one cycle of {nc} steps"
         )));
     }
-    if stride == 0 || nc % stride != 0 {
+    if stride == 0 || !nc.is_multiple_of(stride) {
         return Err(AnalyzeError::Bad(format!(
             "sampling every {stride} steps does not divide a cycle of {nc} steps"
         )));

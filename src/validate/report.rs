@@ -153,7 +153,7 @@ pub fn write(
     std::fs::create_dir_all(opts.out.join("figures")).map_err(io(&opts.out))?;
     let js = serde_json::json!({ "generated": now_utc(), "lammps": lammps, "granshear": engine, "full": opts.full, "wall_s": wall_s, "cases": results });
     crate::io::atomic::write_string_atomic(
-        &opts.out.join("results.json"),
+        opts.out.join("results.json"),
         &(serde_json::to_string_pretty(&js).expect("json") + "\n"),
     )
     .map_err(io(&opts.out))?;
@@ -329,7 +329,7 @@ pub fn write(
             c.wall_s
         );
     }
-    crate::io::atomic::write_string_atomic(&opts.out.join("REPORT.md"), &r)
+    crate::io::atomic::write_string_atomic(opts.out.join("REPORT.md"), &r)
         .map_err(io(&opts.out))?;
     Ok(())
 }
