@@ -3,7 +3,8 @@
 //! observers → files.
 //!
 //! Run folder: `packing.data` (the configuration shear starts from), `trace.csv`,
-//! `cycles.csv`, `summary.json`, `final.data`, `snapshots.lammpstrj`, `trace.png`. Every
+//! `cycles.csv`, `summary.json`, `runs.csv` (one row per stage in the run-table schema of
+//! `analysis::table`), `final.data`, `snapshots.lammpstrj`, `trace.png`. Every
 //! file is written under a temporary name and renamed when complete.
 
 use std::path::{Path, PathBuf};
@@ -11,6 +12,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::analysis::table::{write_run_table, RunRow};
 use crate::engine::Engine;
 use crate::forces::{rattlers_and_z, ForceField};
 use crate::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
@@ -305,6 +307,36 @@ fn shear_run(
     };
     let mut summary = summary;
     summary.timing.prepare_s = summary.preparation.wall_s;
+    // One row per stage in the run-table schema of the analysis (`granshear fit ...`).
+    let rows: Vec<RunRow> = summary
+        .stages
+        .iter()
+        .map(|st| {
+            let mut r = RunRow::new(
+                summary.phi,
+                st.gamma0,
+                scene.delta,
+                summary.n as u64,
+                scene.seed,
+                st.omega,
+                st.waveform,
+            );
+            let fin = |v: f64| v.is_finite().then_some(v);
+            r.g_storage = fin(st.g_storage);
+            r.g_loss = fin(st.g_loss);
+            r.pressure = fin(st.p_mean);
+            r.z = fin(st.z_mean);
+            r.g_storage_err = fin(st.g_storage_se);
+            r.cycles = Some(st.cycles - st.warmup);
+            r.source = Some("granshear".into());
+            r
+        })
+        .collect();
+    let table = out_dir.join("runs.csv");
+    write_run_table(&table, &rows).map_err(|e| RunError::Io {
+        path: table.display().to_string(),
+        source: std::io::Error::other(e.to_string()),
+    })?;
     let js = out_dir.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
     write_string_atomic(&js, &(text + "\n")).map_err(io_err(&js))?;

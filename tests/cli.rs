@@ -150,6 +150,11 @@ fn run_writes_every_output_with_units() {
     assert_eq!(rows[0][12], "true");
     let g1: f64 = rows[1][6].parse().unwrap();
     assert!((g1 - g).abs() <= 1e-15 * g.abs(), "{g1} vs {g}");
+    // The run table reads back through the analysis' own reader: one row per stage.
+    let runs = granshear::analysis::table::read_run_table(&out.join("runs.csv")).unwrap();
+    assert_eq!(runs.len(), 2);
+    assert_eq!(runs[0].g_storage, Some(g));
+    assert_eq!(runs[1].protocol, "sine");
     // The final configuration reads back.
     let d = granshear::io::data::read_data(&out.join("final.data")).unwrap();
     assert_eq!(d.system.n(), 256);

@@ -208,12 +208,19 @@ pub struct Options {
 }
 
 impl Options {
+    /// Creates both folders; paths are made absolute, since LAMMPS runs in its own
+    /// working directory.
     pub fn new(full: bool, out: PathBuf, work: PathBuf) -> Result<Self, ValidateError> {
+        let lmp = find_lmp()?;
+        let abs = |p: PathBuf| -> Result<PathBuf, ValidateError> {
+            std::fs::create_dir_all(&p).map_err(io_err(&p))?;
+            std::fs::canonicalize(&p).map_err(io_err(&p))
+        };
         Ok(Self {
             full,
-            out,
-            work,
-            lmp: find_lmp()?,
+            out: abs(out)?,
+            work: abs(work)?,
+            lmp,
             filter: None,
         })
     }
