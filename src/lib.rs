@@ -7,6 +7,7 @@ pub mod forces;
 pub mod integrate;
 pub mod io;
 pub mod minimize;
+pub mod modulus;
 pub mod neighbor;
 pub mod observe;
 pub mod par;

@@ -4,6 +4,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod analysis;
+mod modulus;
 mod sim;
 
 #[derive(Parser)]
@@ -33,6 +34,8 @@ enum Command {
     /// The paper's phenomenological models.
     #[command(subcommand)]
     Model(analysis::ModelCmd),
+    /// Compute the linear-response moduli of a configuration.
+    Modulus(modulus::ModulusArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -44,6 +47,7 @@ pub fn main() -> ExitCode {
         Command::Fit(c) => analysis::fit(c),
         Command::Avalanches(a) => analysis::avalanches(a),
         Command::Model(c) => analysis::model(c),
+        Command::Modulus(a) => modulus::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
