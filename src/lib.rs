@@ -8,6 +8,7 @@ pub mod integrate;
 pub mod io;
 pub mod lammps;
 pub mod minimize;
+pub mod modulus;
 pub mod neighbor;
 pub mod observe;
 pub mod par;

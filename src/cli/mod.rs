@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 
 mod analysis;
 mod lammps;
+mod modulus;
 mod sim;
 mod validate;
 
@@ -44,6 +45,8 @@ enum Command {
     /// The paper's phenomenological models.
     #[command(subcommand)]
     Model(analysis::ModelCmd),
+    /// Compute the linear-response moduli of a configuration.
+    Modulus(modulus::ModulusArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -59,6 +62,7 @@ pub fn main() -> ExitCode {
         Command::Avalanches(a) => analysis::avalanches(a),
         Command::Model(c) => analysis::model(c),
         Command::Contacts(a) => analysis::contacts(a),
+        Command::Modulus(a) => modulus::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
