@@ -42,29 +42,11 @@ fn moduli_recovered_from_synthetic_stress() {
     }
 }
 
-/// Analytic affine shear modulus and pressure of the compressed FCC crystal.
-///
-/// With pair energy φ(r), φ' = −k δ^Δ, φ'' = k Δ δ^{Δ−1} (δ = 1 − r), the stress
-/// S = V⁻¹ Σ φ'(r) x y / r under x → x + γ y gives
-/// G = V⁻¹ Σ_pairs [(φ'' − φ'/r) x² y²/r² + φ' y²/r] (Born term + pre-stress term).
-/// Per grain, over its 6 pairs of nearest neighbours at (a/2)(±1, ±1, 0) and permutations:
-/// Σ x²y²/r² = r²/2 and Σ y²/r = 2 r. Hence
-/// G = ρ [(k Δ δ^{Δ−1} + k δ^Δ / r) r²/2 − 2 k δ^Δ r], and P = (3V)⁻¹ Σ r k δ^Δ = 2 ρ r k δ^Δ.
-fn fcc_analytic(law: ContactLaw, overlap: f64) -> (f64, f64) {
-    let a = (1.0 - overlap) * 2f64.sqrt();
-    let rho = 4.0 / (a * a * a);
-    let r = 1.0 - overlap;
-    let (f, kk) = (law.force(1.0, overlap), law.stiffness(1.0, overlap));
-    let g = rho * ((kk + f / r) * r * r / 2.0 - 2.0 * f * r);
-    let p = 2.0 * rho * r * f;
-    (g, p)
-}
-
 #[test]
 fn fcc_affine_modulus_and_pressure_match_analytic() {
     for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
         let mut eng = fcc(4, 1e-2, law, 1.0);
-        let (g_exact, p_exact) = fcc_analytic(law, 1e-2);
+        let (g_exact, p_exact, _) = fcc_analytic(law, 1e-2);
         let sched = one_stage(0.2, Waveform::Cosine, 1e-7, 1e-3, 1);
         let mut acc = CycleAccumulator::new(0, &sched.stages[0], 0.2);
         let mut integ = SllodLeapfrog::new();

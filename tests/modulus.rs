@@ -10,20 +10,6 @@ use granshear::contact::ContactLaw;
 use granshear::engine::Engine;
 use granshear::modulus::{self as lr, check, ModulusError, ModulusParams};
 
-/// Analytic affine shear modulus and pressure of the compressed FCC crystal (derived in
-/// tests/moduli.rs, `fcc_analytic`), plus its affine bulk modulus: with 6 pairs per grain
-/// at distance r, `(9V)⁻¹ Σ φ″ r² = (2/3) ρ φ″ r²`, so K = (2/3) ρ φ″ r² + (2/3) P.
-fn fcc_analytic(law: ContactLaw, overlap: f64) -> (f64, f64, f64) {
-    let a = (1.0 - overlap) * 2f64.sqrt();
-    let rho = 4.0 / (a * a * a);
-    let r = 1.0 - overlap;
-    let (f, kk) = (law.force(1.0, overlap), law.stiffness(1.0, overlap));
-    let g = rho * ((kk + f / r) * r * r / 2.0 - 2.0 * f * r);
-    let p = 2.0 * rho * r * f;
-    let k = 2.0 / 3.0 * rho * kk * r * r + 2.0 / 3.0 * p;
-    (g, p, k)
-}
-
 #[test]
 fn fcc_crystal_is_affine_and_matches_the_analytic_moduli() {
     for law in [ContactLaw::Hooke, ContactLaw::Hertz] {

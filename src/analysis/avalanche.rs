@@ -174,6 +174,51 @@ pub fn bin_integral(tau: f64, sc: f64, lo: f64, hi: f64, gl: &(Vec<f64>, Vec<f64
         * h
 }
 
+/// Poisson maximum-likelihood fit of a binned truncated power law, counts_k ≈ total · A ·
+/// mass(τ, x_c, k), where `mass` is the integral (or sum) of x^(−τ) e^(−x/x_c) over bin k.
+/// Shared by ρ(s) of stress drops (continuous sizes) and the mean-field avalanche sizes
+/// (integers). Parameters: A, τ (held at 3/2 unless `tau_free`), x_c (named `cutoff`).
+/// The fitted distribution is normalised over a fixed number of events, so the error of A
+/// is binomial, not Poisson (`FitResult::condition_on_total`).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn fit_binned_power_law(
+    counts: &[u64],
+    bins: &[usize],
+    total: f64,
+    n_above: u64,
+    xc0: f64,
+    tau_free: bool,
+    cutoff: &str,
+    mass: impl Fn(f64, f64, usize) -> f64,
+) -> Result<FitResult, AnalysisError> {
+    let norm0: f64 = bins.iter().map(|&k| mass(1.5, xc0, k)).sum();
+    let a0 = n_above as f64 / total / norm0;
+    let f = |p: &[f64], out: &mut [f64]| {
+        if !(positive(p[0]) && positive(p[2]) && p[1].is_finite() && p[1] > 0.0 && p[1] < 4.0) {
+            return false;
+        }
+        for (o, &k) in out.iter_mut().zip(bins) {
+            let mu = total * p[0] * mass(p[1], p[2], k);
+            *o = poisson_deviance_residual(counts[k] as f64, mu);
+        }
+        true
+    };
+    let opts = LsqOptions {
+        cov_scale: CovScale::Known,
+        ..Default::default()
+    };
+    let mut fit = least_squares(
+        &["A", "tau", cutoff],
+        &[a0, 1.5, xc0],
+        &[false, !tau_free, false],
+        bins.len(),
+        &f,
+        &opts,
+    )?;
+    fit.condition_on_total(0, total);
+    Ok(fit)
+}
+
 /// Fit ρ(s) = A s^(−τ) e^(−s/s_c) to the bins with lower edge ≥ s0 (Poisson ML).
 /// `tau_free = false` holds τ = 3/2 (Eq. rhos).
 pub fn fit_rho(h: &Histogram, s0: f64, tau_free: bool) -> Result<RhoFit, AnalysisError> {
@@ -197,35 +242,16 @@ pub fn fit_rho(h: &Histogram, s0: f64, tau_free: bool) -> Result<RhoFit, Analysi
     let sc0 = (4.0 * mean * mean / (std::f64::consts::PI * s0)).clamp(2.0 * s0, top);
     let gl = gauss_legendre(16);
     let total = h.total as f64;
-    let norm0: f64 = bins
-        .iter()
-        .map(|&k| bin_integral(1.5, sc0, h.edges[k], h.edges[k + 1], &gl))
-        .sum();
-    let a0 = n_above as f64 / total / norm0;
-    let f = |p: &[f64], out: &mut [f64]| {
-        if !(positive(p[0]) && positive(p[2]) && p[1].is_finite() && p[1] > 0.0 && p[1] < 4.0) {
-            return false;
-        }
-        for (o, &k) in out.iter_mut().zip(&bins) {
-            let mu = total * p[0] * bin_integral(p[1], p[2], h.edges[k], h.edges[k + 1], &gl);
-            *o = poisson_deviance_residual(h.counts[k] as f64, mu);
-        }
-        true
-    };
-    let opts = LsqOptions {
-        cov_scale: CovScale::Known,
-        ..Default::default()
-    };
-    let mut fit = least_squares(
-        &["A", "tau", "s_c"],
-        &[a0, 1.5, sc0],
-        &[false, !tau_free, false],
-        bins.len(),
-        &f,
-        &opts,
+    let fit = fit_binned_power_law(
+        &h.counts,
+        &bins,
+        total,
+        n_above,
+        sc0,
+        tau_free,
+        "s_c",
+        |tau, sc, k| bin_integral(tau, sc, h.edges[k], h.edges[k + 1], &gl),
     )?;
-    // ρ is normalised over a fixed number of events: binomial, not Poisson, error of A.
-    fit.condition_on_total(0, total);
     Ok(RhoFit {
         fit,
         s0,

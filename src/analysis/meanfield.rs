@@ -35,7 +35,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Exp1};
 
-use super::lsq::{least_squares, poisson_deviance_residual, CovScale, FitResult, LsqOptions};
+use super::avalanche::fit_binned_power_law;
+use super::lsq::FitResult;
 use super::quad::gauss_legendre;
 use super::{positive, AnalysisError};
 use crate::io::atomic::write_atomic;
@@ -601,34 +602,16 @@ pub fn fit_sizes(
     let gl = gauss_legendre(16);
     let total = h.total as f64;
     let nc0 = if positive(nc_guess) { nc_guess } else { 100.0 };
-    let norm0: f64 = bins
-        .iter()
-        .map(|&k| bin_sum(1.5, nc0, h.edges[k], h.edges[k + 1], &gl))
-        .sum();
-    let a0 = n_above as f64 / total / norm0;
-    let f = |p: &[f64], out: &mut [f64]| {
-        if !(positive(p[0]) && positive(p[2]) && p[1] > 0.0 && p[1] < 4.0) {
-            return false;
-        }
-        for (o, &k) in out.iter_mut().zip(&bins) {
-            let mu = total * p[0] * bin_sum(p[1], p[2], h.edges[k], h.edges[k + 1], &gl);
-            *o = poisson_deviance_residual(h.counts[k] as f64, mu);
-        }
-        true
-    };
-    let opts = LsqOptions {
-        cov_scale: CovScale::Known,
-        ..Default::default()
-    };
-    let mut fit = least_squares(
-        &["A", "tau", "n_c"],
-        &[a0, 1.5, nc0],
-        &[false, !tau_free, false],
-        bins.len(),
-        &f,
-        &opts,
+    let fit = fit_binned_power_law(
+        &h.counts,
+        &bins,
+        total,
+        n_above,
+        nc0,
+        tau_free,
+        "n_c",
+        |tau, nc, k| bin_sum(tau, nc, h.edges[k], h.edges[k + 1], &gl),
     )?;
-    fit.condition_on_total(0, total);
     Ok(SizeFit { fit, n0 })
 }
 
