@@ -15,8 +15,20 @@ use granshear::scene::{PrepMethod, Preparation};
 
 fn packing(n: usize) -> Engine {
     let sys = random_system(n, 0.66, &[0.7, 0.8, 0.9, 1.0], 1);
-    let mut eng = Engine::new(sys, ForceField { law: ContactLaw::Hooke, k: 1.0, eta: 1.0 }, 0.2);
-    let prep = Preparation { method: PrepMethod::Damped, drag: 0.01, ..Preparation::default() };
+    let mut eng = Engine::new(
+        sys,
+        ForceField {
+            law: ContactLaw::Hooke,
+            k: 1.0,
+            eta: 1.0,
+        },
+        0.2,
+    );
+    let prep = Preparation {
+        method: PrepMethod::Damped,
+        drag: 0.01,
+        ..Preparation::default()
+    };
     on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {})).expect("packing relaxes");
     eng
 }
@@ -24,14 +36,23 @@ fn packing(n: usize) -> Engine {
 fn bench(c: &mut Criterion) {
     let sched = Schedule::new(
         0.2,
-        &[StageSpec { waveform: Waveform::Cosine, gamma0: 1e-2, omega: 1e-4, cycles: 1, warmup: 0 }],
+        &[StageSpec {
+            waveform: Waveform::Cosine,
+            gamma0: 1e-2,
+            omega: 1e-4,
+            cycles: 1,
+            warmup: 0,
+        }],
     );
     let mut g = c.benchmark_group("shear_step");
     for n in [1000usize, 4000, 16000] {
         let base = packing(n);
         g.throughput(Throughput::Elements(n as u64));
         for (name, mk) in [
-            ("sllod", (|| Stepper::Sllod(SllodLeapfrog::new())) as fn() -> Stepper),
+            (
+                "sllod",
+                (|| Stepper::Sllod(SllodLeapfrog::new())) as fn() -> Stepper,
+            ),
             ("lammps_order", || Stepper::Lammps(LammpsVerlet::new(true))),
         ] {
             g.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {

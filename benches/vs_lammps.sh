@@ -70,7 +70,7 @@ TOML
         for mode in sllod lammps; do
             for th in 1 2; do
                 RAYON_NUM_THREADS=$th "$GS" run "$d/$mode.toml" --out "$d/out_${mode}_$th" >/dev/null
-                t[granshear_${mode}_t$th]+="$(grep -m1 '"shear_s"' "$d/out_${mode}_$th/summary.json" | tr -dc '0-9.e-') "
+                t[granshear_${mode}_t$th]+="$(grep -m1 '"shear_s"' "$d/out_${mode}_$th/summary.json" | sed -E 's/.*: *([0-9.eE+-]+),?.*/\1/') "
             done
         done
     done

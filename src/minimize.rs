@@ -26,12 +26,15 @@ pub struct FireParams {
 
 impl FireParams {
     /// Defaults scaled to the MD time step (LAMMPS' fire defaults: dtmax = 10 dt, dtmin =
-    /// 0.02 dt; here dtmax = 5 dt, since the explicit contact stiffness near jamming makes
-    /// 10 dt = 2 τ step over the stable range).
+    /// 0.02 dt). Here dtmax = 2 dt = 0.4 τ: the stiffest modes of a packing at φ ≈ 0.66
+    /// (ω ≈ √(2Zk/m) ≈ 3.5/τ) limit explicit steps to ≈ 2/ω ≈ 0.57 τ, and beyond it FIRE
+    /// keeps tripping its uphill reset. Measured, N = 256, φ = 0.66, Δ = 1, seeds 1–4, steps
+    /// to |F| ≤ 1e-12: dtmax = 1 dt: 5037, 3311, 2593, 2730; 2 dt: 2532, 3329, 3930, 2894;
+    /// 3 dt: 27450, 12804, 28067, 13986; 5 dt: 8772, 22059, 13532 (seeds 1–3).
     pub fn for_dt(dt: f64) -> Self {
         Self {
             dt_init: dt,
-            dt_max: 5.0 * dt,
+            dt_max: 2.0 * dt,
             dt_min: 0.02 * dt,
             n_delay: 5,
             f_inc: 1.1,

@@ -66,9 +66,7 @@ pub struct PrepReport {
 /// N grains of the given species in equal numbers (species s holds ids s·N/S .. (s+1)·N/S),
 /// placed uniformly at random in the cube of volume fraction φ.
 pub fn random_system(n: usize, phi: f64, diameters: &[f64], seed: u64) -> System {
-    let ns = diameters.len();
-    let per = n / ns;
-    let species: Vec<u32> = (0..n).map(|i| (i / per).min(ns - 1) as u32).collect();
+    let species = species_of(n, diameters.len());
     let diam: Vec<f64> = species.iter().map(|&s| diameters[s as usize]).collect();
     let l = box_edge(&diam, phi);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -90,6 +88,12 @@ pub fn random_system(n: usize, phi: f64, diameters: &[f64], seed: u64) -> System
         species_diameters: diameters.to_vec(),
         mass: 1.0,
     }
+}
+
+/// Species of grains 0..n for `ns` species in equal numbers, in blocks of n/ns ids.
+pub fn species_of(n: usize, ns: usize) -> Vec<u32> {
+    let per = (n / ns).max(1);
+    (0..n).map(|i| (i / per).min(ns - 1) as u32).collect()
 }
 
 /// Relax `eng` in place by the scene's method (FIRE or damped MD).

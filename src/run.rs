@@ -187,6 +187,7 @@ fn shear_run(
     t_all: Instant,
 ) -> Result<RunSummary, RunError> {
     let (mut eng, prep) = relax_start(scene, start, progress)?;
+    let prep_wall_s = prep.wall_s;
     let title = format!(
         "granshear {ENGINE_VERSION}, scene \"{}\": N = {}, phi = {}, Delta = {}, k = {}, eta = {}, dt = {}",
         scene.name,
@@ -291,7 +292,7 @@ fn shear_run(
         schedule: sched,
         stages,
         timing: Timing {
-            prepare_s: 0.0,
+            prepare_s: prep_wall_s,
             shear_s,
             total_s: t_all.elapsed().as_secs_f64(),
             shear_steps: total,
@@ -305,8 +306,6 @@ fn shear_run(
         },
         out_dir: out_dir.to_path_buf(),
     };
-    let mut summary = summary;
-    summary.timing.prepare_s = summary.preparation.wall_s;
     // One row per stage in the run-table schema of the analysis (`granshear fit ...`).
     let rows: Vec<RunRow> = summary
         .stages

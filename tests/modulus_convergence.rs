@@ -5,6 +5,17 @@
 //! default; run it with
 //!
 //!     cargo test --release --test modulus_convergence -- --ignored --nocapture
+//!
+//! `backbone_statistics_nearer_jamming` (also ignored) writes the table of P, Z,
+//! rattlers, G_lr, K_lr and CG statistics at φ = 0.66, 0.65, 0.645 (N = 256) and 0.66,
+//! 0.65 (N = 1000) of docs/modulus.md; alone:
+//!
+//!     cargo test --release --test modulus_convergence backbone -- --ignored --nocapture
+//!
+//! `small_amplitude_*_phi_070` (ignored) repeat the φ = 0.70 MD cycle of
+//! tests/modulus_md.rs at γ₀ = 1e-7 instead of 1e-6 (docs/modulus.md, random packings);
+//! alone: `cargo test --release --test modulus_convergence small_amplitude -- --ignored
+//! --nocapture`.
 mod common;
 
 use std::time::Instant;
@@ -64,4 +75,76 @@ fn convergence_hooke_phi_066() {
 #[ignore]
 fn convergence_hertz_phi_066() {
     study(ContactLaw::Hertz);
+}
+
+/// The "backbone statistics nearer jamming" table of docs/modulus.md: seed 1, FIRE to
+/// 1e-12 (`relaxed_packing`), then the linear response, timed alone.
+#[test]
+#[ignore]
+fn backbone_statistics_nearer_jamming() {
+    println!("| N | phi | law | P | Z | rattlers | G_lr | K_lr | CG its | Ritz lambda_min | restarts | residual | FIRE s | LR s |");
+    for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+        for (n, phi) in [
+            (256, 0.66),
+            (256, 0.65),
+            (256, 0.645),
+            (1000, 0.66),
+            (1000, 0.65),
+        ] {
+            let t0 = Instant::now();
+            let mut eng = relaxed_packing(n, phi, law, 1);
+            let t_fire = t0.elapsed().as_secs_f64();
+            let t1 = Instant::now();
+            let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
+            let t_lr = t1.elapsed().as_secs_f64();
+            println!(
+                "| {n} | {phi} | {law:?} | {:.3e} | {:.3} | {} | {:.4e} | {:.4e} | {} | {:.3e} | {} | {:.1e} | {t_fire:.1} | {t_lr:.3} |",
+                m.pressure,
+                m.z,
+                m.rattlers,
+                m.g_lr,
+                m.k_lr,
+                m.cg_shear.iterations,
+                m.cg_shear.lambda_min,
+                m.cg_shear.restarts + m.cg_bulk.restarts,
+                m.cg_shear.residual.max(m.cg_bulk.residual)
+            );
+            assert!(m.cg_shear.converged && m.cg_bulk.converged);
+        }
+    }
+}
+
+/// The φ = 0.70, N = 256, seed 1 packing of tests/modulus_md.rs, one cosine cycle at
+/// ωτ = 1e-4 with γ₀ = 1e-7: how much of the MD − G_lr gap at γ₀ = 1e-6 is the strain
+/// curvature (it scales with γ₀) and how much the finite frequency (it does not).
+fn small_amplitude(law: ContactLaw) {
+    let mut eng = relaxed_packing(256, 0.70, law, 1);
+    let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
+    let mut at_mean = check::sheared_relaxed(&eng, 1e-7, 1e-13).unwrap();
+    let (mm, _) = lr::linear_response(&mut at_mean, &ModulusParams::default()).unwrap();
+    let t0 = Instant::now();
+    let c = check::md_one_cycle(&eng, 1e-7, 1e-4, 0.2).unwrap();
+    println!(
+        "{law:?} N = 256 phi = 0.70 seed 1, gamma0 = 1e-7, omega {:.6e}: G' = {:.8e} ({:+.3e} rel to G_lr {:.8e}), G_lr at gamma = 1e-7 {:.8e} ({:+.3e} rel), G' rel to it {:+.3e}; MD {:.1} s",
+        c.omega,
+        c.g_storage,
+        (c.g_storage - m.g_lr) / m.g_lr,
+        m.g_lr,
+        mm.g_lr,
+        (mm.g_lr - m.g_lr) / m.g_lr,
+        (c.g_storage - mm.g_lr) / mm.g_lr,
+        t0.elapsed().as_secs_f64()
+    );
+}
+
+#[test]
+#[ignore]
+fn small_amplitude_hooke_phi_070() {
+    small_amplitude(ContactLaw::Hooke);
+}
+
+#[test]
+#[ignore]
+fn small_amplitude_hertz_phi_070() {
+    small_amplitude(ContactLaw::Hertz);
 }

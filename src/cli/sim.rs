@@ -160,8 +160,9 @@ pub fn info(a: SceneArg) -> Result<()> {
         _ => {
             let n = scene.n.expect("validated") as usize;
             let ns = scene.species.diameters.len();
-            let diam: Vec<f64> = (0..n)
-                .map(|i| scene.species.diameters[(i / (n / ns)).min(ns - 1)])
+            let diam: Vec<f64> = granshear::prepare::species_of(n, ns)
+                .iter()
+                .map(|&k| scene.species.diameters[k as usize])
                 .collect();
             let phi = scene.phi.expect("validated");
             (n, box_edge(&diam, phi), phi)

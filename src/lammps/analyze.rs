@@ -154,3 +154,74 @@ pub fn frame_z(frame: &DumpFrame) -> Option<f64> {
     }
     Some(rattlers_and_z(n, &contacts).1)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lammps::trace::LammpsRow;
+    use std::collections::HashMap;
+
+    /// A synthetic trace S = G′(γ − ⟨γ⟩) + (G″/ω) γ̇ sampled every 4 steps: the strided
+    /// cycle integral recovers both moduli.
+    #[test]
+    fn strided_trace_recovers_moduli() {
+        let (g1, g2, dt, g0) = (0.04, 0.003, 0.2, 1e-3);
+        let omega = std::f64::consts::TAU / (1600.0 * dt); // 1600 steps per cycle: stride 4 divides it
+        let sched = Schedule::new(
+            dt,
+            &[StageSpec {
+                waveform: Waveform::Cosine,
+                gamma0: g0,
+                omega,
+                cycles: 2,
+                warmup: 0,
+            }],
+        );
+        let st = &sched.stages[0];
+        let mut params = HashMap::new();
+        for (k, v) in [
+            ("gamma0", g0.to_string()),
+            ("omega", st.omega.to_string()),
+            ("dt", dt.to_string()),
+            ("natoms", "100".into()),
+            ("steps", sched.total_steps().to_string()),
+            ("protocol", "cosine".into()),
+        ] {
+            params.insert(k.to_string(), v);
+        }
+        let rows = (0..=sched.total_steps())
+            .step_by(4)
+            .map(|n| {
+                let [g, r, _] = sched.eval(n as f64);
+                LammpsRow {
+                    step: n,
+                    t: n as f64 * dt,
+                    gamma: g,
+                    gamma_dot: r,
+                    xy: 0.0,
+                    s: g1 * (g - g0) + g2 / st.omega * r,
+                    p: 1.0,
+                    ke: 0.0,
+                    contacts: 300.0,
+                    pxx: 1.0,
+                    pyy: 1.0,
+                    pzz: 1.0,
+                }
+            })
+            .collect();
+        let a = analyze(&LammpsTrace { params, rows }, None).unwrap();
+        assert_eq!(a.stride, 4);
+        assert_eq!(a.cycles.len(), 2);
+        assert!(
+            ((a.stage.g_storage - g1) / g1).abs() < 1e-9,
+            "{}",
+            a.stage.g_storage
+        );
+        assert!(
+            ((a.stage.g_loss - g2) / g2).abs() < 1e-9,
+            "{}",
+            a.stage.g_loss
+        );
+        assert!((a.stage.z_all_mean - 6.0).abs() < 1e-12);
+    }
+}
