@@ -45,8 +45,8 @@ fn quick_validation_against_lammps_meets_its_targets() {
                 for w in s.windows(2) {
                     for (what, a, b) in [
                         ("G'", w[0].1.dg_storage_rel, w[1].1.dg_storage_rel),
-                        ("RMS S", w[0].1.ds_rms_range, w[1].1.ds_rms_range),
-                        ("RMS P", w[0].1.dp_rms_rel, w[1].1.dp_rms_rel),
+                        ("mean |dS|", w[0].1.ds_mean_range, w[1].1.ds_mean_range),
+                        ("mean |dP|", w[0].1.dp_mean_rel, w[1].1.dp_mean_rel),
                     ] {
                         let order = (a / b).log2();
                         assert!(

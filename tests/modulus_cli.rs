@@ -7,6 +7,7 @@ use std::process::Command;
 
 use common::*;
 use granshear::contact::ContactLaw;
+use granshear::engine::Engine;
 use granshear::io::data::{to_tilted_cell, write_data};
 use granshear::modulus::{self as lr, output, ModulusParams};
 use granshear::system::System;
@@ -114,8 +115,15 @@ fn modulus_writes_csv_and_field_dump_for_granshear_and_lammps_files() {
         let gn = col(&header, row, "G_nonaffine");
         assert!((ga - gn - g).abs() < 1e-12 * g);
     }
-    // The granshear file is read losslessly: the same numbers to the last digit.
-    assert_eq!(col(&header, &rows[0], "G_lr"), m.g_lr);
+    // The CLI reads the granshear file losslessly: the same numbers to the last digit as
+    // the library on the file's configuration. (Not on `eng` itself: the writer folds grains
+    // that FIRE left just outside the box back in by whole box lengths, which changes the
+    // last bits of those coordinates and, near jamming, G_lr at 1e-14; tests/lammps_roundtrip.rs
+    // checks the file against the configuration.)
+    let back = granshear::io::data::read_data(&a).unwrap();
+    let mut eng_back = Engine::new(back.system, eng.ff, eng.nl.skin);
+    let (m_back, _) = lr::linear_response(&mut eng_back, &ModulusParams::default()).unwrap();
+    assert_eq!(col(&header, &rows[0], "G_lr"), m_back.g_lr);
     for name in ["packing", "lammps_packing"] {
         let dump =
             std::fs::read_to_string(out.join(format!("nonaffine_{name}.lammpstrj"))).unwrap();
@@ -137,7 +145,7 @@ fn modulus_writes_csv_and_field_dump_for_granshear_and_lammps_files() {
         .unwrap();
     assert!(o.status.success());
     let (h2, r2) = read_csv(&out2.join("moduli.csv"));
-    assert_eq!(col(&h2, &r2[0], "G_lr"), m.g_lr);
+    assert_eq!(col(&h2, &r2[0], "G_lr"), m_back.g_lr);
 }
 
 #[test]

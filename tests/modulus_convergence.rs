@@ -16,6 +16,13 @@
 //! tests/modulus_md.rs at γ₀ = 1e-7 instead of 1e-6 (docs/modulus.md, random packings);
 //! alone: `cargo test --release --test modulus_convergence small_amplitude -- --ignored
 //! --nocapture`.
+//!
+//! `convergence_hertz_phi_066_gamma0_1e7` (ignored) repeats the Hertz study at γ₀ = 1e-7.
+//!
+//! `strain_scan_*_phi_066` (ignored) follow the φ = 0.66 packings of the ω study through
+//! small quasistatic strains (FIRE at each γ) and print G_lr and the contact network
+//! there: `cargo test --release --test modulus_convergence strain_scan -- --ignored
+//! --nocapture`.
 mod common;
 
 use std::time::Instant;
@@ -25,11 +32,16 @@ use granshear::contact::ContactLaw;
 use granshear::modulus::{self as lr, check, ModulusParams};
 
 fn study(law: ContactLaw) {
+    study_at(law, 1e-6, &[1e-3, 1e-4, 1e-5]);
+}
+
+/// The ω study at amplitude `gamma0` over `omegas` (ωτ).
+fn study_at(law: ContactLaw, gamma0: f64, omegas: &[f64]) {
     let mut eng = relaxed_packing(256, 0.66, law, 1);
     let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
     let fd = check::quasistatic_shear(&eng, 1e-6, 1e-13).unwrap();
-    // The cosine cycle oscillates about γ₀ = 1e-6: compare also with the slope there.
-    let mut at_mean = check::sheared_relaxed(&eng, 1e-6, 1e-13).unwrap();
+    // The cosine cycle oscillates about γ₀: compare also with the slope there.
+    let mut at_mean = check::sheared_relaxed(&eng, gamma0, 1e-13).unwrap();
     let (mm, _) = lr::linear_response(&mut at_mean, &ModulusParams::default()).unwrap();
     println!(
         "{law:?} N = 256 phi = 0.66 seed 1: P = {:.6e}, Z = {:.4}, rattlers {}, min overlap {:.3e}, G_affine {:.8e}, G_lr {:.8e} (FD {:.8e}), CG {} its residual {:.2e}, Ritz lambda_min {:.3e}",
@@ -37,15 +49,15 @@ fn study(law: ContactLaw) {
         m.cg_shear.iterations, m.cg_shear.residual, m.cg_shear.lambda_min
     );
     println!(
-        "  G_lr at gamma = 1e-6: {:.8e} ({:+.3e} rel)",
+        "  G_lr at gamma = gamma0 = {gamma0:.0e}: {:.8e} ({:+.3e} rel)",
         mm.g_lr,
         (mm.g_lr - m.g_lr) / m.g_lr
     );
     println!("| law | omega tau | steps | G' | G'' | (G' - G_lr)/G_lr | (G' - G_lr(gamma0))/G_lr(gamma0) | wall s |");
     let mut prev: Option<(f64, f64)> = None;
-    for omega in [1e-3, 1e-4, 1e-5] {
+    for &omega in omegas {
         let t0 = Instant::now();
-        let c = check::md_one_cycle(&eng, 1e-6, omega, 0.2).unwrap();
+        let c = check::md_one_cycle(&eng, gamma0, omega, 0.2).unwrap();
         let rel = (c.g_storage - m.g_lr) / m.g_lr;
         let rel0 = (c.g_storage - mm.g_lr) / mm.g_lr;
         let steps = (std::f64::consts::TAU / (omega * 0.2)).round();
@@ -75,6 +87,14 @@ fn convergence_hooke_phi_066() {
 #[ignore]
 fn convergence_hertz_phi_066() {
     study(ContactLaw::Hertz);
+}
+
+/// The Hertz study again at γ₀ = 1e-7: the cycle (γ from 0 to 2γ₀) then stays below the
+/// strain ≈ 5e-7 at which a contact of this packing closes (`strain_scan_hertz_phi_066`).
+#[test]
+#[ignore]
+fn convergence_hertz_phi_066_gamma0_1e7() {
+    study_at(ContactLaw::Hertz, 1e-7, &[1e-3, 1e-4, 1e-5]);
 }
 
 /// The "backbone statistics nearer jamming" table of docs/modulus.md: seed 1, FIRE to
@@ -147,4 +167,78 @@ fn small_amplitude_hooke_phi_070() {
 #[ignore]
 fn small_amplitude_hertz_phi_070() {
     small_amplitude(ContactLaw::Hertz);
+}
+
+/// The packing of `study` sheared quasistatically to γ (FIRE to 1e-13 at each γ): S,
+/// G_lr and the contact network there, with the contacts and rattlers that differ
+/// from γ = 0.
+fn strain_scan(law: ContactLaw) {
+    let eng = relaxed_packing(256, 0.66, law, 1);
+    let pairs = |e: &granshear::engine::Engine| {
+        let a = lr::assemble_with(e, false);
+        a.contacts
+            .iter()
+            .map(|c| ((c.i.min(c.j), c.i.max(c.j)), c.overlap))
+            .collect::<std::collections::BTreeMap<_, _>>()
+    };
+    let mut base = check::sheared_relaxed(&eng, 0.0, 1e-13).unwrap();
+    let (m0, f0) = lr::linear_response(&mut base, &ModulusParams::default()).unwrap();
+    let p0 = pairs(&base);
+    println!("{law:?} N = 256 phi = 0.66 seed 1, quasistatic strain scan:");
+    println!("| gamma | S | G_lr | (G_lr - G_lr(0))/G_lr(0) | contacts | backbone contacts | rattlers | min backbone overlap | contacts made / broken vs gamma = 0 | rattler flags changed |");
+    for gamma in [
+        -2e-6, -1e-6, -5e-7, -2.5e-7, 0.0, 1e-7, 2.5e-7, 5e-7, 7.5e-7, 1e-6, 1.5e-6, 2e-6,
+    ] {
+        let mut e = check::sheared_relaxed(&eng, gamma, 1e-13).unwrap();
+        let (m, f) = lr::linear_response(&mut e, &ModulusParams::default()).unwrap();
+        let p = pairs(&e);
+        let made: Vec<String> = p
+            .iter()
+            .filter(|(k, _)| !p0.contains_key(k))
+            .map(|(k, d)| format!("+{}-{} ({d:.1e})", k.0, k.1))
+            .collect();
+        let broken: Vec<String> = p0
+            .iter()
+            .filter(|(k, _)| !p.contains_key(k))
+            .map(|(k, d)| format!("-{}-{} ({d:.1e})", k.0, k.1))
+            .collect();
+        let flips: Vec<String> = (0..f.rattler.len())
+            .filter(|&i| f.rattler[i] != f0.rattler[i])
+            .map(|i| {
+                format!(
+                    "{i}:{}",
+                    if f.rattler[i] {
+                        "now rattler"
+                    } else {
+                        "now backbone"
+                    }
+                )
+            })
+            .collect();
+        println!(
+            "| {gamma:.2e} | {:.6e} | {:.8e} | {:+.3e} | {} | {} | {} | {:.3e} | {} {} | {} |",
+            m.shear_stress,
+            m.g_lr,
+            (m.g_lr - m0.g_lr) / m0.g_lr,
+            m.contacts,
+            m.backbone_contacts,
+            m.rattlers,
+            m.min_overlap,
+            made.join(" "),
+            broken.join(" "),
+            flips.join(" ")
+        );
+    }
+}
+
+#[test]
+#[ignore]
+fn strain_scan_hooke_phi_066() {
+    strain_scan(ContactLaw::Hooke);
+}
+
+#[test]
+#[ignore]
+fn strain_scan_hertz_phi_066() {
+    strain_scan(ContactLaw::Hertz);
 }

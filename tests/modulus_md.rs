@@ -69,7 +69,7 @@ fn oracle(law: ContactLaw) {
         m.g_lr
     );
     // Tighter: against the Hessian at the mean strain the only difference left is the
-    // finite frequency (measured 2e-6 Hooke, 1.3e-4 Hertz).
+    // finite frequency (measured -1.4e-7 Hooke, +5.1e-5 Hertz: docs/modulus.md).
     assert!(
         ((md.g_storage - m_mean.g_lr) / m_mean.g_lr).abs() < 1e-3,
         "{law:?}: MD G' {} vs G_lr(gamma0) {}",

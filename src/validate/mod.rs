@@ -150,16 +150,15 @@ pub struct Diff {
     pub ds_rel_range: f64,
     /// max |ΔP| / |P|.
     pub dp_rel: f64,
-    /// RMS of ΔS over steps ≥ 2, over the range of S, and RMS of ΔP over steps ≥ 2, over
-    /// the mean P: the norms whose convergence in Δt is measured. The maxima above cannot
-    /// converge pointwise: the dashpot force switches on and off at δ = 0, so the stress
-    /// jumps at every contact event, and the two codes' event times differ by O(Δt).
-    /// Steps 0 and 1 are left out because LAMMPS' `fix deform` has no rate before its first
-    /// end of step: its ghost images across y then carry no streaming velocity (sine
-    /// protocol), a stress error at two instants that does not shrink with Δt. The
-    /// LAMMPS-order mode reproduces both; the SLLOD mode does neither.
-    pub ds_rms_range: f64,
-    pub dp_rms_rel: f64,
+    /// Mean |ΔS| over the cycle, over the range of S, and mean |ΔP| over the mean P: the
+    /// norms whose convergence in Δt is measured. These are time integrals (L1 norms) of
+    /// the difference. Pointwise maxima cannot converge: the dashpot force switches on and
+    /// off at δ = 0, so the stress jumps at every contact event and the two codes' event
+    /// times differ by O(Δt): near an event the difference is the size of the jump however
+    /// small Δt is. A jump that lasts O(Δt) adds O(Δt) to an L1 norm (first order, like
+    /// the rest) but O(√Δt) to an RMS norm, so L1 is the norm that shows the order.
+    pub ds_mean_range: f64,
+    pub dp_mean_rel: f64,
     pub g_storage_lammps: f64,
     pub g_storage_granshear: f64,
     pub dg_storage_rel: f64,
@@ -373,30 +372,27 @@ pub fn diff(g: &(Traces, f64, f64), l: &(Traces, f64, f64)) -> Diff {
             (a.min(v), b.max(v))
         });
     let (mut ds, mut dp) = (0.0f64, 0.0f64);
-    let (mut s2, mut p2, mut pm) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut s1, mut p1, mut pm) = (0.0f64, 0.0f64, 0.0f64);
     let mut first = None;
     for k in 0..n {
         let d = (g.0.s[k] - l.0.s[k]).abs();
         let e = (g.0.p[k] - l.0.p[k]).abs();
         ds = ds.max(d);
         dp = dp.max(e / l.0.p[k].abs());
-        if k >= 2 {
-            s2 += d * d;
-            p2 += e * e;
-            pm += l.0.p[k].abs();
-        }
+        s1 += d;
+        p1 += e;
+        pm += l.0.p[k].abs();
         if first.is_none() && d > 1e-6 * smax {
             first = Some(k as u64);
         }
     }
-    let m = n.saturating_sub(2).max(1) as f64;
     Diff {
         steps: n,
         ds_rel: ds / smax,
         ds_rel_range: ds / (smax_v - smin_v),
         dp_rel: dp,
-        ds_rms_range: (s2 / m).sqrt() / (smax_v - smin_v),
-        dp_rms_rel: (p2 / m).sqrt() / (pm / m),
+        ds_mean_range: s1 / n as f64 / (smax_v - smin_v),
+        dp_mean_rel: p1 / pm,
         g_storage_lammps: l.1,
         g_storage_granshear: g.1,
         dg_storage_rel: ((g.1 - l.1) / l.1).abs(),

@@ -57,9 +57,9 @@ fn convergence_figure(path: &Path, results: &[CaseResult]) -> Result<bool, PlotE
         .log_x()
         .log_y();
     let mut p2 = Panel::new(
-        "SLLOD mode vs LAMMPS: RMS dS / range of S",
+        "SLLOD mode vs LAMMPS: mean |dS| / range of S",
         "dt [tau]",
-        "RMS dS/(max S - min S)",
+        "mean |dS|/(max S - min S)",
     )
     .log_x()
     .log_y();
@@ -79,7 +79,7 @@ fn convergence_figure(path: &Path, results: &[CaseResult]) -> Result<bool, PlotE
         let b: Vec<(f64, f64)> = s
             .sllod
             .iter()
-            .map(|(dt, d)| (*dt, d.ds_rms_range))
+            .map(|(dt, d)| (*dt, d.ds_mean_range))
             .collect();
         lo = lo.min(a.last().map(|p| p.1).unwrap_or(1.0));
         p1.push(Series::new(r.case.name.clone(), a, crate::plot::Style::LinePoints).with_color(k));
@@ -250,8 +250,8 @@ pub fn write(
         "## granshear's SLLOD leapfrog against LAMMPS: convergence in Δt\n"
     );
     let _ = writeln!(r, "Both codes integrate the same equations (lab-frame SLLOD = Newton + m γ̈ y x̂), so their difference is discretisation error. Expected order: **one**. LAMMPS computes the forces of step n with the image offset γ(t_(n−1))·L that `fix deform` set at the end of the previous step, so its stress lags the strain by one step, S_LAMMPS(t_n) ≈ S(γ(t_n − Δt)); both codes' dashpots see a half-step-old velocity. Each of these is O(Δt), so the difference shrinks as Δt¹; the observed order is log₂ of the ratio of successive differences.\n");
-    let _ = writeln!(r, "The order is measured on |ΔG′|/G′ and on RMS differences of S and P over the cycle (from step 2). The largest pointwise difference (given for information) cannot converge: the dashpot force switches on and off at δ = 0, so the stress jumps at every contact event, and the two codes' event times differ by O(Δt); near an event the pointwise difference is the size of the jump, however small Δt. Steps 0 and 1 are left out of the RMS because LAMMPS' `fix deform` has no rate before its first end of step: with the sine protocol, which starts at the largest rate, its ghost images across y then carry no streaming velocity, so every contact across that boundary has a spurious dashpot force γ̇L·η for two force evaluations, and the P of step 0 holds the lab-frame kinetic energy (docs/lammps_step_order.md, point 4): a stress error at two instants that does not shrink with Δt. The LAMMPS-order mode reproduces both (tables above); the SLLOD mode does neither.\n");
-    let _ = writeln!(r, "| case | Δt | \\|ΔG′\\|/G′ | order | RMS ΔS / range(S) | order | RMS ΔP / ⟨P⟩ | order | max\\|ΔS\\|/range(S) | max \\|ΔP\\|/P |");
+    let _ = writeln!(r, "The order is measured on |ΔG′|/G′ and on the mean absolute differences of S and P over the cycle (time integrals, L1). The largest pointwise difference (given for information) cannot converge: the dashpot force switches on and off at δ = 0, so the stress jumps at every contact event, and the two codes' event times differ by O(Δt); near an event the pointwise difference is the size of the jump, however small Δt. Such a jump lasts O(Δt), so it adds O(Δt) to a time integral of |ΔS| (first order, like the rest) but O(√Δt) to an RMS (measured: RMS orders between 0.5 and 1 where events dominate), which is why the L1 norm is the one that shows the order. The sine protocol adds a second non-convergent pointwise term: LAMMPS' `fix deform` has no rate before its first end of step, so at steps 0 and 1 its ghost images across y carry no streaming velocity and every contact across that boundary has a spurious dashpot force ηγ̇L (docs/lammps_step_order.md, point 4); that is the large max|ΔS| of the sine rows. The LAMMPS-order mode reproduces both (tables above); the SLLOD mode does neither.\n");
+    let _ = writeln!(r, "| case | Δt | \\|ΔG′\\|/G′ | order | mean \\|ΔS\\| / range(S) | order | mean \\|ΔP\\| / ⟨P⟩ | order | max\\|ΔS\\|/range(S) | max \\|ΔP\\|/P |");
     let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|---|");
     for c in results.iter().filter(|c| c.case.convergence) {
         let s = &c.seeds[0].sllod;
@@ -266,10 +266,10 @@ pub fn write(
                 if k == 0 { c.case.name.as_str() } else { "" },
                 e(d.dg_storage_rel),
                 o(&|x| x.dg_storage_rel),
-                e(d.ds_rms_range),
-                o(&|x| x.ds_rms_range),
-                e(d.dp_rms_rel),
-                o(&|x| x.dp_rms_rel),
+                e(d.ds_mean_range),
+                o(&|x| x.ds_mean_range),
+                e(d.dp_mean_rel),
+                o(&|x| x.dp_mean_rel),
                 e(d.ds_rel_range),
                 e(d.dp_rel)
             );
@@ -281,7 +281,7 @@ pub fn write(
     let _ = writeln!(r, "For the cases without a convergence study (N = 1000, large amplitude) the SLLOD mode at Δt = 0.2 gives:\n");
     let _ = writeln!(
         r,
-        "| case | seed | \\|ΔG′\\|/G′ | RMS ΔS / range(S) | max\\|ΔS\\|/range(S) |"
+        "| case | seed | \\|ΔG′\\|/G′ | mean \\|ΔS\\| / range(S) | max\\|ΔS\\|/range(S) |"
     );
     let _ = writeln!(r, "|---|---|---|---|---|");
     for c in results.iter().filter(|c| !c.case.convergence) {
@@ -293,7 +293,7 @@ pub fn write(
                 c.case.name,
                 s.seed,
                 e(d.dg_storage_rel),
-                e(d.ds_rms_range),
+                e(d.ds_mean_range),
                 e(d.ds_rel_range)
             );
         }
