@@ -39,7 +39,7 @@ pub const CHUNK: usize = 64;
 /// Fewest chunks a parallel task takes: small systems then run inline on the calling
 /// thread, where waking a second thread would cost more than the work. Splitting never
 /// changes results, since chunk partials are always combined in chunk order.
-pub const MIN_TASK_CHUNKS: usize = 8;
+pub const MIN_TASK_CHUNKS: usize = 24;
 
 #[derive(Debug, thiserror::Error)]
 pub enum NeighborError {

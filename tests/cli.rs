@@ -177,12 +177,13 @@ fn info_prints_box_and_cost() {
 
 #[test]
 fn one_and_two_threads_give_bit_identical_traces() {
-    // Large enough (2000 grains = 32 chunks) that the work is split between threads.
+    // Large enough (4000 grains = 63 chunks of 64, at least 24 chunks per task) that every
+    // parallel loop is split between the two threads.
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("t.toml");
     std::fs::write(
         &scene,
-        "name = \"threads\"\nn = 2000\nphi = 0.66\nseed = 9\n[preparation]\nmethod = \"damped\"\ndrag = 0.01\n\
+        "name = \"threads\"\nn = 4000\nphi = 0.66\nseed = 9\n[preparation]\nmethod = \"damped\"\ndrag = 0.01\n\
          [[stage]]\nprotocol = \"sine\"\ngamma0 = 0.05\nomega = 0.05\n[output]\nsample_every = 1\nplots = false\n",
     )
     .unwrap();
