@@ -41,6 +41,11 @@ pub const CHUNK: usize = 64;
 /// changes results, since chunk partials are always combined in chunk order.
 pub const MIN_TASK_CHUNKS: usize = 24;
 
+/// Row width of a first build, and the margin added when a row outgrows the width: rows
+/// hold a grain's larger-id neighbours within `d_ij + skin`, about 6 at φ ≈ 0.66 with skin 0.1.
+const DEFAULT_WIDTH: usize = 16;
+const WIDTH_MARGIN: usize = 4;
+
 #[derive(Debug, thiserror::Error)]
 pub enum NeighborError {
     #[error(
@@ -228,6 +233,7 @@ impl NeighborList {
             self.bin(sys, ncell);
         }
         let skin = self.skin;
+        let half_l = 0.5 * l;
         let pos = &sys.pos;
         let diam = &sys.diam;
         let cells = CellView {
@@ -243,7 +249,20 @@ impl NeighborList {
             let mut test = |j: usize, ny: i32, nz: i32| {
                 let rj = pos[j];
                 let mut dx = ri[0] - rj[0] - ny as f64 * off;
-                let nx = (dx / l).round();
+                // |dx| < 1.5 L (positions in [0, L), reduced offset in [-L/2, L/2]), so
+                // comparisons find the nearest x image without a call to `round`.
+                let nx = if dx > half_l {
+                    1.0
+                } else if dx < -half_l {
+                    -1.0
+                } else {
+                    0.0
+                };
+                let nx = if (dx - nx * l).abs() > half_l {
+                    (dx / l).round()
+                } else {
+                    nx
+                };
                 dx -= nx * l;
                 let dy = ri[1] - rj[1] - ny as f64 * l;
                 let dz = ri[2] - rj[2] - nz as f64 * l;
@@ -269,38 +288,47 @@ impl NeighborList {
             }
         };
 
-        // Pass 1: row lengths.
+        // Fill each row and sort it by neighbour id, at the width of the last build; only
+        // when a row outgrows it is the width raised (with a margin) and the fill redone.
         self.count.resize(n, 0);
-        self.count
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .with_min_len(MIN_TASK_CHUNKS)
-            .for_each(|(c, cnt)| {
-                for (k, out) in cnt.iter_mut().enumerate() {
-                    let mut m = 0u32;
-                    scan(c * CHUNK + k, &mut |_| m += 1);
-                    *out = m;
-                }
-            });
-        let w = self.count.iter().copied().max().unwrap_or(0) as usize;
-        self.width = w.max(1);
-        let w = self.width;
-        // Pass 2: fill and sort each row by neighbour id.
-        self.slots.resize(n * w, 0);
-        self.slots
-            .par_chunks_mut(CHUNK * w)
-            .enumerate()
-            .with_min_len(MIN_TASK_CHUNKS)
-            .for_each(|(c, rows)| {
-                for (k, row) in rows.chunks_mut(w).enumerate() {
-                    let mut m = 0usize;
-                    scan(c * CHUNK + k, &mut |v| {
-                        row[m] = v;
-                        m += 1;
-                    });
-                    row[..m].sort_unstable();
-                }
-            });
+        let mut w = if self.width == 0 {
+            DEFAULT_WIDTH
+        } else {
+            self.width
+        };
+        loop {
+            self.slots.resize(n * w, 0);
+            let longest = self
+                .slots
+                .par_chunks_mut(CHUNK * w)
+                .zip(self.count.par_chunks_mut(CHUNK))
+                .enumerate()
+                .with_min_len(MIN_TASK_CHUNKS)
+                .map(|(c, (rows, cnt))| {
+                    let mut longest = 0usize;
+                    for (k, (row, out)) in rows.chunks_mut(w).zip(cnt.iter_mut()).enumerate() {
+                        let mut m = 0usize;
+                        scan(c * CHUNK + k, &mut |v| {
+                            if m < w {
+                                row[m] = v;
+                            }
+                            m += 1;
+                        });
+                        if m <= w {
+                            row[..m].sort_unstable();
+                        }
+                        *out = m as u32;
+                        longest = longest.max(m);
+                    }
+                    longest
+                })
+                .reduce(|| 0, usize::max);
+            if longest <= w {
+                break;
+            }
+            w = longest + WIDTH_MARGIN;
+        }
+        self.width = w;
         // Column (transposed) index, ascending row id within each column.
         self.col_start.clear();
         self.col_start.resize(n + 1, 0);
@@ -385,6 +413,7 @@ impl CellView<'_> {
         mut f: impl FnMut(usize, i32, i32),
     ) {
         let nc = self.ncell as i64;
+        let bias = (4 * nc) as f64;
         let c = self.cell_of[i] as i64;
         let cy = (c / nc) % nc;
         let cz = c / (nc * nc);
@@ -393,8 +422,10 @@ impl CellView<'_> {
             for dy in -1..=1 {
                 let (y, ny) = wrap_cell(cy + dy, nc);
                 let xc = ri[0] - ny as f64 * off;
-                let lo = ((xc - cut) / self.cs).floor() as i64;
-                let hi = ((xc + cut) / self.cs).floor() as i64;
+                // floor of arguments above −4 nc, by truncation of a shifted value (no
+                // call to `floor`); |xc| < 1.5 L keeps them there.
+                let lo = ((xc - cut) / self.cs + bias) as i64 - 4 * nc;
+                let hi = ((xc + cut) / self.cs + bias) as i64 - 4 * nc;
                 for cxr in lo..=hi {
                     let x = cxr.rem_euclid(nc);
                     let cell = (x + nc * (y + nc * z)) as usize;

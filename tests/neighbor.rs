@@ -61,3 +61,62 @@ fn every_overlapping_pair_is_listed_up_to_strain_two() {
     );
     assert!(checked_pairs > 1000);
 }
+
+/// At any skin the list holds exactly the pairs within `d_ij + skin` (brute force, minimum
+/// image under the offset), each row ascending. The large skins make rows longer than the
+/// first build's width, so the list must grow its width and refill.
+#[test]
+fn list_is_exactly_the_pairs_within_the_cutoff_at_any_skin() {
+    let n = 500;
+    let mut sys = granshear::prepare::random_system(n, 0.5, &MIX, 3);
+    for (skin, gamma) in [(0.1, 0.0), (0.3, 0.37), (0.9, 1.6), (0.05, 2.0)] {
+        sys.space.offset = gamma * sys.space.l;
+        let mut nl = granshear::neighbor::NeighborList::new(skin);
+        nl.build(&mut sys).unwrap();
+        let listed: HashMap<(usize, usize), [i32; 3]> =
+            nl.pairs().map(|(i, j, img)| ((i, j), img)).collect();
+        assert_eq!(listed.len(), nl.len(), "a pair is listed twice");
+        let mut expected = 0usize;
+        let mut longest = 0usize;
+        for i in 0..n {
+            let row: Vec<usize> = nl.pairs().filter(|p| p.0 == i).map(|p| p.1).collect();
+            assert!(row.windows(2).all(|w| w[0] < w[1]), "row {i} not ascending");
+            longest = longest.max(row.len());
+            for j in i + 1..n {
+                let (d, img) = sys.space.min_image(sys.pos[i], sys.pos[j]);
+                let rc = 0.5 * (sys.diam[i] + sys.diam[j]) + skin;
+                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                if (r2 - rc * rc).abs() < 1e-9 {
+                    continue; // on the cut-off: either answer is right
+                }
+                if r2 < rc * rc {
+                    expected += 1;
+                    let got = listed.get(&(i, j)).unwrap_or_else(|| {
+                        panic!("skin {skin}, gamma {gamma}: pair ({i}, {j}) missing")
+                    });
+                    // Images are stored relative to the reduced offset: compare separations.
+                    let sh = nl.shift_table(&sys.space)[code_of(*got) as usize];
+                    for c in 0..3 {
+                        let e = sys.pos[i][c] - sys.pos[j][c] - sh[c];
+                        assert!(
+                            (e - d[c]).abs() < 1e-9,
+                            "skin {skin}: pair ({i}, {j}) image {got:?}, minimum image {img:?}"
+                        );
+                    }
+                } else {
+                    assert!(
+                        !listed.contains_key(&(i, j)),
+                        "skin {skin}: pair ({i}, {j}) beyond the cut-off is listed"
+                    );
+                }
+            }
+        }
+        assert!(expected > n, "too few pairs ({expected}) to test anything");
+        if skin > 0.8 {
+            assert!(
+                longest > 16,
+                "rows of {longest} do not exercise the width growth"
+            );
+        }
+    }
+}
