@@ -11,6 +11,7 @@ pub mod minimize;
 pub mod modulus;
 pub mod neighbor;
 pub mod observe;
+pub mod order;
 pub mod par;
 pub mod plot;
 pub mod prepare;

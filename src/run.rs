@@ -22,6 +22,7 @@ use crate::io::dump::write_frame;
 use crate::io::trace::{write_cycles, TraceWriter};
 use crate::neighbor::NeighborError;
 use crate::observe::{stage_result, CycleAccumulator, CycleResult, StageResult};
+use crate::order::Reorder;
 use crate::par::on_pool;
 use crate::plot::{write_figure, Panel, PlotError, Series};
 use crate::prepare::{random_system, relax, static_report, PrepError, PrepReport};
@@ -214,6 +215,17 @@ fn shear_run(
     let snap_path = out_dir.join("snapshots.lammpstrj");
     let mut snaps = AtomicFile::create(&snap_path).map_err(io_err(&snap_path))?;
     write_frame(&mut snaps, 0, &eng.sys, None, &[]).map_err(io_err(&snap_path))?;
+    // Shear in spatial memory order (`order`); outputs go back to the original ids.
+    let order = scene.neighbor.sort.then(|| Reorder::spatial(&eng.sys, 1.0));
+    if let Some(o) = &order {
+        let offset0 = eng.offset0;
+        eng = Engine::new(o.system_to_internal(&eng.sys), eng.ff, scene.neighbor.skin);
+        eng.offset0 = offset0;
+    }
+    let original = |eng: &Engine, v: Vec<[f64; 3]>| match &order {
+        Some(o) => (o.system_to_original(&eng.sys), o.to_original(&v)),
+        None => (eng.sys.clone(), v),
+    };
 
     let mut integ = match scene.integrator {
         IntegratorKind::Sllod => Stepper::Sllod(SllodLeapfrog::new()),
@@ -252,8 +264,8 @@ fn shear_run(
             let snap_due =
                 scene.output.snapshot_every > 0 && done % scene.output.snapshot_every == 0;
             if snap_due || done == clock.start_step + clock.steps() {
-                let v = integ.lab_velocities(&eng, &sched, done);
-                write_frame(&mut snaps, integ.state_step(n), &eng.sys, Some(&v), &[])
+                let (sys, v) = original(&eng, integ.lab_velocities(&eng, &sched, done));
+                write_frame(&mut snaps, integ.state_step(n), &sys, Some(&v), &[])
                     .map_err(io_err(&snap_path))?;
             }
             if done % 1000 == 0 || done == total {
@@ -268,10 +280,10 @@ fn shear_run(
     let cyc_path = out_dir.join("cycles.csv");
     write_cycles(&cyc_path, &title, &cycles).map_err(io_err(&cyc_path))?;
     let fin = out_dir.join("final.data");
-    let v = integ.lab_velocities(&eng, &sched, total);
+    let (sys, v) = original(&eng, integ.lab_velocities(&eng, &sched, total));
     write_data(
         &fin,
-        &eng.sys,
+        &sys,
         Some(&v),
         &format!("{title}; final configuration after {total} shear steps (lab velocities at the last half step)"),
     )

@@ -164,11 +164,18 @@ pub struct NeighborCfg {
     /// Verlet skin (d0).
     #[serde(default = "d_skin")]
     pub skin: f64,
+    /// Renumber the grains internally in spatial (Morton) order before shearing, for
+    /// memory locality (`order`); outputs keep the original ids.
+    #[serde(default = "d_true")]
+    pub sort: bool,
 }
 
 impl Default for NeighborCfg {
     fn default() -> Self {
-        Self { skin: d_skin() }
+        Self {
+            skin: d_skin(),
+            sort: true,
+        }
     }
 }
 

@@ -258,7 +258,10 @@ fn base_scene(case: &Case, seed: u64) -> Scene {
             snapshot_every: 0,
             plots: false,
         },
-        neighbor: NeighborCfg { skin: SKIN },
+        neighbor: NeighborCfg {
+            skin: SKIN,
+            sort: true,
+        },
     }
 }
 
