@@ -1,13 +1,14 @@
 //! Criterion benchmark of one shear step (forces, kick, drift, neighbour test) of both
-//! integrators on relaxed packings at φ = 0.66, Δ = 1. Report atom-steps/s =
-//! N / (time per step). Run: `cargo bench --bench step` (add `-- --quick` for a short run;
-//! RAYON_NUM_THREADS=1 for one core).
+//! integrators on relaxed packings at φ = 0.66, Δ = 1, in the spatial memory order a run
+//! uses. Report atom-steps/s = N / (time per step). Run: `cargo bench --bench step` (add
+//! `-- --quick` for a short run; RAYON_NUM_THREADS=1 for one core).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
 use granshear::contact::ContactLaw;
 use granshear::engine::Engine;
 use granshear::forces::ForceField;
 use granshear::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
+use granshear::order::Reorder;
 use granshear::par::on_pool;
 use granshear::prepare::{random_system, relax};
 use granshear::protocol::{Schedule, StageSpec, Waveform};
@@ -30,7 +31,9 @@ fn packing(n: usize) -> Engine {
         ..Preparation::default()
     };
     on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {})).expect("packing relaxes");
-    eng
+    // As a run does before shearing: grains renumbered in spatial order (src/order.rs).
+    let sorted = Reorder::spatial(&eng.sys, 1.0).system_to_internal(&eng.sys);
+    Engine::new(sorted, eng.ff, 0.2)
 }
 
 fn bench(c: &mut Criterion) {
