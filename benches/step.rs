@@ -32,7 +32,7 @@ fn packing(n: usize) -> Engine {
     };
     on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {})).expect("packing relaxes");
     // As a run does before shearing: grains renumbered in spatial order (src/order.rs).
-    let sorted = Reorder::spatial(&eng.sys, 1.0).system_to_internal(&eng.sys);
+    let sorted = Reorder::spatial(&eng.sys).system_to_internal(&eng.sys);
     Engine::new(sorted, eng.ff, 0.2)
 }
 

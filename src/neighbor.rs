@@ -41,8 +41,8 @@ pub const CHUNK: usize = 64;
 /// changes results, since chunk partials are always combined in chunk order.
 pub const MIN_TASK_CHUNKS: usize = 24;
 
-/// Row width of a first build, and the margin added when a row outgrows the width: rows
-/// hold a grain's larger-id neighbours within `d_ij + skin`, about 6 at φ ≈ 0.66 with skin 0.1.
+/// Row width of a first build (a guess; the width adapts), and the margin added when a row
+/// outgrows the width, so that a slowly denser list does not refill at every build.
 const DEFAULT_WIDTH: usize = 16;
 const WIDTH_MARGIN: usize = 4;
 
@@ -258,12 +258,8 @@ impl NeighborList {
                 } else {
                     0.0
                 };
-                let nx = if (dx - nx * l).abs() > half_l {
-                    (dx / l).round()
-                } else {
-                    nx
-                };
                 dx -= nx * l;
+                debug_assert!(dx.abs() <= half_l * (1.0 + 1e-12), "x image not nearest");
                 let dy = ri[1] - rj[1] - ny as f64 * l;
                 let dz = ri[2] - rj[2] - nz as f64 * l;
                 let rc = 0.5 * (di + diam[j]) + skin;

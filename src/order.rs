@@ -15,10 +15,16 @@
 
 use crate::system::System;
 
-/// A renumbering of the grains: internal grain `k` is original grain `orig[k]`.
+/// Edge of the cells whose Morton order numbers the grains (d0): about one grain diameter,
+/// so that a cell holds a grain or two.
+pub const CELL: f64 = 1.0;
+
+/// A renumbering of the grains: internal grain `k` is original grain `orig[k]`, and
+/// original grain `o` is internal grain `internal[o]`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Reorder {
     orig: Vec<u32>,
+    internal: Vec<u32>,
 }
 
 /// Spread the low 10 bits of `v` to every third bit (Morton interleave).
@@ -31,18 +37,29 @@ fn spread3(v: u32) -> u64 {
     x
 }
 
-impl Reorder {
-    /// The identity (no renumbering) for `n` grains.
-    pub fn identity(n: usize) -> Self {
-        Self {
-            orig: (0..n as u32).collect(),
-        }
-    }
+/// `out[k] = v[from[k]]`.
+fn gather<T: Copy>(from: &[u32], v: &[T]) -> Vec<T> {
+    from.iter().map(|&f| v[f as usize]).collect()
+}
 
-    /// Morton order of cells of edge about `cell` (d0), ties by original id.
-    pub fn spatial(sys: &System, cell: f64) -> Self {
+/// The system with every per-grain array gathered by `from`.
+fn gather_system(from: &[u32], sys: &System) -> System {
+    System {
+        space: sys.space,
+        pos: gather(from, &sys.pos),
+        mom: gather(from, &sys.mom),
+        diam: gather(from, &sys.diam),
+        species: gather(from, &sys.species),
+        species_diameters: sys.species_diameters.clone(),
+        mass: sys.mass,
+    }
+}
+
+impl Reorder {
+    /// Morton order of cells of edge about [`CELL`], ties by original id.
+    pub fn spatial(sys: &System) -> Self {
         let l = sys.space.l;
-        let nc = ((l / cell).floor() as u32).clamp(1, 1024);
+        let nc = ((l / CELL).floor() as u32).clamp(1, 1024);
         let cs = l / nc as f64;
         let idx = |x: f64| ((x.rem_euclid(l) / cs) as u32).min(nc - 1);
         let mut keyed: Vec<(u64, u32)> = sys
@@ -56,57 +73,27 @@ impl Reorder {
             })
             .collect();
         keyed.sort_unstable();
-        Self {
-            orig: keyed.into_iter().map(|(_, i)| i).collect(),
+        let orig: Vec<u32> = keyed.into_iter().map(|(_, i)| i).collect();
+        let mut internal = vec![0u32; orig.len()];
+        for (k, &o) in orig.iter().enumerate() {
+            internal[o as usize] = k as u32;
         }
-    }
-
-    pub fn len(&self) -> usize {
-        self.orig.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.orig.is_empty()
-    }
-
-    /// Per-grain values in internal order from values in original order.
-    pub fn to_internal<T: Copy>(&self, v: &[T]) -> Vec<T> {
-        self.orig.iter().map(|&o| v[o as usize]).collect()
+        Self { orig, internal }
     }
 
     /// Per-grain values in original order from values in internal order.
-    pub fn to_original<T: Copy + Default>(&self, v: &[T]) -> Vec<T> {
-        let mut out = vec![T::default(); v.len()];
-        for (k, &o) in self.orig.iter().enumerate() {
-            out[o as usize] = v[k];
-        }
-        out
+    pub fn to_original<T: Copy>(&self, v: &[T]) -> Vec<T> {
+        gather(&self.internal, v)
     }
 
     /// The system renumbered into internal order.
     pub fn system_to_internal(&self, sys: &System) -> System {
-        System {
-            space: sys.space,
-            pos: self.to_internal(&sys.pos),
-            mom: self.to_internal(&sys.mom),
-            diam: self.to_internal(&sys.diam),
-            species: self.to_internal(&sys.species),
-            species_diameters: sys.species_diameters.clone(),
-            mass: sys.mass,
-        }
+        gather_system(&self.orig, sys)
     }
 
     /// The system back in original order (for output).
     pub fn system_to_original(&self, sys: &System) -> System {
-        System {
-            space: sys.space,
-            pos: self.to_original(&sys.pos),
-            mom: self.to_original(&sys.mom),
-            diam: self.to_original(&sys.diam),
-            species: self.to_original(&sys.species),
-            species_diameters: sys.species_diameters.clone(),
-            mass: sys.mass,
-        }
+        gather_system(&self.internal, sys)
     }
 }
 
@@ -118,7 +105,7 @@ mod tests {
     #[test]
     fn renumbering_round_trips_and_is_local() {
         let sys = random_system(2000, 0.6, &[0.7, 0.8, 0.9, 1.0], 4);
-        let o = Reorder::spatial(&sys, 1.0);
+        let o = Reorder::spatial(&sys);
         let mut seen = o.orig.clone();
         seen.sort_unstable();
         assert_eq!(seen, (0..2000).collect::<Vec<u32>>(), "not a permutation");
@@ -143,9 +130,7 @@ mod tests {
             mean_step(&inner),
             mean_step(&sys)
         );
-        assert_eq!(
-            Reorder::identity(5).to_internal(&[1, 2, 3, 4, 5]),
-            [1, 2, 3, 4, 5]
-        );
+        let ids: Vec<u32> = (0..2000).collect();
+        assert_eq!(o.to_original(&gather(&o.orig, &ids)), ids);
     }
 }

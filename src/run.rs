@@ -7,6 +7,7 @@
 //! `analysis::table`), `final.data`, `snapshots.lammpstrj`, `trace.png`. Every
 //! file is written under a temporary name and renamed when complete.
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -28,6 +29,7 @@ use crate::plot::{write_figure, Panel, PlotError, Series};
 use crate::prepare::{random_system, relax, static_report, PrepError, PrepReport};
 use crate::protocol::Schedule;
 use crate::scene::{IntegratorKind, PrepMethod, Scene, SceneError};
+use crate::system::System;
 
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
@@ -216,16 +218,12 @@ fn shear_run(
     let mut snaps = AtomicFile::create(&snap_path).map_err(io_err(&snap_path))?;
     write_frame(&mut snaps, 0, &eng.sys, None, &[]).map_err(io_err(&snap_path))?;
     // Shear in spatial memory order (`order`); outputs go back to the original ids.
-    let order = scene.neighbor.sort.then(|| Reorder::spatial(&eng.sys, 1.0));
+    let order = scene.neighbor.sort.then(|| Reorder::spatial(&eng.sys));
     if let Some(o) = &order {
         let offset0 = eng.offset0;
         eng = Engine::new(o.system_to_internal(&eng.sys), eng.ff, scene.neighbor.skin);
         eng.offset0 = offset0;
     }
-    let original = |eng: &Engine, v: Vec<[f64; 3]>| match &order {
-        Some(o) => (o.system_to_original(&eng.sys), o.to_original(&v)),
-        None => (eng.sys.clone(), v),
-    };
 
     let mut integ = match scene.integrator {
         IntegratorKind::Sllod => Stepper::Sllod(SllodLeapfrog::new()),
@@ -264,7 +262,8 @@ fn shear_run(
             let snap_due =
                 scene.output.snapshot_every > 0 && done % scene.output.snapshot_every == 0;
             if snap_due || done == clock.start_step + clock.steps() {
-                let (sys, v) = original(&eng, integ.lab_velocities(&eng, &sched, done));
+                let v = integ.lab_velocities(&eng, &sched, done);
+                let (sys, v) = in_original_order(order.as_ref(), &eng, v);
                 write_frame(&mut snaps, integ.state_step(n), &sys, Some(&v), &[])
                     .map_err(io_err(&snap_path))?;
             }
@@ -280,7 +279,8 @@ fn shear_run(
     let cyc_path = out_dir.join("cycles.csv");
     write_cycles(&cyc_path, &title, &cycles).map_err(io_err(&cyc_path))?;
     let fin = out_dir.join("final.data");
-    let (sys, v) = original(&eng, integ.lab_velocities(&eng, &sched, total));
+    let v = integ.lab_velocities(&eng, &sched, total);
+    let (sys, v) = in_original_order(order.as_ref(), &eng, v);
     write_data(
         &fin,
         &sys,
@@ -352,6 +352,21 @@ fn shear_run(
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
     write_string_atomic(&js, &(text + "\n")).map_err(io_err(&js))?;
     Ok(summary)
+}
+
+/// The system and lab velocities `v` in the original id order, for output.
+fn in_original_order<'a>(
+    order: Option<&Reorder>,
+    eng: &'a Engine,
+    v: Vec<[f64; 3]>,
+) -> (Cow<'a, System>, Vec<[f64; 3]>) {
+    match order {
+        Some(o) => (
+            Cow::Owned(o.system_to_original(&eng.sys)),
+            o.to_original(&v),
+        ),
+        None => (Cow::Borrowed(&eng.sys), v),
+    }
 }
 
 /// trace.png: S against γ (the loop of the paper's Fig. st_ga), S(t) and P(t).

@@ -2,7 +2,7 @@
 //! small-amplitude cases (both laws, both protocols, γ0 = 1e-5 at φ = 0.66 and 1e-4 at
 //! φ = 0.70) and one large-amplitude case over 8 seeds, with the targets of
 //! validation/REPORT.md. LAMMPS missing is a failure, not a skip.
-use granshear::validate::{cases, paired, report, run_all, Amplitude, Options};
+use granshear::validate::{cases, report, run_all, Amplitude, Options};
 
 #[test]
 fn quick_validation_against_lammps_meets_its_targets() {
@@ -60,17 +60,7 @@ fn quick_validation_against_lammps_meets_its_targets() {
                 }
             }
             Amplitude::Large => {
-                let v: Vec<(f64, f64)> = r
-                    .seeds
-                    .iter()
-                    .map(|s| {
-                        (
-                            s.lammps_mode.g_storage_granshear,
-                            s.lammps_mode.g_storage_lammps,
-                        )
-                    })
-                    .collect();
-                let p = paired(&v);
+                let (_, p) = r.paired_g_storage();
                 assert!(p.n >= 8);
                 assert!(
                     p.pass,

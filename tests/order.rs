@@ -54,13 +54,14 @@ fn sorted_and_unsorted_runs_write_the_same_grains() {
         assert_eq!(read_dump(&a.join("snapshots.lammpstrj")).unwrap().len(), 2);
         for (x, y) in la.iter().zip(&lb) {
             for (u, v) in x.split_whitespace().zip(y.split_whitespace()) {
-                match (u.parse::<i64>(), v.parse::<f64>()) {
-                    (Ok(iu), _) => assert_eq!(u, v, "{integ}: dump row {x} vs {y} ({iu})"),
-                    (_, Ok(fv)) => {
-                        let fu: f64 = u.parse().unwrap();
-                        assert!((fu - fv).abs() < 1e-9, "{integ}: dump {x} vs {y}");
+                let is_int = |t: &str| t.parse::<i64>().is_ok();
+                match (u.parse::<f64>(), v.parse::<f64>()) {
+                    // ids, types, counts, timesteps: exactly equal
+                    _ if is_int(u) && is_int(v) => assert_eq!(u, v, "{integ}: {x} vs {y}"),
+                    (Ok(fu), Ok(fv)) => {
+                        assert!((fu - fv).abs() < 1e-9, "{integ}: dump {x} vs {y}")
                     }
-                    _ => assert_eq!(u, v),
+                    _ => assert_eq!(u, v, "{integ}: dump header {x} vs {y}"),
                 }
             }
         }

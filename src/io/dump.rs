@@ -98,24 +98,15 @@ impl DumpFrame {
             self.hi[1] - self.lo[1],
             self.hi[2] - self.lo[2],
         ];
-        if let (Some(a), Some(b), Some(c)) = (self.column("x"), self.column("y"), self.column("z"))
-        {
-            return Some(
-                self.rows
-                    .iter()
-                    .map(|r| [r[a] - self.lo[0], r[b] - self.lo[1], r[c] - self.lo[2]])
-                    .collect(),
-            );
-        }
-        if let (Some(a), Some(b), Some(c)) =
-            (self.column("xu"), self.column("yu"), self.column("zu"))
-        {
-            return Some(
-                self.rows
-                    .iter()
-                    .map(|r| [r[a] - self.lo[0], r[b] - self.lo[1], r[c] - self.lo[2]])
-                    .collect(),
-            );
+        for [x, y, z] in [["x", "y", "z"], ["xu", "yu", "zu"]] {
+            if let (Some(a), Some(b), Some(c)) = (self.column(x), self.column(y), self.column(z)) {
+                return Some(
+                    self.rows
+                        .iter()
+                        .map(|r| [r[a] - self.lo[0], r[b] - self.lo[1], r[c] - self.lo[2]])
+                        .collect(),
+                );
+            }
         }
         if let (Some(a), Some(b), Some(c)) =
             (self.column("xs"), self.column("ys"), self.column("zs"))

@@ -195,6 +195,24 @@ pub struct CaseResult {
     pub wall_s: f64,
 }
 
+impl CaseResult {
+    /// (granshear, LAMMPS) G′ of the LAMMPS-order mode per seed, and their paired statistics.
+    pub fn paired_g_storage(&self) -> (Vec<(f64, f64)>, Paired) {
+        let v: Vec<(f64, f64)> = self
+            .seeds
+            .iter()
+            .map(|s| {
+                (
+                    s.lammps_mode.g_storage_granshear,
+                    s.lammps_mode.g_storage_lammps,
+                )
+            })
+            .collect();
+        let p = paired(&v);
+        (v, p)
+    }
+}
+
 pub struct Options {
     pub full: bool,
     /// Where REPORT.md, results.json and figures/ go.
@@ -551,8 +569,13 @@ pub struct Paired {
     pub se: f64,
     /// Largest |ΔG′|/G′ over the seeds.
     pub max_rel: f64,
+    /// Whether every difference is round-off (max |ΔG′|/G′ ≤ [`ROUND_OFF`]).
+    pub round_off: bool,
     pub pass: bool,
 }
+
+/// Largest |ΔG′|/G′ that counts as round-off in the paired test.
+pub const ROUND_OFF: f64 = 1e-9;
 
 pub fn paired(values: &[(f64, f64)]) -> Paired {
     // values: (granshear, lammps) per seed
@@ -567,12 +590,14 @@ pub fn paired(values: &[(f64, f64)]) -> Paired {
         .fold(0.0, f64::max);
     // When the trajectories never part, every difference is round-off and the t-test on
     // round-off is meaningless: then the codes agree outright.
-    let pass = n >= 8 && (mean.abs() <= 3.0 * se || max_rel <= 1e-9);
+    let round_off = max_rel <= ROUND_OFF;
+    let pass = n >= 8 && (mean.abs() <= 3.0 * se || round_off);
     Paired {
         n,
         mean,
         se,
         max_rel,
+        round_off,
         pass,
     }
 }

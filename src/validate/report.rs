@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::{paired, Amplitude, Case, CaseResult, Options, Traces, DTS};
+use super::{Amplitude, Case, CaseResult, Options, Traces, DTS, ROUND_OFF};
 use crate::plot::{write_figure, Panel, PlotError, Series};
 
 /// Overlay of S(t) and P(t) from both codes and their differences on a log axis.
@@ -202,17 +202,7 @@ pub fn write(
     let _ = writeln!(r, "| case | seeds | mean ΔG′ | s.e. | max \\|ΔG′\\|/G′ | steps where the traces part (per seed) | mean G′ (LAMMPS) | pass |");
     let _ = writeln!(r, "|---|---|---|---|---|---|---|---|");
     for c in results.iter().filter(|c| c.case.kind == Amplitude::Large) {
-        let v: Vec<(f64, f64)> = c
-            .seeds
-            .iter()
-            .map(|s| {
-                (
-                    s.lammps_mode.g_storage_granshear,
-                    s.lammps_mode.g_storage_lammps,
-                )
-            })
-            .collect();
-        let p = paired(&v);
+        let (v, p) = c.paired_g_storage();
         all_pass &= p.pass;
         let parts: Vec<String> = c
             .seeds
@@ -235,10 +225,14 @@ pub fn write(
             e(p.max_rel),
             parts.join(", "),
             gl,
-            if p.pass { "yes" } else { "**no**" }
+            match (p.pass, p.mean.abs() <= 3.0 * p.se) {
+                (true, true) => "yes",
+                (true, false) => "yes (round-off)",
+                _ => "**no**",
+            }
         );
     }
-    let _ = writeln!(r, "\nWhere the traces never part, every paired difference is round-off and the test is passed outright (a t-test on round-off means nothing).\n");
+    let _ = writeln!(r, "\nWhere every seed's |ΔG′|/G′ ≤ {ROUND_OFF:e}, the traces never part and the paired differences are round-off; a t-test on round-off means nothing, so such a case passes outright. \"yes (round-off)\" marks a case that passes only that way (its mean is beyond 3 s.e.).\n");
     let _ = writeln!(
         r,
         "All LAMMPS-order targets met: **{}**.\n",
