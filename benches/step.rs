@@ -4,15 +4,15 @@
 //! `-- --quick` for a short run; RAYON_NUM_THREADS=1 for one core).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
-use granshear::contact::ContactLaw;
-use granshear::engine::Engine;
-use granshear::forces::ForceField;
-use granshear::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
-use granshear::order::Reorder;
-use granshear::par::on_pool;
-use granshear::prepare::{random_system, relax};
-use granshear::protocol::{Schedule, StageSpec, Waveform};
-use granshear::scene::{PrepMethod, Preparation};
+use granshear::md::contact::ContactLaw;
+use granshear::md::engine::Engine;
+use granshear::md::forces::ForceField;
+use granshear::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
+use granshear::md::order::Reorder;
+use granshear::md::par::on_pool;
+use granshear::prep::{random_system, relax};
+use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
+use granshear::run::scene::{PrepMethod, Preparation};
 
 fn packing(n: usize) -> Engine {
     let sys = random_system(n, 0.66, &[0.7, 0.8, 0.9, 1.0], 1);

@@ -1,23 +1,17 @@
 //! granshear: a reference SLLOD / Lees–Edwards engine for frictionless granular matter
 //! under oscillatory shear near jamming (Otsuki & Hayakawa, PRE 2014), validated against LAMMPS.
+//!
+//! The tree follows the pipeline: `run` (scene → driver → observers) builds a packing with
+//! `prep`, shears it with the `md` core along a `shear` protocol, and writes through `io`;
+//! `lammps` and `validate` hand the same scene to LAMMPS and compare; `modulus` is the
+//! Hessian linear response; `analysis` reads run tables only.
 pub mod analysis;
-pub mod contact;
-pub mod engine;
-pub mod forces;
-pub mod integrate;
 pub mod io;
 pub mod lammps;
-pub mod minimize;
+pub mod md;
 pub mod modulus;
-pub mod neighbor;
-pub mod observe;
-pub mod order;
-pub mod par;
 pub mod plot;
-pub mod prepare;
-pub mod protocol;
+pub mod prep;
 pub mod run;
-pub mod scene;
-pub mod space;
-pub mod system;
+pub mod shear;
 pub mod validate;

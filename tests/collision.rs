@@ -7,7 +7,7 @@
 mod common;
 
 use common::*;
-use granshear::contact::ContactLaw;
+use granshear::md::contact::ContactLaw;
 
 /// (restitution coefficient, contact duration) of one collision at time step dt.
 fn collide(law: ContactLaw, eta: f64, v0: f64, dt: f64) -> (f64, f64) {

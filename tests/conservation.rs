@@ -3,10 +3,10 @@
 mod common;
 
 use common::*;
-use granshear::contact::ContactLaw;
-use granshear::engine::Engine;
-use granshear::integrate::SllodLeapfrog;
-use granshear::protocol::Waveform;
+use granshear::md::contact::ContactLaw;
+use granshear::md::engine::Engine;
+use granshear::md::integrate::SllodLeapfrog;
+use granshear::shear::protocol::Waveform;
 use rand::{Rng, SeedableRng};
 
 /// Random peculiar momenta with kinetic energy `ke` per grain and zero total momentum.

@@ -6,7 +6,7 @@ use std::process::Command;
 
 use granshear::io::data::{read_data, to_tilted_cell, write_data};
 use granshear::lammps::find_lmp;
-use granshear::prepare::random_system;
+use granshear::prep::random_system;
 
 fn ulps(a: f64, b: f64) -> u64 {
     (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs()

@@ -11,7 +11,7 @@ fn quick_validation_against_lammps_meets_its_targets() {
         "LAMMPS is needed: run scripts/install-lammps (a skipped LAMMPS comparison is not a pass)",
     );
     let t0 = std::time::Instant::now();
-    let results = granshear::par::on_pool(|| run_all(&opts, &mut |l| eprintln!("{l}")))
+    let results = granshear::md::par::on_pool(|| run_all(&opts, &mut |l| eprintln!("{l}")))
         .expect("validation runs");
     assert_eq!(results.len(), cases(false).len());
     assert_eq!(

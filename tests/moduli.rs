@@ -2,11 +2,12 @@
 //! a compressed FCC crystal against its analytic value.
 mod common;
 
+use granshear::shear::observables::Stress;
 use common::*;
-use granshear::contact::ContactLaw;
-use granshear::integrate::SllodLeapfrog;
-use granshear::observe::CycleAccumulator;
-use granshear::protocol::Waveform;
+use granshear::md::contact::ContactLaw;
+use granshear::md::integrate::SllodLeapfrog;
+use granshear::shear::cycles::CycleAccumulator;
+use granshear::shear::protocol::Waveform;
 
 #[test]
 fn moduli_recovered_from_synthetic_stress() {
@@ -54,7 +55,7 @@ fn fcc_affine_modulus_and_pressure_match_analytic() {
         let mut res = None;
         for n in 0..sched.total_steps() {
             let o = integ.step(&mut eng, &sched, n, 0.0).unwrap();
-            p0.get_or_insert(o.pressure());
+            p0.get_or_insert(Stress::of(&o).pressure());
             if let Some(c) = acc.push_obs(&o) {
                 res = Some(c);
             }

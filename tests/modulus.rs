@@ -6,8 +6,8 @@
 mod common;
 
 use common::*;
-use granshear::contact::ContactLaw;
-use granshear::engine::Engine;
+use granshear::md::contact::ContactLaw;
+use granshear::md::engine::Engine;
 use granshear::modulus::{self as lr, check, ModulusError, ModulusParams};
 
 #[test]
@@ -53,14 +53,14 @@ fn sheared_packing(law: ContactLaw) -> Engine {
     e
 }
 
-fn forces_of(sys: &granshear::system::System, eng: &Engine) -> Vec<[f64; 3]> {
+fn forces_of(sys: &granshear::md::system::System, eng: &Engine) -> Vec<[f64; 3]> {
     let mut e = Engine::new(sys.clone(), eng.ff, 0.2);
     e.refresh_neighbors().unwrap();
     e.compute_forces(0.0, 0.0, 0.0);
     e.force.clone()
 }
 
-fn virial_of(sys: &granshear::system::System, eng: &Engine) -> [f64; 6] {
+fn virial_of(sys: &granshear::md::system::System, eng: &Engine) -> [f64; 6] {
     let mut e = Engine::new(sys.clone(), eng.ff, 0.2);
     e.refresh_neighbors().unwrap();
     e.compute_forces(0.0, 0.0, 0.0).virial
@@ -141,7 +141,7 @@ fn hessian_and_mixed_derivatives_match_force_differences() {
             (
                 "shear",
                 &asm.xi_shear,
-                &sheared as &dyn Fn(f64) -> granshear::system::System,
+                &sheared as &dyn Fn(f64) -> granshear::md::system::System,
             ),
             ("bulk", &asm.xi_bulk, &scaled),
         ] {
@@ -224,7 +224,7 @@ fn cg_pseudo_inverse_matches_dense_eigendecomposition() {
 
 #[test]
 fn unbalanced_packing_is_refused_with_its_residual() {
-    let sys = granshear::prepare::random_system(128, 0.70, &MIX, 9);
+    let sys = granshear::prep::random_system(128, 0.70, &MIX, 9);
     let mut eng = lr::static_engine(sys, ContactLaw::Hooke, 1.0);
     match lr::linear_response(&mut eng, &ModulusParams::default()) {
         Err(ModulusError::NotBalanced { max_force, id, tol }) => {

@@ -6,11 +6,11 @@ use std::path::Path;
 use std::process::Command;
 
 use common::*;
-use granshear::contact::ContactLaw;
-use granshear::engine::Engine;
+use granshear::md::contact::ContactLaw;
+use granshear::md::engine::Engine;
 use granshear::io::data::{to_tilted_cell, write_data};
 use granshear::modulus::{self as lr, output, ModulusParams};
-use granshear::system::System;
+use granshear::md::system::System;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_granshear"))
@@ -175,7 +175,7 @@ fn modulus_reports_an_unconverged_solve_and_still_writes_its_row() {
 #[test]
 fn modulus_relax_balances_a_raw_configuration() {
     let dir = tempfile::tempdir().unwrap();
-    let sys = granshear::prepare::random_system(128, 0.70, &MIX, 4);
+    let sys = granshear::prep::random_system(128, 0.70, &MIX, 4);
     let p = dir.path().join("raw.data");
     write_data(&p, &sys, None, "unrelaxed").unwrap();
     let out = dir.path().join("out");
@@ -200,7 +200,7 @@ fn modulus_bad_inputs_give_clear_errors_and_no_output() {
     let raw = dir.path().join("raw.data");
     write_data(
         &raw,
-        &granshear::prepare::random_system(128, 0.70, &MIX, 4),
+        &granshear::prep::random_system(128, 0.70, &MIX, 4),
         None,
         "unrelaxed",
     )

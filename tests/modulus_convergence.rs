@@ -28,7 +28,7 @@ mod common;
 use std::time::Instant;
 
 use common::*;
-use granshear::contact::ContactLaw;
+use granshear::md::contact::ContactLaw;
 use granshear::modulus::{self as lr, check, ModulusParams};
 
 fn study(law: ContactLaw) {
@@ -174,7 +174,7 @@ fn small_amplitude_hertz_phi_070() {
 /// from γ = 0.
 fn strain_scan(law: ContactLaw) {
     let eng = relaxed_packing(256, 0.66, law, 1);
-    let pairs = |e: &granshear::engine::Engine| {
+    let pairs = |e: &granshear::md::engine::Engine| {
         let a = lr::assemble_with(e, false);
         a.contacts
             .iter()

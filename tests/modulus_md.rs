@@ -9,7 +9,7 @@ mod common;
 use std::time::Instant;
 
 use common::*;
-use granshear::contact::ContactLaw;
+use granshear::md::contact::ContactLaw;
 use granshear::modulus::{self as lr, check, ModulusParams};
 
 fn oracle(law: ContactLaw) {

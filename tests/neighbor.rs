@@ -3,10 +3,10 @@
 mod common;
 
 use common::*;
-use granshear::contact::ContactLaw;
-use granshear::integrate::SllodLeapfrog;
-use granshear::neighbor::code_of;
-use granshear::protocol::Waveform;
+use granshear::md::contact::ContactLaw;
+use granshear::md::integrate::SllodLeapfrog;
+use granshear::md::neighbor::code_of;
+use granshear::shear::protocol::Waveform;
 use std::collections::HashMap;
 
 #[test]
@@ -68,10 +68,10 @@ fn every_overlapping_pair_is_listed_up_to_strain_two() {
 #[test]
 fn list_is_exactly_the_pairs_within_the_cutoff_at_any_skin() {
     let n = 500;
-    let mut sys = granshear::prepare::random_system(n, 0.5, &MIX, 3);
+    let mut sys = granshear::prep::random_system(n, 0.5, &MIX, 3);
     for (skin, gamma) in [(0.1, 0.0), (0.3, 0.37), (0.9, 1.6), (0.05, 2.0)] {
         sys.space.offset = gamma * sys.space.l;
-        let mut nl = granshear::neighbor::NeighborList::new(skin);
+        let mut nl = granshear::md::neighbor::NeighborList::new(skin);
         nl.build(&mut sys).unwrap();
         let listed: HashMap<(usize, usize), [i32; 3]> =
             nl.pairs().map(|(i, j, img)| ((i, j), img)).collect();

@@ -3,7 +3,7 @@
 //! it to round-off at small amplitude, for both integrators.
 use granshear::io::data::read_data;
 use granshear::io::dump::read_dump;
-use granshear::scene::Scene;
+use granshear::run::scene::Scene;
 use std::path::Path;
 
 fn run(dir: &Path, integrator: &str, sort: bool) -> granshear::run::RunSummary {

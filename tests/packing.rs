@@ -1,18 +1,18 @@
 //! Relaxed random packings above and below jamming.
 mod common;
 
-use granshear::contact::ContactLaw;
-use granshear::engine::Engine;
-use granshear::forces::ForceField;
-use granshear::prepare::{random_system, relax};
-use granshear::scene::{PrepMethod, Preparation};
+use granshear::md::contact::ContactLaw;
+use granshear::md::engine::Engine;
+use granshear::md::forces::ForceField;
+use granshear::prep::{random_system, relax};
+use granshear::run::scene::{PrepMethod, Preparation};
 
 fn packing(
     phi: f64,
     method: PrepMethod,
     drag: f64,
     seed: u64,
-) -> (Engine, granshear::prepare::PrepReport) {
+) -> (Engine, granshear::prep::PrepReport) {
     let sys = random_system(256, phi, &common::MIX, seed);
     let mut eng = Engine::new(
         sys,

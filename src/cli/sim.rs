@@ -6,10 +6,10 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use granshear::io::data::write_data;
-use granshear::protocol::Schedule;
+use granshear::shear::protocol::Schedule;
 use granshear::run::{self, Progress};
-use granshear::scene::{PrepMethod, Scene};
-use granshear::space::box_edge;
+use granshear::run::scene::{PrepMethod, Scene};
+use granshear::md::space::box_edge;
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -160,7 +160,7 @@ pub fn info(a: SceneArg) -> Result<()> {
         _ => {
             let n = scene.n.expect("validated") as usize;
             let ns = scene.species.diameters.len();
-            let diam: Vec<f64> = granshear::prepare::species_of(n, ns)
+            let diam: Vec<f64> = granshear::prep::species_of(n, ns)
                 .iter()
                 .map(|&k| scene.species.diameters[k as usize])
                 .collect();

@@ -32,7 +32,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
     opts.filter = a.only;
     let t0 = Instant::now();
     let results =
-        granshear::par::on_pool(|| validate::run_all(&opts, &mut |line| eprintln!("{line}")))
+        granshear::md::par::on_pool(|| validate::run_all(&opts, &mut |line| eprintln!("{line}")))
             .context("validation run")?;
     let (lammps, engine) = validate::versions(&opts);
     report::write(

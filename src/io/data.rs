@@ -16,8 +16,8 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use crate::io::atomic::write_atomic;
-use crate::space::LeBox;
-use crate::system::System;
+use crate::md::space::LeBox;
+use crate::md::system::System;
 
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {

@@ -4,7 +4,7 @@
 use std::io::Write;
 
 use crate::io::data::{fmt17, to_tilted_cell};
-use crate::system::System;
+use crate::md::system::System;
 
 /// Extra per-atom columns to append to a frame (name, values).
 pub type Columns<'a> = &'a [(&'a str, &'a [f64])];
@@ -243,7 +243,7 @@ pub fn parse_dump(text: &str, origin: &str) -> Result<Vec<DumpFrame>, DumpError>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::space::LeBox;
+    use crate::md::space::LeBox;
 
     #[test]
     fn frame_round_trips_with_tilt() {

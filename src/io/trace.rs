@@ -4,13 +4,14 @@
 //! row whose names carry their unit in brackets (`S[k*d0^(Delta-2)]`), then data at full
 //! precision (17 significant digits).
 
+use crate::shear::observables::Stress;
 use std::io::Write;
 use std::path::Path;
 
-use crate::integrate::StepObs;
+use crate::md::integrate::StepObs;
 use crate::io::atomic::AtomicFile;
 use crate::io::data::fmt17;
-use crate::observe::CycleResult;
+use crate::shear::cycles::CycleResult;
 
 pub const UNITS_NOTE: &str = "# units: reduced, m = k = d0 = 1, tau = sqrt(m d0^(1-Delta)/k); stress in k*d0^(Delta-2), energy in k*d0^(1+Delta)\n\
 # stress: P_ab = V^-1 [sum_{i<j} r_ij,a f_ij,b + sum_i p_i,a p_i,b / m], V = L^3, r_ij = r_i - r_j, f_ij force on i from j (elastic + dashpot), p peculiar momenta; S = -P_xy, P = (P_xx + P_yy + P_zz)/3 (as LAMMPS' -pxy and press)";
@@ -54,13 +55,13 @@ impl TraceWriter {
     }
 
     pub fn row(&mut self, o: &StepObs, z: f64, stage: usize, cycle: u64) -> std::io::Result<()> {
-        let p = o.pressure_tensor();
+        let p = Stress::of(o).tensor();
         let vals = [
             o.t,
             o.gamma,
             o.gamma_dot,
-            o.shear_stress(),
-            o.pressure(),
+            Stress::of(o).shear(),
+            Stress::of(o).pressure(),
             p[0],
             p[1],
             p[2],

@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::contact::ContactLaw;
+use crate::md::contact::ContactLaw;
 use crate::io::data::fmt17;
-use crate::protocol::Waveform;
+use crate::shear::protocol::Waveform;
 
 /// The deck, embedded so that `granshear lammps export` and `validate` can write it next to
 /// the data they produce (the file in lammps_inputs/ is the source).

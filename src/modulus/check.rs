@@ -2,13 +2,14 @@
 //! difference (affine strain, FIRE relaxation, stress difference) and the MD storage
 //! modulus G′ of one oscillation cycle (paper Eq. G:def).
 
-use crate::engine::Engine;
-use crate::integrate::SllodLeapfrog;
-use crate::minimize::{fire, FireParams};
-use crate::neighbor::NeighborError;
-use crate::observe::{CycleAccumulator, CycleResult};
-use crate::par::on_pool;
-use crate::protocol::{Schedule, StageSpec, Waveform};
+use crate::shear::observables::Stress;
+use crate::md::engine::Engine;
+use crate::md::integrate::SllodLeapfrog;
+use crate::prep::fire::{fire, FireParams};
+use crate::md::neighbor::NeighborError;
+use crate::shear::cycles::{CycleAccumulator, CycleResult};
+use crate::md::par::on_pool;
+use crate::shear::protocol::{Schedule, StageSpec, Waveform};
 
 #[derive(Debug, thiserror::Error)]
 pub enum CheckError {
@@ -92,7 +93,7 @@ pub fn quasistatic_shear(eng: &Engine, eps: f64, force_tol: f64) -> Result<FdRes
         let mut e = Engine::new(sys, eng.ff, eng.nl.skin);
         (steps[t], fmax[t]) = relax(&mut e, force_tol)?;
         let pair = e.compute_forces(0.0, 0.0, 0.0);
-        s[t] = -pair.virial[3] / e.sys.space.volume();
+        s[t] = Stress::contacts_only(pair.virial, e.sys.space.volume()).shear();
     }
     Ok(FdResult {
         modulus: (s[1] - s[0]) / (2.0 * eps),
@@ -125,7 +126,7 @@ pub fn quasistatic_bulk(eng: &Engine, eps: f64, force_tol: f64) -> Result<FdResu
         (steps[t], fmax[t]) = relax(&mut e, force_tol)?;
         let pair = e.compute_forces(0.0, 0.0, 0.0);
         vol[t] = e.sys.space.volume();
-        p[t] = (pair.virial[0] + pair.virial[1] + pair.virial[2]) / (3.0 * vol[t]);
+        p[t] = Stress::contacts_only(pair.virial, vol[t]).pressure();
     }
     Ok(FdResult {
         modulus: -v0 * (p[1] - p[0]) / (vol[1] - vol[0]),

@@ -21,9 +21,9 @@
 //! (the last because `K r = φ″ r n`). Both sum to zero over the grains (each contact adds
 //! ± the same vector), i.e. they are orthogonal to global translations.
 
-use crate::contact::ContactLaw;
-use crate::neighbor::{code_of, NeighborList};
-use crate::system::System;
+use crate::md::contact::ContactLaw;
+use crate::md::neighbor::{code_of, NeighborList};
+use crate::md::system::System;
 
 /// One touching pair with its geometry and law values.
 #[derive(Debug, Clone, Copy)]

@@ -49,11 +49,11 @@ pub mod output;
 
 use serde::Serialize;
 
-use crate::contact::ContactLaw;
-use crate::engine::Engine;
-use crate::forces::{rattlers_and_z, ForceField};
-use crate::neighbor::NeighborError;
-use crate::system::System;
+use crate::md::contact::ContactLaw;
+use crate::md::engine::Engine;
+use crate::md::forces::{rattlers_and_z, ForceField};
+use crate::md::neighbor::NeighborError;
+use crate::md::system::System;
 use cg::{CgError, CgReport};
 use hessian::{contacts, BlockCsr, Contact};
 

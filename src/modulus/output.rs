@@ -9,7 +9,7 @@ use super::{Fields, Moduli};
 use crate::io::atomic::write_atomic;
 use crate::io::data::fmt17;
 use crate::io::dump::write_frame;
-use crate::system::System;
+use crate::md::system::System;
 
 pub const CSV_COLUMNS: &[&str] = &[
     "config",
@@ -58,8 +58,8 @@ pub const CSV_NOTE: &str = "# linear-response moduli from the Hessian (granshear
 /// The CSV cells of one packing.
 pub fn csv_row(config: &str, m: &Moduli) -> Vec<String> {
     let law = match m.law {
-        crate::contact::ContactLaw::Hooke => "hooke",
-        crate::contact::ContactLaw::Hertz => "hertz",
+        crate::md::contact::ContactLaw::Hooke => "hooke",
+        crate::md::contact::ContactLaw::Hertz => "hertz",
     };
     let mut row = vec![
         config.replace([',', '\n'], "_"),

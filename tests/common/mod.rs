@@ -1,15 +1,15 @@
 //! Shared builders for the integration tests.
 #![allow(dead_code)]
 
-use granshear::contact::ContactLaw;
-use granshear::engine::Engine;
-use granshear::forces::ForceField;
-use granshear::integrate::SllodLeapfrog;
-use granshear::prepare::{random_system, relax};
-use granshear::protocol::{Schedule, StageSpec, Waveform};
-use granshear::scene::Preparation;
-use granshear::space::LeBox;
-use granshear::system::System;
+use granshear::md::contact::ContactLaw;
+use granshear::md::engine::Engine;
+use granshear::md::forces::ForceField;
+use granshear::md::integrate::SllodLeapfrog;
+use granshear::prep::{random_system, relax};
+use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
+use granshear::run::scene::Preparation;
+use granshear::md::space::LeBox;
+use granshear::md::system::System;
 
 pub const MIX: [f64; 4] = [0.7, 0.8, 0.9, 1.0];
 
@@ -22,7 +22,7 @@ pub fn relaxed_packing(n: usize, phi: f64, law: ContactLaw, seed: u64) -> Engine
     let sys = random_system(n, phi, &MIX, seed);
     let mut eng = Engine::new(sys, ff(law, 1.0), 0.2);
     let prep = Preparation::default();
-    granshear::par::on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {}).expect("packing relaxes"));
+    granshear::md::par::on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {}).expect("packing relaxes"));
     eng
 }
 
@@ -100,7 +100,7 @@ pub fn run_free(
     eng: &mut Engine,
     dt: f64,
     steps: u64,
-    mut each: impl FnMut(&granshear::integrate::StepObs, &Engine),
+    mut each: impl FnMut(&granshear::md::integrate::StepObs, &Engine),
 ) {
     let sched = Schedule::new(dt, &[]);
     let mut integ = SllodLeapfrog::new();
@@ -115,7 +115,7 @@ pub fn run_until(
     eng: &mut Engine,
     dt: f64,
     max_steps: u64,
-    mut stop: impl FnMut(&granshear::integrate::StepObs) -> bool,
+    mut stop: impl FnMut(&granshear::md::integrate::StepObs) -> bool,
 ) {
     let sched = Schedule::new(dt, &[]);
     let mut integ = SllodLeapfrog::new();

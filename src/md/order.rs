@@ -13,7 +13,7 @@
 //! floating-point sums, i.e. results at round-off level (`neighbor.sort = false` turns it
 //! off).
 
-use crate::system::System;
+use crate::md::system::System;
 
 /// Edge of the cells whose Morton order numbers the grains (d0): about one grain diameter,
 /// so that a cell holds a grain or two.
@@ -100,7 +100,7 @@ impl Reorder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::prepare::random_system;
+    use crate::prep::random_system;
 
     #[test]
     fn renumbering_round_trips_and_is_local() {

@@ -13,12 +13,42 @@ mod sllod;
 pub use lammps::LammpsVerlet;
 pub use sllod::SllodLeapfrog;
 
-use crate::engine::Engine;
-use crate::forces::PairSums;
-use crate::neighbor::NeighborError;
-use crate::protocol::Schedule;
+use crate::md::engine::Engine;
+use crate::md::forces::PairSums;
+use crate::md::neighbor::NeighborError;
 
-/// Everything observed at one force-evaluation time t_n.
+/// The imposed strain as the integrators see it: γ at a (fractional) step index with its
+/// first two time derivatives, `[γ, γ̇, γ̈]`. The shear protocols implement it
+/// (`shear::protocol::Schedule`); [`AtRest`] is the unsheared box of a relaxation. Keeping
+/// it a trait lets the MD core step any strain path without knowing about scenes.
+pub trait StrainPath {
+    fn dt(&self) -> f64;
+    fn eval(&self, step: f64) -> [f64; 3];
+    fn strain(&self, step: f64) -> f64 {
+        self.eval(step)[0]
+    }
+    fn rate(&self, step: f64) -> f64 {
+        self.eval(step)[1]
+    }
+}
+
+/// No strain at all (relaxation in a fixed box).
+#[derive(Debug, Clone, Copy)]
+pub struct AtRest {
+    pub dt: f64,
+}
+
+impl StrainPath for AtRest {
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+    fn eval(&self, _step: f64) -> [f64; 3] {
+        [0.0; 3]
+    }
+}
+
+/// Everything observed at one force-evaluation time t_n (raw sums; the stress formulas
+/// are in `shear::observables`).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct StepObs {
     pub step: u64,
@@ -33,28 +63,6 @@ pub struct StepObs {
 }
 
 impl StepObs {
-    /// Pressure tensor `P_ab = V⁻¹ [Σ_{i<j} r_ij,a f_ij,b + Σ_i p_a p_b / m]`.
-    pub fn pressure_tensor(&self) -> [f64; 6] {
-        let mut p = [0.0; 6];
-        for (c, v) in p.iter_mut().enumerate() {
-            *v = (self.pair.virial[c] + self.kinetic[c]) / self.volume;
-        }
-        p
-    }
-    /// Shear stress S = −P_xy (Eq. S:calc with V = L³; LAMMPS' −pxy).
-    pub fn shear_stress(&self) -> f64 {
-        -(self.pair.virial[3] + self.kinetic[3]) / self.volume
-    }
-    /// Pressure P = tr(P)/3 (Eq. P:calc with V = L³; LAMMPS' press).
-    pub fn pressure(&self) -> f64 {
-        let t = self.pair.virial[0]
-            + self.pair.virial[1]
-            + self.pair.virial[2]
-            + self.kinetic[0]
-            + self.kinetic[1]
-            + self.kinetic[2];
-        t / (3.0 * self.volume)
-    }
     pub fn kinetic_energy(&self) -> f64 {
         0.5 * (self.kinetic[0] + self.kinetic[1] + self.kinetic[2])
     }
@@ -76,7 +84,7 @@ impl Stepper {
     pub fn step(
         &mut self,
         eng: &mut Engine,
-        sched: &Schedule,
+        sched: &impl StrainPath,
         n: u64,
     ) -> Result<StepObs, NeighborError> {
         match self {
@@ -95,13 +103,13 @@ impl Stepper {
     }
 
     /// Lab-frame velocities of the engine's current state after `done` steps.
-    pub fn lab_velocities(&self, eng: &Engine, sched: &Schedule, done: u64) -> Vec<[f64; 3]> {
+    pub fn lab_velocities(&self, eng: &Engine, sched: &impl StrainPath, done: u64) -> Vec<[f64; 3]> {
         let inv_m = 1.0 / eng.sys.mass;
         match self {
             Self::Sllod(_) => {
                 // Peculiar momenta at the half step after the last drift: add γ̇_{n+1/2} y.
                 let rate = if done > 0 {
-                    (sched.strain(done as f64) - sched.strain(done as f64 - 1.0)) / sched.dt
+                    (sched.strain(done as f64) - sched.strain(done as f64 - 1.0)) / sched.dt()
                 } else {
                     sched.rate(0.0)
                 };

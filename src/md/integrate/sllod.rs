@@ -29,10 +29,9 @@
 
 use rayon::prelude::*;
 
-use super::StepObs;
-use crate::engine::Engine;
-use crate::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
-use crate::protocol::Schedule;
+use super::{StepObs, StrainPath};
+use crate::md::engine::Engine;
+use crate::md::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
 
 /// The SLLOD leapfrog (module docs). Holds only per-step scratch.
 #[derive(Debug, Default, Clone)]
@@ -50,11 +49,11 @@ impl SllodLeapfrog {
     pub fn step(
         &mut self,
         eng: &mut Engine,
-        sched: &Schedule,
+        sched: &impl StrainPath,
         n: u64,
         drag: f64,
     ) -> Result<StepObs, NeighborError> {
-        let dt = sched.dt;
+        let dt = sched.dt();
         let nf = n as f64;
         let [g_n, rate_n, _] = sched.eval(nf);
         eng.set_strain(g_n);

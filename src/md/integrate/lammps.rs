@@ -30,10 +30,9 @@
 
 use rayon::prelude::*;
 
-use super::StepObs;
-use crate::engine::Engine;
-use crate::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
-use crate::protocol::Schedule;
+use super::{StepObs, StrainPath};
+use crate::md::engine::Engine;
+use crate::md::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
 
 #[derive(Debug, Clone)]
 pub struct LammpsVerlet {
@@ -67,7 +66,7 @@ impl LammpsVerlet {
 
     /// Convert the engine's peculiar momenta at t = 0 to lab momenta, as the deck's
     /// `velocity … ramp` does for the sine protocol: v = p/m + γ̇(0) y.
-    pub fn to_lab_frame(eng: &mut Engine, sched: &Schedule) {
+    pub fn to_lab_frame(eng: &mut Engine, sched: &impl StrainPath) {
         let rate0 = sched.rate(0.0);
         let m = eng.sys.mass;
         for (p, r) in eng.sys.mom.iter_mut().zip(&eng.sys.pos) {
@@ -112,7 +111,7 @@ impl LammpsVerlet {
         &mut self,
         eng: &mut Engine,
         gamma_ddot: f64,
-    ) -> crate::forces::PairSums {
+    ) -> crate::md::forces::PairSums {
         eng.sys.space.offset = self.tilt;
         let pair = eng.compute_forces(0.0, self.h_rate, 1.0);
         if self.body_force {
@@ -177,10 +176,10 @@ impl LammpsVerlet {
     pub fn step(
         &mut self,
         eng: &mut Engine,
-        sched: &Schedule,
+        sched: &impl StrainPath,
         n: u64,
     ) -> Result<StepObs, NeighborError> {
-        let dt = sched.dt;
+        let dt = sched.dt();
         let l = eng.sys.space.l;
         let [g_n, rate_n, acc_n] = sched.eval(n as f64);
         let pair = if !self.started || n == 0 {

@@ -9,8 +9,8 @@
 
 use rayon::prelude::*;
 
-use crate::engine::Engine;
-use crate::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
+use crate::md::engine::Engine;
+use crate::md::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
 
 #[derive(Debug, Clone, Copy)]
 pub struct FireParams {

@@ -30,8 +30,8 @@
 
 use rayon::prelude::*;
 
-use crate::space::{Image, LeBox};
-use crate::system::System;
+use crate::md::space::{Image, LeBox};
+use crate::md::system::System;
 
 /// Rows per parallel task. Fixed, so that the work split never depends on the thread count.
 pub const CHUNK: usize = 64;

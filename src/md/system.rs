@@ -4,7 +4,7 @@
 //! quantity, components of one grain adjacent): the force kernel gathers neighbours by
 //! index, and one cache line then brings all three coordinates of a neighbour.
 
-use crate::space::LeBox;
+use crate::md::space::LeBox;
 
 #[derive(Debug, Clone)]
 pub struct System {

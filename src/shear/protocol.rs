@@ -15,6 +15,7 @@
 //! count, `θ = 2π k / n_c`, so it does not drift over long runs, and sums over the
 //! `n_c` force-evaluation times of a cycle are exact quadratures of periodic integrands.
 
+use crate::md::integrate::StrainPath;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -160,6 +161,15 @@ impl Schedule {
     /// protocol starts with its streaming profile in place.
     pub fn rate(&self, step: f64) -> f64 {
         self.eval(step)[1]
+    }
+}
+
+impl StrainPath for Schedule {
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+    fn eval(&self, step: f64) -> [f64; 3] {
+        Schedule::eval(self, step)
     }
 }
 

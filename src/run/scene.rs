@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::contact::ContactLaw;
-use crate::protocol::{StageSpec, Waveform};
+use crate::md::contact::ContactLaw;
+use crate::shear::protocol::{StageSpec, Waveform};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
@@ -261,7 +261,7 @@ fn d_seed() -> u64 {
 
 /// The built-in scene that `granshear run` uses without a file (same as scenes/quick.toml):
 /// small enough to finish in seconds on two cores in release.
-pub const BUILTIN_QUICK: &str = include_str!("../scenes/quick.toml");
+pub const BUILTIN_QUICK: &str = include_str!("../../scenes/quick.toml");
 
 impl Scene {
     /// Parse TOML text; `origin` names the source in error messages and is the directory

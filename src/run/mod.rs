@@ -7,6 +7,8 @@
 //! `analysis::table`), `final.data`, `snapshots.lammpstrj`, `trace.png`. Every
 //! file is written under a temporary name and renamed when complete.
 
+pub mod scene;
+
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -14,22 +16,23 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::analysis::table::{write_run_table, RunRow};
-use crate::engine::Engine;
-use crate::forces::{rattlers_and_z, ForceField};
-use crate::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
+use crate::md::engine::Engine;
+use crate::md::forces::{rattlers_and_z, ForceField};
+use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use crate::io::atomic::{write_string_atomic, AtomicFile};
 use crate::io::data::{read_data, write_data, DataError};
 use crate::io::dump::write_frame;
 use crate::io::trace::{write_cycles, TraceWriter};
-use crate::neighbor::NeighborError;
-use crate::observe::{stage_result, CycleAccumulator, CycleResult, StageResult};
-use crate::order::Reorder;
-use crate::par::on_pool;
+use crate::md::neighbor::NeighborError;
+use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
+use crate::md::order::Reorder;
+use crate::md::par::on_pool;
 use crate::plot::{write_figure, Panel, PlotError, Series};
-use crate::prepare::{random_system, relax, static_report, PrepError, PrepReport};
-use crate::protocol::Schedule;
-use crate::scene::{IntegratorKind, PrepMethod, Scene, SceneError};
-use crate::system::System;
+use crate::prep::{random_system, relax, static_report, PrepError, PrepReport};
+use crate::shear::observables::Stress;
+use crate::shear::protocol::Schedule;
+use crate::run::scene::{IntegratorKind, PrepMethod, Scene, SceneError};
+use crate::md::system::System;
 
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
@@ -250,8 +253,8 @@ fn shear_run(
                 plot_pts.push([
                     obs.t,
                     obs.gamma,
-                    obs.shear_stress(),
-                    obs.pressure(),
+                    Stress::of(&obs).shear(),
+                    Stress::of(&obs).pressure(),
                     si as f64,
                 ]);
             }

@@ -18,8 +18,9 @@
 
 use serde::Serialize;
 
-use crate::integrate::StepObs;
-use crate::protocol::StageClock;
+use super::observables::Stress;
+use crate::md::integrate::StepObs;
+use crate::shear::protocol::StageClock;
 
 /// One completed cycle.
 #[derive(Debug, Clone, Serialize)]
@@ -147,8 +148,8 @@ impl CycleAccumulator {
         self.push(
             o.gamma,
             o.gamma_dot,
-            o.shear_stress(),
-            o.pressure(),
+            Stress::of(o).shear(),
+            Stress::of(o).pressure(),
             o.z_all(),
         )
     }

@@ -3,9 +3,9 @@
 //! loop. Keeping these together means a driver asks for forces with one call and the
 //! neighbour-list bookkeeping (rebuild test, wrap) happens in one place.
 
-use crate::forces::{self, Dashpot, ForceField, ForceWorkspace, PairSums};
-use crate::neighbor::{NeighborError, NeighborList};
-use crate::system::System;
+use crate::md::forces::{self, Dashpot, ForceField, ForceWorkspace, PairSums};
+use crate::md::neighbor::{NeighborError, NeighborList};
+use crate::md::system::System;
 
 #[derive(Debug, Clone)]
 pub struct Engine {

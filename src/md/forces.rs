@@ -21,9 +21,9 @@
 
 use rayon::prelude::*;
 
-use crate::contact::{ContactLaw, Hertz, Hooke, Law};
-use crate::neighbor::{code_of, NeighborList, CHUNK, MIN_TASK_CHUNKS};
-use crate::system::System;
+use crate::md::contact::{ContactLaw, Hertz, Hooke, Law};
+use crate::md::neighbor::{code_of, NeighborList, CHUNK, MIN_TASK_CHUNKS};
+use crate::md::system::System;
 
 /// Parameters of the force field.
 #[derive(Debug, Clone, Copy)]

@@ -9,21 +9,23 @@
 //! to be below a tolerance. Both stop with a clear error at their step cap. A packing
 //! ends at rest: momenta are zeroed once the criterion holds.
 
+pub mod fire;
+
 use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::engine::Engine;
-use crate::forces::{contact_pairs, rattlers_and_z};
-use crate::integrate::SllodLeapfrog;
-use crate::minimize::{fire, FireParams};
-use crate::neighbor::NeighborError;
-use crate::protocol::Schedule;
-use crate::scene::{PrepMethod, Preparation};
-use crate::space::{box_edge, LeBox};
-use crate::system::System;
+use crate::md::engine::Engine;
+use crate::md::forces::{contact_pairs, rattlers_and_z};
+use crate::md::integrate::{AtRest, SllodLeapfrog};
+use crate::shear::observables::{kinetic_tensor, Stress};
+use crate::prep::fire::{fire, FireParams};
+use crate::md::neighbor::NeighborError;
+use crate::run::scene::{PrepMethod, Preparation};
+use crate::md::space::{box_edge, LeBox};
+use crate::md::system::System;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PrepError {
@@ -127,7 +129,7 @@ pub fn relax(
             ("fire", out.steps, out.max_grain_ke)
         }
         PrepMethod::Damped => {
-            let sched = Schedule::new(dt, &[]);
+            let sched = AtRest { dt };
             let mut integ = SllodLeapfrog::new();
             let mut step = 0u64;
             loop {
@@ -174,12 +176,8 @@ pub fn static_report(eng: &mut Engine) -> Result<PrepReport, NeighborError> {
     let max_ke = eng.sys.max_grain_ke();
     eng.refresh_neighbors()?;
     let pair = eng.compute_forces(0.0, 0.0, 1.0);
-    let v = eng.sys.space.volume();
-    let mut kin = 0.0;
-    for p in &eng.sys.mom {
-        kin += (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) / eng.sys.mass;
-    }
-    let pressure = (pair.virial[0] + pair.virial[1] + pair.virial[2] + kin) / (3.0 * v);
+    let kinetic = kinetic_tensor(&eng.sys.mom, eng.sys.mass);
+    let pressure = Stress::new(pair.virial, kinetic, eng.sys.space.volume()).pressure();
     let (rattler, z) = rattlers_and_z(eng.sys.n(), &contact_pairs(&eng.sys, &eng.nl));
     Ok(PrepReport {
         method: "none",
