@@ -13,9 +13,9 @@ use granshear::lammps::analyze::analyze;
 use granshear::lammps::deck::{command_line, write_deck};
 use granshear::lammps::{coeffs_include, read_lammps_trace, DeckParams};
 use granshear::plot::{write_figure, Panel, Series};
-use granshear::shear::protocol::Schedule;
-use granshear::run::{self, ENGINE_VERSION};
 use granshear::run::scene::Scene;
+use granshear::run::{self, ENGINE_VERSION};
+use granshear::shear::protocol::Schedule;
 
 #[derive(Subcommand)]
 pub enum LammpsCmd {
@@ -205,7 +205,7 @@ pub fn analyze_cmd(a: AnalyzeArgs) -> Result<()> {
     println!(
         "{} cycles ({}, gamma0 = {:e}, omega = {:.9e}): G' = {:.9e}, G'' = {:.9e}, P = {:.9e}, Z_all = {:.4}{}",
         res.cycles.len(),
-        s.waveform,
+        s.waveform.name(),
         s.gamma0,
         s.omega,
         s.g_storage,

@@ -68,7 +68,13 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(2)
+            // 3: the engine stopped a failing run; 130: interrupted (checkpoint written);
+            // 2: everything else (bad input, I/O).
+            match e.downcast_ref::<granshear::run::RunError>() {
+                Some(granshear::run::RunError::Failed(_)) => ExitCode::from(3),
+                Some(granshear::run::RunError::Interrupted { .. }) => ExitCode::from(130),
+                _ => ExitCode::from(2),
+            }
         }
     }
 }

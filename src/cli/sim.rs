@@ -7,17 +7,27 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use granshear::io::data::write_data;
 use granshear::shear::protocol::Schedule;
-use granshear::run::{self, Progress};
-use granshear::run::scene::{PrepMethod, Scene};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
 use granshear::md::space::box_edge;
+use granshear::run::scene::{PrepMethod, Scene};
+use granshear::run::{self, Progress, RunError, RunOptions};
 
 #[derive(Args)]
 pub struct RunArgs {
     /// Scene file (TOML). Without one, the built-in quick scene runs.
+    #[arg(conflicts_with = "resume")]
     pub scene: Option<PathBuf>,
     /// Output folder (default: out/<scene name>).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub out: Option<PathBuf>,
+    /// Continue the killed or interrupted run in this folder from its checkpoint.
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+    /// Run even when dt is beyond twice the estimated stable time step.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Args)]
@@ -63,6 +73,13 @@ impl Bars {
                 bar.set_message(format!("step {step}, residual {residual:.2e}"));
                 bar.tick();
             }
+            Progress::Warning(w) => {
+                let msg = format!("warning: {w}");
+                match self.prep.as_ref().or(self.shear.as_ref()) {
+                    Some(b) => b.println(msg),
+                    None => eprintln!("{msg}"),
+                }
+            }
             Progress::Shear { step, total } => {
                 if let Some(b) = self.prep.take() {
                     b.finish_and_clear();
@@ -89,14 +106,42 @@ impl Bars {
 }
 
 pub fn run(a: RunArgs) -> Result<()> {
-    let scene = load(a.scene.as_deref())?;
-    let out = a
-        .out
-        .unwrap_or_else(|| PathBuf::from("out").join(&scene.name));
+    // SIGINT / SIGTERM set the flag; the step loop writes a checkpoint and stops.
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("installing signal handlers")?;
+    }
+    let opts = RunOptions {
+        stop: Some(&stop),
+        force: a.force,
+    };
     let mut bars = Bars::new();
-    let res = run::run(&scene, &out, &mut |p| bars.update(p));
+    let (res, out, what) = match &a.resume {
+        Some(dir) => {
+            let r = run::resume(dir, &opts, &mut |p| bars.update(p));
+            (
+                r,
+                dir.clone(),
+                format!("resuming the run in {}", dir.display()),
+            )
+        }
+        None => {
+            let scene = load(a.scene.as_deref())?;
+            let out = a
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("out").join(&scene.name));
+            let r = run::run_with(&scene, &out, &opts, &mut |p| bars.update(p));
+            (r, out, format!("running scene \"{}\"", scene.name))
+        }
+    };
     bars.finish();
-    let s = res.with_context(|| format!("running scene \"{}\"", scene.name))?;
+    if let Err(RunError::AlreadyComplete { dir }) = &res {
+        println!("{dir} holds a finished run; nothing to do");
+        return Ok(());
+    }
+    let s = res.with_context(|| what)?;
     let p = &s.preparation;
     println!(
         "prepared ({}): {} steps, {:.2} s, P = {:.6e}, Z = {:.4} ({} rattlers), max |F| = {:.2e}",
@@ -105,7 +150,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     for st in &s.stages {
         println!(
             "stage {} ({}, gamma0 = {:e}, omega = {:.6e}, {} cycles, {} warm-up): G' = {:.6e}, G'' = {:.6e}, P = {:.6e}, Z = {:.4}",
-            st.stage, st.waveform, st.gamma0, st.omega, st.cycles, st.warmup, st.g_storage, st.g_loss, st.p_mean, st.z_mean
+            st.stage, st.waveform.name(), st.gamma0, st.omega, st.cycles, st.warmup, st.g_storage, st.g_loss, st.p_mean, st.z_mean
         );
     }
     println!(

@@ -8,9 +8,9 @@ use crate::shear::observables::Stress;
 use std::io::Write;
 use std::path::Path;
 
-use crate::md::integrate::StepObs;
 use crate::io::atomic::AtomicFile;
 use crate::io::data::fmt17;
+use crate::md::integrate::StepObs;
 use crate::shear::cycles::CycleResult;
 
 pub const UNITS_NOTE: &str = "# units: reduced, m = k = d0 = 1, tau = sqrt(m d0^(1-Delta)/k); stress in k*d0^(Delta-2), energy in k*d0^(1+Delta)\n\
@@ -87,6 +87,18 @@ impl TraceWriter {
         )
     }
 
+    /// Continue a trace a killed run left at `len` bytes (see `AtomicFile::reopen`).
+    pub fn reopen(path: &Path, len: u64) -> std::io::Result<Self> {
+        Ok(Self {
+            file: AtomicFile::reopen(path, len)?,
+        })
+    }
+
+    /// Flush and sync; the length to resume from.
+    pub fn sync_len(&mut self) -> std::io::Result<u64> {
+        self.file.sync_len()
+    }
+
     pub fn finish(self) -> std::io::Result<()> {
         self.file.commit()
     }
@@ -120,7 +132,7 @@ pub fn write_cycles(path: &Path, title: &str, cycles: &[CycleResult]) -> std::io
             "{},{},{},{},{},{},{},{},{},{},{},{},{}",
             c.stage,
             c.cycle,
-            c.waveform,
+            c.waveform.name(),
             fmt17(c.gamma0),
             fmt17(c.omega),
             fmt17(c.t_start),

@@ -67,7 +67,7 @@ pub fn code_of(n: Image) -> u32 {
     ((n[0] + 1) + 3 * (n[1] + 1) + 9 * (n[2] + 1)) as u32
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct NeighborList {
     pub skin: f64,
     width: usize,

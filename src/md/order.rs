@@ -21,7 +21,7 @@ pub const CELL: f64 = 1.0;
 
 /// A renumbering of the grains: internal grain `k` is original grain `orig[k]`, and
 /// original grain `o` is internal grain `internal[o]`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Reorder {
     orig: Vec<u32>,
     internal: Vec<u32>,
@@ -82,6 +82,11 @@ impl Reorder {
     }
 
     /// Per-grain values in original order from values in internal order.
+    /// The original id of internal grain `k`.
+    pub fn original_id(&self, k: usize) -> usize {
+        self.orig[k] as usize
+    }
+
     pub fn to_original<T: Copy>(&self, v: &[T]) -> Vec<T> {
         gather(&self.internal, v)
     }

@@ -13,7 +13,7 @@
 //! `x` shift by `n_y·offset` is applied before the `x` image is chosen.
 
 /// Box geometry: edge `l` and the current Lees–Edwards image offset (not reduced).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LeBox {
     pub l: f64,
     pub offset: f64,

@@ -6,7 +6,7 @@
 
 use crate::md::space::LeBox;
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct System {
     /// Box and Lees–Edwards offset.
     pub space: LeBox,

@@ -46,6 +46,7 @@ pub mod cg;
 pub mod check;
 pub mod hessian;
 pub mod output;
+pub mod stability;
 
 use serde::Serialize;
 

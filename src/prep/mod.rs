@@ -20,12 +20,12 @@ use serde::Serialize;
 use crate::md::engine::Engine;
 use crate::md::forces::{contact_pairs, rattlers_and_z};
 use crate::md::integrate::{AtRest, SllodLeapfrog};
-use crate::shear::observables::{kinetic_tensor, Stress};
-use crate::prep::fire::{fire, FireParams};
 use crate::md::neighbor::NeighborError;
-use crate::run::scene::{PrepMethod, Preparation};
 use crate::md::space::{box_edge, LeBox};
 use crate::md::system::System;
+use crate::prep::fire::{fire, FireParams};
+use crate::run::scene::{PrepMethod, Preparation};
+use crate::shear::observables::{kinetic_tensor, Stress};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PrepError {
@@ -45,9 +45,9 @@ pub enum PrepError {
 }
 
 /// What the preparation did and where it ended.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct PrepReport {
-    pub method: &'static str,
+    pub method: String,
     pub steps: u64,
     pub wall_s: f64,
     pub n: usize,
@@ -163,7 +163,7 @@ pub fn relax(
         }
     };
     let mut report = static_report(eng)?;
-    report.method = method;
+    report.method = method.into();
     report.steps = steps;
     report.wall_s = t0.elapsed().as_secs_f64();
     report.max_grain_ke = ke_end;
@@ -180,7 +180,7 @@ pub fn static_report(eng: &mut Engine) -> Result<PrepReport, NeighborError> {
     let pressure = Stress::new(pair.virial, kinetic, eng.sys.space.volume()).pressure();
     let (rattler, z) = rattlers_and_z(eng.sys.n(), &contact_pairs(&eng.sys, &eng.nl));
     Ok(PrepReport {
-        method: "none",
+        method: "none".into(),
         steps: 0,
         wall_s: 0.0,
         n: eng.sys.n(),

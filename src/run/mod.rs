@@ -1,38 +1,39 @@
-//! The step loop of one scene: prepare (or read) the packing, shear it through the stages,
-//! observe, and write the run folder. Data flows one way: scene → engine → step loop →
-//! observers → files.
+//! One scene, end to end: prepare (or read) the packing, shear it through the stages, and
+//! write the run folder. Data flows one way: scene → packing (`prep`) → step loop
+//! (`pipeline`) → outputs (`outputs`, one observer per file) → files.
 //!
-//! Run folder: `packing.data` (the configuration shear starts from), `trace.csv`,
-//! `cycles.csv`, `summary.json`, `runs.csv` (one row per stage in the run-table schema of
-//! `analysis::table`), `final.data`, `snapshots.lammpstrj`, `trace.png`. Every
-//! file is written under a temporary name and renamed when complete.
+//! Run folder: `scene.toml` (the scene as run), `packing.data` (the configuration shear
+//! starts from), `trace.csv`, `snapshots.lammpstrj`, `cycles.csv`, `final.data`,
+//! `runs.csv` (one row per stage in the run-table schema of `analysis::table`),
+//! `summary.json` (written last: its presence marks a finished run), `trace.png`, and while
+//! the run is going `checkpoint.bin` (`checkpoint`). Every file is written under a
+//! temporary name and renamed when complete.
 
+pub mod checkpoint;
+pub mod outputs;
+pub mod pipeline;
 pub mod scene;
 
-use std::borrow::Cow;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::analysis::table::{write_run_table, RunRow};
+use crate::io::atomic::write_string_atomic;
+use crate::io::data::{read_data, DataError};
 use crate::md::engine::Engine;
-use crate::md::forces::{rattlers_and_z, ForceField};
+use crate::md::forces::ForceField;
 use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
-use crate::io::atomic::{write_string_atomic, AtomicFile};
-use crate::io::data::{read_data, write_data, DataError};
-use crate::io::dump::write_frame;
-use crate::io::trace::{write_cycles, TraceWriter};
 use crate::md::neighbor::NeighborError;
-use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
 use crate::md::order::Reorder;
 use crate::md::par::on_pool;
-use crate::plot::{write_figure, Panel, PlotError, Series};
+use crate::plot::PlotError;
 use crate::prep::{random_system, relax, static_report, PrepError, PrepReport};
-use crate::shear::observables::Stress;
+use crate::shear::cycles::StageResult;
 use crate::shear::protocol::Schedule;
-use crate::run::scene::{IntegratorKind, PrepMethod, Scene, SceneError};
-use crate::md::system::System;
+use checkpoint::Checkpoint;
+use pipeline::{Control, Measurements, Shear};
+use scene::{IntegratorKind, PrepMethod, Scene, SceneError};
 
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
@@ -54,6 +55,18 @@ pub enum RunError {
     },
     #[error(transparent)]
     Plot(#[from] PlotError),
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
+    #[error("interrupted after step {step}; checkpoint written, continue with `granshear run --resume {dir}`")]
+    Interrupted { step: u64, dir: String },
+    #[error("{0}")]
+    Failed(Box<RunFailure>),
+    #[error("{dir} holds a finished run (summary.json); nothing to resume")]
+    AlreadyComplete { dir: String },
+    #[error(
+        "dt = {dt} is more than twice the estimated stable time step {dt_stable:.4} (largest contact frequency and damping rate of the packing, `docs/physics.md`); use a smaller dt, or --force to run anyway"
+    )]
+    Unstable { dt: f64, dt_stable: f64 },
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -63,13 +76,63 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
     }
 }
 
+/// Why the engine stopped a run (`pipeline` docs).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunFailure {
+    pub step: u64,
+    /// t of the failing step (τ).
+    pub t: f64,
+    pub reason: String,
+    /// Original id (0-based) of the grain involved, where one is.
+    pub grain: Option<usize>,
+    pub dt: f64,
+    /// The stable Δt estimated from the packing before the shear.
+    pub dt_stable: Option<f64>,
+}
+
+impl RunFailure {
+    /// A Δt to try: 80% of the stability estimate, or half the Δt used if the estimate
+    /// allowed it (then the estimate missed something).
+    pub fn suggested_dt(&self) -> f64 {
+        match self.dt_stable {
+            Some(s) if s < self.dt => 0.8 * s,
+            _ => 0.5 * self.dt,
+        }
+    }
+}
+
+impl std::fmt::Display for RunFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "run failed at step {} (t = {:.6e} tau): {}",
+            self.step, self.t, self.reason
+        )?;
+        if let Some(g) = self.grain {
+            write!(f, "; grain {} (LAMMPS id {})", g, g + 1)?;
+        }
+        write!(f, "; suggested dt <= {:.3}", self.suggested_dt())
+    }
+}
+
+/// Switches of a run that are not part of its scene.
+#[derive(Debug, Default, Clone)]
+pub struct RunOptions<'a> {
+    /// Set asynchronously (SIGINT/SIGTERM): checkpoint and stop.
+    pub stop: Option<&'a AtomicBool>,
+    /// Run even if Δt is beyond twice the estimated stable step.
+    pub force: bool,
+}
+
 /// Progress reports for a front end (the engine itself never prints).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub enum Progress {
     /// Relaxation step and its current residual (force for FIRE, grain KE for damped MD).
     Prepare { step: u64, residual: f64 },
     /// Shear step out of the total.
     Shear { step: u64, total: u64 },
+    /// Something the user should know that does not stop the run.
+    Warning(String),
 }
 
 /// Build the engine of a scene: a random packing (not yet relaxed) or the data file.
@@ -134,7 +197,7 @@ pub fn relax_start(
         })?
     } else {
         let mut r = static_report(&mut eng)?;
-        r.method = "file";
+        r.method = "file".into();
         r
     };
     Ok((eng, report))
@@ -158,15 +221,22 @@ pub struct RunSummary {
     pub engine_version: &'static str,
     pub units: &'static str,
     pub conventions: &'static str,
+    /// "complete" or "failed".
+    pub status: &'static str,
+    pub failure: Option<RunFailure>,
+    /// Things that did not stop the run (a picture that could not be drawn, Δt beyond
+    /// the stability estimate).
+    pub warnings: Vec<String>,
     pub scene: Scene,
     pub n: usize,
     pub phi: f64,
     pub box_l: f64,
     pub preparation: PrepReport,
+    /// Largest stable Δt estimated from the packing (`modulus::stability`).
+    pub dt_stable: Option<f64>,
     pub schedule: Schedule,
     pub stages: Vec<StageResult>,
     pub timing: Timing,
-    pub out_dir: PathBuf,
 }
 
 pub const UNITS: &str = "reduced: m = k = d0 = 1, tau = sqrt(m d0^(1-Delta)/k); stress and moduli in k d0^(Delta-2); energy in k d0^(1+Delta)";
@@ -178,22 +248,123 @@ pub fn run(
     out_dir: &Path,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunSummary, RunError> {
-    let t_all = Instant::now();
+    run_with(scene, out_dir, &RunOptions::default(), progress)
+}
+
+/// [`run`] with options.
+pub fn run_with(
+    scene: &Scene,
+    out_dir: &Path,
+    opts: &RunOptions,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<RunSummary, RunError> {
     // Read any input file before anything is created, so bad input leaves no trace.
     let start = initial_engine(scene)?;
     std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
-    on_pool(|| shear_run(scene, out_dir, start, progress, t_all))
+    let text = toml::to_string(scene).map_err(|e| RunError::Checkpoint(e.to_string()))?;
+    let sp = out_dir.join(checkpoint::SCENE_FILE);
+    write_string_atomic(&sp, &text).map_err(io_err(&sp))?;
+    // A run folder starts empty of an earlier run's checkpoint.
+    let _ = std::fs::remove_file(checkpoint::path(out_dir));
+    let hash = checkpoint::fnv1a(text.as_bytes());
+    on_pool(|| fresh(scene, hash, out_dir, start, opts, progress))
 }
 
-fn shear_run(
+/// Continue the run in `dir` from its checkpoint (or from the start if it was killed
+/// before its first checkpoint). The outputs are byte for byte those of an
+/// uninterrupted run.
+pub fn resume(
+    dir: &Path,
+    opts: &RunOptions,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<RunSummary, RunError> {
+    if dir.join("summary.json").exists() {
+        return Err(RunError::AlreadyComplete {
+            dir: dir.display().to_string(),
+        });
+    }
+    let sp = dir.join(checkpoint::SCENE_FILE);
+    let text = std::fs::read_to_string(&sp).map_err(|source| {
+        RunError::Scene(SceneError::Read {
+            path: sp.display().to_string(),
+            source,
+        })
+    })?;
+    let scene = Scene::from_toml(&text, &sp)?;
+    scene.validate()?;
+    let hash = checkpoint::fnv1a(text.as_bytes());
+    let Some(cp) = Checkpoint::read(dir)? else {
+        let start = initial_engine(&scene)?;
+        return on_pool(|| fresh(&scene, hash, dir, start, opts, progress));
+    };
+    if cp.scene_hash != hash {
+        return Err(RunError::Checkpoint(format!(
+            "{} was changed after the checkpoint was written",
+            sp.display()
+        )));
+    }
+    let mut eng = Engine::new(cp.sys, force_field(&scene), scene.neighbor.skin);
+    eng.nl = cp.nl;
+    eng.force = cp.force;
+    eng.offset0 = cp.offset0;
+    let mut outputs = outputs::standard(dir, &scene);
+    if outputs.len() != cp.outputs.len() {
+        return Err(RunError::Checkpoint(
+            "outputs differ from the checkpoint's".into(),
+        ));
+    }
+    for (o, (name, state)) in outputs.iter_mut().zip(&cp.outputs) {
+        if o.name() != name {
+            return Err(RunError::Checkpoint(format!(
+                "output {} where the checkpoint has {name}",
+                o.name()
+            )));
+        }
+        o.resume(state)?;
+    }
+    let sched = Schedule::new(scene.dt, &scene.stage_specs());
+    let sh = Shear {
+        scene: scene.clone(),
+        scene_hash: hash,
+        eng,
+        integ: cp.integ,
+        sched,
+        order: cp.order,
+        prep: cp.prep,
+        title: cp.title,
+        meas: cp.meas,
+        warnings: Vec::new(),
+        dt_stable: None,
+    };
+    on_pool(|| {
+        sh.run(
+            dir,
+            outputs,
+            Control {
+                stop: opts.stop,
+                progress,
+            },
+        )
+    })
+}
+
+fn force_field(scene: &Scene) -> ForceField {
+    ForceField {
+        law: scene.law(),
+        k: scene.k,
+        eta: scene.eta,
+    }
+}
+
+fn fresh(
     scene: &Scene,
+    scene_hash: u64,
     out_dir: &Path,
     start: (Engine, bool),
+    opts: &RunOptions,
     progress: &mut (dyn FnMut(Progress) + Send),
-    t_all: Instant,
 ) -> Result<RunSummary, RunError> {
     let (mut eng, prep) = relax_start(scene, start, progress)?;
-    let prep_wall_s = prep.wall_s;
     let title = format!(
         "granshear {ENGINE_VERSION}, scene \"{}\": N = {}, phi = {}, Delta = {}, k = {}, eta = {}, dt = {}",
         scene.name,
@@ -204,199 +375,74 @@ fn shear_run(
         scene.eta,
         scene.dt
     );
-    let packing = out_dir.join("packing.data");
-    write_data(
-        &packing,
-        &eng.sys,
-        None,
-        &format!("{title}; prepared packing (gamma = 0, at rest)"),
-    )
-    .map_err(io_err(&packing))?;
-
+    let mut warnings = Vec::new();
+    let dt_stable = crate::modulus::stability::stable_dt(&eng)?;
+    if let Some(s) = dt_stable {
+        if scene.dt > 2.0 * s && !opts.force {
+            return Err(RunError::Unstable {
+                dt: scene.dt,
+                dt_stable: s,
+            });
+        }
+        if scene.dt > s {
+            let w = format!(
+                "dt = {} exceeds the estimated stable time step {s:.4} of the packing",
+                scene.dt
+            );
+            progress(Progress::Warning(w.clone()));
+            warnings.push(w);
+        }
+    }
     let sched = Schedule::new(scene.dt, &scene.stage_specs());
-    let total = sched.total_steps();
-    let trace_path = out_dir.join("trace.csv");
-    let mut trace = TraceWriter::create(&trace_path, &title).map_err(io_err(&trace_path))?;
-    let snap_path = out_dir.join("snapshots.lammpstrj");
-    let mut snaps = AtomicFile::create(&snap_path).map_err(io_err(&snap_path))?;
-    write_frame(&mut snaps, 0, &eng.sys, None, &[]).map_err(io_err(&snap_path))?;
-    // Shear in spatial memory order (`order`); outputs go back to the original ids.
+    // Shear in spatial memory order (`md::order`); outputs go back to the original ids.
     let order = scene.neighbor.sort.then(|| Reorder::spatial(&eng.sys));
+    let integ = match scene.integrator {
+        IntegratorKind::Sllod => Stepper::Sllod(SllodLeapfrog::new()),
+        IntegratorKind::Lammps => Stepper::Lammps(LammpsVerlet::new(scene.lammps_body_force)),
+    };
+    let mut outputs = outputs::standard(out_dir, scene);
+    {
+        // The packing as prepared, before renumbering and frame change.
+        let frame = outputs::Frame {
+            eng: &eng,
+            integ: &integ,
+            sched: &sched,
+            order: None,
+            scene,
+            title: &title,
+        };
+        for o in outputs.iter_mut() {
+            o.start(&frame)?;
+        }
+    }
     if let Some(o) = &order {
         let offset0 = eng.offset0;
         eng = Engine::new(o.system_to_internal(&eng.sys), eng.ff, scene.neighbor.skin);
         eng.offset0 = offset0;
     }
-
-    let mut integ = match scene.integrator {
-        IntegratorKind::Sllod => Stepper::Sllod(SllodLeapfrog::new()),
-        IntegratorKind::Lammps => {
-            LammpsVerlet::to_lab_frame(&mut eng, &sched);
-            Stepper::Lammps(LammpsVerlet::new(scene.lammps_body_force))
-        }
-    };
-    let mut cycles: Vec<CycleResult> = Vec::new();
-    let mut stages: Vec<StageResult> = Vec::new();
-    let mut plot_pts: Vec<[f64; 5]> = Vec::new();
-    let sample = scene.output.sample_every;
-    let t_shear = Instant::now();
+    if let Stepper::Lammps(_) = integ {
+        LammpsVerlet::to_lab_frame(&mut eng, &sched);
+    }
     let builds0 = eng.nl.builds;
-    for (si, clock) in sched.stages.iter().enumerate() {
-        let mut acc = CycleAccumulator::new(si, clock, scene.dt);
-        for n in clock.start_step..clock.start_step + clock.steps() {
-            let obs = integ.step(&mut eng, &sched, n)?;
-            if n % sample == 0 {
-                let (_, z) = rattlers_and_z(eng.sys.n(), &eng.last_contacts());
-                acc.sample_z(z);
-                let cyc = (n - clock.start_step) / clock.steps_per_cycle;
-                trace.row(&obs, z, si, cyc).map_err(io_err(&trace_path))?;
-                plot_pts.push([
-                    obs.t,
-                    obs.gamma,
-                    Stress::of(&obs).shear(),
-                    Stress::of(&obs).pressure(),
-                    si as f64,
-                ]);
-            }
-            if let Some(c) = acc.push_obs(&obs) {
-                cycles.push(c);
-            }
-            let done = n + 1;
-            let snap_due =
-                scene.output.snapshot_every > 0 && done % scene.output.snapshot_every == 0;
-            if snap_due || done == clock.start_step + clock.steps() {
-                let v = integ.lab_velocities(&eng, &sched, done);
-                let (sys, v) = in_original_order(order.as_ref(), &eng, v);
-                write_frame(&mut snaps, integ.state_step(n), &sys, Some(&v), &[])
-                    .map_err(io_err(&snap_path))?;
-            }
-            if done % 1000 == 0 || done == total {
-                progress(Progress::Shear { step: done, total });
-            }
-        }
-        stages.push(stage_result(si, clock, &cycles));
-    }
-    let shear_s = t_shear.elapsed().as_secs_f64();
-    trace.finish().map_err(io_err(&trace_path))?;
-    snaps.commit().map_err(io_err(&snap_path))?;
-    let cyc_path = out_dir.join("cycles.csv");
-    write_cycles(&cyc_path, &title, &cycles).map_err(io_err(&cyc_path))?;
-    let fin = out_dir.join("final.data");
-    let v = integ.lab_velocities(&eng, &sched, total);
-    let (sys, v) = in_original_order(order.as_ref(), &eng, v);
-    write_data(
-        &fin,
-        &sys,
-        Some(&v),
-        &format!("{title}; final configuration after {total} shear steps (lab velocities at the last half step)"),
-    )
-    .map_err(io_err(&fin))?;
-    if scene.output.plots && !plot_pts.is_empty() {
-        draw_trace(&out_dir.join("trace.png"), &plot_pts, sched.stages.len())?;
-    }
-    let summary = RunSummary {
-        engine: "granshear",
-        engine_version: ENGINE_VERSION,
-        units: UNITS,
-        conventions: CONVENTIONS,
+    let sh = Shear {
         scene: scene.clone(),
-        n: eng.sys.n(),
-        phi: eng.sys.phi(),
-        box_l: eng.sys.space.l,
-        preparation: prep,
-        schedule: sched,
-        stages,
-        timing: Timing {
-            prepare_s: prep_wall_s,
-            shear_s,
-            total_s: t_all.elapsed().as_secs_f64(),
-            shear_steps: total,
-            atom_steps_per_s: if shear_s > 0.0 {
-                total as f64 * eng.sys.n() as f64 / shear_s
-            } else {
-                0.0
-            },
-            neighbor_builds: eng.nl.builds - builds0,
-            threads: rayon::current_num_threads(),
-        },
-        out_dir: out_dir.to_path_buf(),
+        scene_hash,
+        eng,
+        integ,
+        sched,
+        order,
+        prep,
+        title,
+        meas: Measurements::new(builds0),
+        warnings,
+        dt_stable,
     };
-    // One row per stage in the run-table schema of the analysis (`granshear fit ...`).
-    let rows: Vec<RunRow> = summary
-        .stages
-        .iter()
-        .map(|st| {
-            let mut r = RunRow::new(
-                summary.phi,
-                st.gamma0,
-                scene.delta,
-                summary.n as u64,
-                scene.seed,
-                st.omega,
-                st.waveform,
-            );
-            let fin = |v: f64| v.is_finite().then_some(v);
-            r.g_storage = fin(st.g_storage);
-            r.g_loss = fin(st.g_loss);
-            r.pressure = fin(st.p_mean);
-            r.z = fin(st.z_mean);
-            r.g_storage_err = fin(st.g_storage_se);
-            r.cycles = Some(st.cycles - st.warmup);
-            r.source = Some("granshear".into());
-            r
-        })
-        .collect();
-    let table = out_dir.join("runs.csv");
-    write_run_table(&table, &rows).map_err(|e| RunError::Io {
-        path: table.display().to_string(),
-        source: std::io::Error::other(e.to_string()),
-    })?;
-    let js = out_dir.join("summary.json");
-    let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
-    write_string_atomic(&js, &(text + "\n")).map_err(io_err(&js))?;
-    Ok(summary)
-}
-
-/// The system and lab velocities `v` in the original id order, for output.
-fn in_original_order<'a>(
-    order: Option<&Reorder>,
-    eng: &'a Engine,
-    v: Vec<[f64; 3]>,
-) -> (Cow<'a, System>, Vec<[f64; 3]>) {
-    match order {
-        Some(o) => (
-            Cow::Owned(o.system_to_original(&eng.sys)),
-            o.to_original(&v),
-        ),
-        None => (Cow::Borrowed(&eng.sys), v),
-    }
-}
-
-/// trace.png: S against γ (the loop of the paper's Fig. st_ga), S(t) and P(t).
-fn draw_trace(path: &Path, pts: &[[f64; 5]], nstages: usize) -> Result<(), RunError> {
-    let stride = pts.len().div_ceil(20000).max(1);
-    let mut loop_p = Panel::new("S against strain", "gamma", "S [k d0^(Delta-2)]");
-    let mut st = Panel::new("Shear stress", "t [tau]", "S [k d0^(Delta-2)]");
-    let mut pt = Panel::new("Pressure", "t [tau]", "P [k d0^(Delta-2)]");
-    for s in 0..nstages {
-        let sel: Vec<&[f64; 5]> = pts
-            .iter()
-            .step_by(stride)
-            .filter(|p| p[4] as usize == s)
-            .collect();
-        let label = if nstages > 1 {
-            format!("stage {s}")
-        } else {
-            String::new()
-        };
-        loop_p.push(
-            Series::line(label.clone(), sel.iter().map(|p| (p[1], p[2])).collect()).with_color(s),
-        );
-        st.push(
-            Series::line(label.clone(), sel.iter().map(|p| (p[0], p[2])).collect()).with_color(s),
-        );
-        pt.push(Series::line(label, sel.iter().map(|p| (p[0], p[3])).collect()).with_color(s));
-    }
-    write_figure(path, &[loop_p, st, pt], 3, (520, 420))?;
-    Ok(())
+    sh.run(
+        out_dir,
+        outputs,
+        Control {
+            stop: opts.stop,
+            progress,
+        },
+    )
 }

@@ -146,6 +146,13 @@ pub struct OutputCfg {
     /// Draw trace.png.
     #[serde(default = "d_true")]
     pub plots: bool,
+    /// Write a checkpoint every this many shear steps (0: never by step count).
+    #[serde(default)]
+    pub checkpoint_every: u64,
+    /// Write a checkpoint after this many seconds of wall time since the last one (0:
+    /// never by time). Results do not depend on when checkpoints are taken.
+    #[serde(default = "d_ck_secs")]
+    pub checkpoint_seconds: f64,
 }
 
 impl Default for OutputCfg {
@@ -154,6 +161,8 @@ impl Default for OutputCfg {
             sample_every: d_sample(),
             snapshot_every: 0,
             plots: true,
+            checkpoint_every: 0,
+            checkpoint_seconds: d_ck_secs(),
         }
     }
 }
@@ -217,6 +226,39 @@ pub struct Scene {
     pub output: OutputCfg,
     #[serde(default)]
     pub neighbor: NeighborCfg,
+    #[serde(default)]
+    pub failure: FailureCfg,
+}
+
+/// When the engine stops a run as failed (`run::pipeline`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FailureCfg {
+    /// Largest overlap allowed, as a fraction of the smallest grain diameter.
+    #[serde(default = "d_max_overlap")]
+    pub max_overlap: f64,
+    /// Relative slack of the energy balance KE + U <= E0 + work.
+    #[serde(default = "d_energy_slack")]
+    pub energy_slack: f64,
+}
+
+impl Default for FailureCfg {
+    fn default() -> Self {
+        Self {
+            max_overlap: d_max_overlap(),
+            energy_slack: d_energy_slack(),
+        }
+    }
+}
+
+fn d_max_overlap() -> f64 {
+    0.3
+}
+fn d_energy_slack() -> f64 {
+    0.1
+}
+fn d_ck_secs() -> f64 {
+    300.0
 }
 
 fn d_name() -> String {
@@ -457,6 +499,28 @@ impl Scene {
                     format!("0 ..= cycles - 1 = {}", s.cycles - 1),
                 ));
             }
+        }
+        if !(self.output.checkpoint_seconds.is_finite() && self.output.checkpoint_seconds >= 0.0) {
+            return Err(invalid(
+                "output.checkpoint_seconds",
+                self.output.checkpoint_seconds,
+                "a finite number >= 0 (s; 0 = never by time)",
+            ));
+        }
+        let f = &self.failure;
+        if !(f.max_overlap.is_finite() && f.max_overlap > 0.0 && f.max_overlap <= 1.0) {
+            return Err(invalid(
+                "failure.max_overlap",
+                f.max_overlap,
+                "0 < max_overlap <= 1 (fraction of the smallest diameter)",
+            ));
+        }
+        if !(f.energy_slack.is_finite() && f.energy_slack >= 0.0) {
+            return Err(invalid(
+                "failure.energy_slack",
+                f.energy_slack,
+                "a finite number >= 0",
+            ));
         }
         if self.output.sample_every == 0 {
             return Err(invalid("output.sample_every", 0, "an integer >= 1 (steps)"));

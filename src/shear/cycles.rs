@@ -16,18 +16,18 @@
 //! for harmonics below n_c/2. A stage's mean moduli leave out its first `warmup` cycles
 //! (default 0: the paper evaluates the first cycle after t₀).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::observables::Stress;
 use crate::md::integrate::StepObs;
-use crate::shear::protocol::StageClock;
+use crate::shear::protocol::{StageClock, Waveform};
 
 /// One completed cycle.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CycleResult {
     pub stage: usize,
     pub cycle: u64,
-    pub waveform: &'static str,
+    pub waveform: Waveform,
     pub gamma0: f64,
     pub omega: f64,
     pub t_start: f64,
@@ -43,7 +43,7 @@ pub struct CycleResult {
 }
 
 /// Accumulates the cycle integrals of one stage.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CycleAccumulator {
     stage: usize,
     clock: StageClock,
@@ -114,7 +114,7 @@ impl CycleAccumulator {
         let res = CycleResult {
             stage: self.stage,
             cycle: self.cycle,
-            waveform: self.clock.waveform.name(),
+            waveform: self.clock.waveform,
             gamma0: g0,
             omega: w,
             t_start: self.t_start,
@@ -162,10 +162,10 @@ impl CycleAccumulator {
 }
 
 /// Mean moduli of one stage over its non-warm-up cycles.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StageResult {
     pub stage: usize,
-    pub waveform: &'static str,
+    pub waveform: Waveform,
     pub gamma0: f64,
     pub omega_requested: f64,
     pub omega: f64,
@@ -196,7 +196,7 @@ pub fn stage_result(stage: usize, clock: &StageClock, cycles: &[CycleResult]) ->
     };
     StageResult {
         stage,
-        waveform: clock.waveform.name(),
+        waveform: clock.waveform,
         gamma0: clock.gamma0,
         omega_requested: clock.omega_requested,
         omega: clock.omega,

@@ -35,7 +35,7 @@ impl Waveform {
 }
 
 /// One stage of the schedule, resolved onto the step grid.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StageClock {
     pub waveform: Waveform,
     pub gamma0: f64,

@@ -34,7 +34,7 @@ use super::{StepObs, StrainPath};
 use crate::md::engine::Engine;
 use crate::md::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct LammpsVerlet {
     /// Add the SLLOD body force (the deck's `sllod_force yes`).
     pub body_force: bool,
@@ -43,6 +43,7 @@ pub struct LammpsVerlet {
     tilt_start: f64,
     tilt_hold: f64,
     xhold: Vec<[f64; 3]>,
+    #[serde(skip)]
     partials: Vec<[f64; 6]>,
     started: bool,
     /// Re-neighbourings done (LAMMPS' own count, setup included).

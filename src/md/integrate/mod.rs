@@ -73,7 +73,7 @@ impl StepObs {
 }
 
 /// The integrator a run uses (scene key `integrator`).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub enum Stepper {
     Sllod(SllodLeapfrog),
     Lammps(LammpsVerlet),
@@ -103,7 +103,12 @@ impl Stepper {
     }
 
     /// Lab-frame velocities of the engine's current state after `done` steps.
-    pub fn lab_velocities(&self, eng: &Engine, sched: &impl StrainPath, done: u64) -> Vec<[f64; 3]> {
+    pub fn lab_velocities(
+        &self,
+        eng: &Engine,
+        sched: &impl StrainPath,
+        done: u64,
+    ) -> Vec<[f64; 3]> {
         let inv_m = 1.0 / eng.sys.mass;
         match self {
             Self::Sllod(_) => {

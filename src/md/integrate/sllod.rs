@@ -34,8 +34,9 @@ use crate::md::engine::Engine;
 use crate::md::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
 
 /// The SLLOD leapfrog (module docs). Holds only per-step scratch.
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SllodLeapfrog {
+    #[serde(skip)]
     partials: Vec<[f64; 6]>,
 }
 
