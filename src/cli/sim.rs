@@ -76,8 +76,8 @@ impl Bars {
             Progress::Warning(w) => {
                 let msg = format!("warning: {w}");
                 match self.prep.as_ref().or(self.shear.as_ref()) {
-                    Some(b) => b.println(msg),
-                    None => eprintln!("{msg}"),
+                    Some(b) if !b.is_hidden() => b.println(msg),
+                    _ => eprintln!("{msg}"),
                 }
             }
             Progress::Shear { step, total } => {
