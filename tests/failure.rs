@@ -39,11 +39,20 @@ fn a_diverging_run_fails_cleanly_and_names_step_grain_and_dt() {
         .unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
     assert_eq!(r.status.code(), Some(2), "{err}");
-    assert!(err.contains("more than twice the estimated stable time step"), "{err}");
+    assert!(
+        err.contains("more than twice the estimated stable time step"),
+        "{err}"
+    );
     assert!(err.contains("--force"), "{err}");
 
     let r = bin()
-        .args(["run", sc.to_str().unwrap(), "--out", out.to_str().unwrap(), "--force"])
+        .args([
+            "run",
+            sc.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--force",
+        ])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
@@ -64,12 +73,28 @@ fn a_diverging_run_fails_cleanly_and_names_step_grain_and_dt() {
 
     // Every file written is complete and finite; no result files for a failed run.
     let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
-    let rows: Vec<&str> = trace.lines().filter(|l| !l.starts_with('#')).skip(1).collect();
-    assert_eq!(rows.len() as u64, step, "one row per step before the failure");
-    for f in ["trace.csv", "cycles.csv", "summary.json", "snapshots.lammpstrj"] {
+    let rows: Vec<&str> = trace
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .collect();
+    assert_eq!(
+        rows.len() as u64,
+        step,
+        "one row per step before the failure"
+    );
+    for f in [
+        "trace.csv",
+        "cycles.csv",
+        "summary.json",
+        "snapshots.lammpstrj",
+    ] {
         let t = std::fs::read_to_string(out.join(f)).unwrap();
         let low = t.to_ascii_lowercase();
-        assert!(!low.contains("nan") && !low.contains("inf,"), "{f} holds a non-finite value");
+        assert!(
+            !low.contains("nan") && !low.contains("inf,"),
+            "{f} holds a non-finite value"
+        );
     }
     assert!(!out.join("runs.csv").exists());
     assert!(!out.join("final.data").exists());
@@ -88,9 +113,14 @@ fn a_time_step_just_beyond_the_estimate_runs_with_a_warning() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("exceeds the estimated stable time step"), "{err}");
+    assert!(
+        err.contains("exceeds the estimated stable time step"),
+        "{err}"
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let w = summary["warnings"].as_array().unwrap();
-    assert!(w.iter().any(|w| w.as_str().unwrap().contains("stable time step")));
+    assert!(w
+        .iter()
+        .any(|w| w.as_str().unwrap().contains("stable time step")));
 }

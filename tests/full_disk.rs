@@ -47,7 +47,12 @@ fn a_full_disk_stops_the_run_and_loses_nothing_completed() {
     std::fs::write(&sc, SCENE).unwrap();
     let reference = tmp.path().join("reference");
     assert!(bin()
-        .args(["run", sc.to_str().unwrap(), "--out", reference.to_str().unwrap()])
+        .args([
+            "run",
+            sc.to_str().unwrap(),
+            "--out",
+            reference.to_str().unwrap()
+        ])
         .output()
         .unwrap()
         .status
@@ -56,7 +61,14 @@ fn a_full_disk_stops_the_run_and_loses_nothing_completed() {
     let mnt = tmp.path().join("small");
     std::fs::create_dir(&mnt).unwrap();
     let st = Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=1m", "tmpfs", mnt.to_str().unwrap()])
+        .args([
+            "-t",
+            "tmpfs",
+            "-o",
+            "size=1m",
+            "tmpfs",
+            mnt.to_str().unwrap(),
+        ])
         .status()
         .expect("mount runs");
     assert!(
@@ -72,13 +84,19 @@ fn a_full_disk_stops_the_run_and_loses_nothing_completed() {
     let err = String::from_utf8_lossy(&r.stderr);
     assert_eq!(r.status.code(), Some(2), "{err}");
     assert!(err.contains("No space left on device"), "{err}");
-    assert!(err.contains(&out.display().to_string()), "names the file: {err}");
+    assert!(
+        err.contains(&out.display().to_string()),
+        "names the file: {err}"
+    );
     // The completed file and the last checkpoint are intact.
     assert_eq!(
         std::fs::read(out.join("packing.data")).unwrap(),
         std::fs::read(reference.join("packing.data")).unwrap()
     );
-    assert!(out.join("checkpoint.bin").exists(), "the last checkpoint stays");
+    assert!(
+        out.join("checkpoint.bin").exists(),
+        "the last checkpoint stays"
+    );
     assert!(!out.join("summary.json").exists());
     // On a disk with room the run continues to the uninterrupted bytes.
     let moved = tmp.path().join("moved");
@@ -88,7 +106,13 @@ fn a_full_disk_stops_the_run_and_loses_nothing_completed() {
         .output()
         .unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    for f in ["trace.csv", "cycles.csv", "runs.csv", "final.data", "snapshots.lammpstrj"] {
+    for f in [
+        "trace.csv",
+        "cycles.csv",
+        "runs.csv",
+        "final.data",
+        "snapshots.lammpstrj",
+    ] {
         assert!(
             std::fs::read(reference.join(f)).unwrap() == std::fs::read(moved.join(f)).unwrap(),
             "{f} differs"

@@ -7,6 +7,29 @@
 //! to split (`neighbor::MIN_TASK_CHUNKS`) runs inline. Results do not depend on where the
 //! loop runs: every reduction is combined in a fixed chunk order.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// One bit per pool thread (index mod 64) that has run a chunk of a split parallel loop.
+static WORKERS: AtomicU64 = AtomicU64::new(0);
+
+/// Record that the calling pool thread ran a chunk (a read of a shared word after the
+/// first time, so no cache-line traffic in the hot loop).
+#[inline]
+pub fn mark_worker() {
+    if let Some(i) = rayon::current_thread_index() {
+        let bit = 1u64 << (i % 64);
+        if WORKERS.load(Ordering::Relaxed) & bit == 0 {
+            WORKERS.fetch_or(bit, Ordering::Relaxed);
+        }
+    }
+}
+
+/// How many distinct pool threads have run chunks of the integrator's loops in this
+/// process: the evidence, for the thread-identity tests, that the work really split.
+pub fn workers_seen() -> u32 {
+    WORKERS.load(Ordering::Relaxed).count_ones()
+}
+
 /// Run `f` on a worker thread of the global pool (inline if already on one).
 pub fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     rayon::scope(|_| f())

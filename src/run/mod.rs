@@ -213,6 +213,8 @@ pub struct Timing {
     pub atom_steps_per_s: f64,
     pub neighbor_builds: u64,
     pub threads: usize,
+    /// Pool threads that ran part of the integrator's loops (`md::par::workers_seen`).
+    pub workers_seen: u32,
 }
 
 #[derive(Debug, Clone, Serialize)]

@@ -83,6 +83,7 @@ impl SllodLeapfrog {
             .zip(self.partials.par_iter_mut())
             .with_min_len(MIN_TASK_CHUNKS)
             .for_each(|(((pc, rc), fc), part)| {
+                crate::md::par::mark_worker();
                 let mut k = [0.0; 6];
                 for ((p, r), f) in pc.iter_mut().zip(rc.iter_mut()).zip(fc) {
                     let old = *p;
