@@ -44,10 +44,7 @@ fn fcc_crystal_is_affine_and_matches_the_analytic_moduli() {
 fn sheared_packing(law: ContactLaw) -> Engine {
     let mut eng = relaxed_packing(128, 0.70, law, 3);
     let g = 0.05;
-    for r in &mut eng.sys.pos {
-        r[0] += g * r[1];
-    }
-    eng.sys.space.offset += g * eng.sys.space.l;
+    eng.sys.shear_affinely(g);
     let mut e = Engine::new(eng.sys.clone(), eng.ff, 0.2);
     e.refresh_neighbors().unwrap();
     e
@@ -120,10 +117,7 @@ fn hessian_and_mixed_derivatives_match_force_differences() {
         // Ξ = −dF/dγ (affine shear of positions and offset), Ξ_K = −dF/dε (scaling).
         let sheared = |g: f64| {
             let mut sys = eng.sys.clone();
-            for r in &mut sys.pos {
-                r[0] += g * r[1];
-            }
-            sys.space.offset += g * sys.space.l;
+            sys.shear_affinely(g);
             sys
         };
         let scaled = |e: f64| {

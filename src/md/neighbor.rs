@@ -33,13 +33,8 @@ use rayon::prelude::*;
 use crate::md::space::{Image, LeBox};
 use crate::md::system::System;
 
-/// Rows per parallel task. Fixed, so that the work split never depends on the thread count.
-pub const CHUNK: usize = 64;
-
-/// Fewest chunks a parallel task takes: small systems then run inline on the calling
-/// thread, where waking a second thread would cost more than the work. Splitting never
-/// changes results, since chunk partials are always combined in chunk order.
-pub const MIN_TASK_CHUNKS: usize = 24;
+use crate::md::par;
+pub use crate::md::par::{CHUNK, MIN_TASK_CHUNKS};
 
 /// Row width of a first build (a guess; the width adapts), and the margin added when a row
 /// outgrows the width, so that a slowly denser list does not refill at every build.
@@ -175,10 +170,8 @@ impl NeighborList {
     /// Largest squared non-affine displacement since the last build.
     fn max_disp2(&self, sys: &System) -> f64 {
         let dg = (sys.space.offset - self.ref_offset) / sys.space.l;
-        sys.pos
-            .par_chunks(CHUNK)
+        par::chunks(&sys.pos)
             .zip(self.ref_pos.par_chunks(CHUNK))
-            .with_min_len(MIN_TASK_CHUNKS)
             .map(|(p, r)| {
                 let mut m: f64 = 0.0;
                 for (a, b) in p.iter().zip(r) {
@@ -294,12 +287,9 @@ impl NeighborList {
         };
         loop {
             self.slots.resize(n * w, 0);
-            let longest = self
-                .slots
-                .par_chunks_mut(CHUNK * w)
+            let longest = par::rows_mut(&mut self.slots, w)
                 .zip(self.count.par_chunks_mut(CHUNK))
                 .enumerate()
-                .with_min_len(MIN_TASK_CHUNKS)
                 .map(|(c, (rows, cnt))| {
                     let mut longest = 0usize;
                     for (k, (row, out)) in rows.chunks_mut(w).zip(cnt.iter_mut()).enumerate() {

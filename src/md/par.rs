@@ -9,6 +9,44 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
+use rayon::iter::MinLen;
+use rayon::prelude::*;
+use rayon::slice::{Chunks, ChunksMut};
+
+/// Grains per chunk: the unit of every parallel loop over grains and of every partial sum.
+/// Fixed, so that the work split never depends on the thread count.
+pub const CHUNK: usize = 64;
+
+/// Fewest chunks a parallel task takes: small systems then run inline on the calling
+/// thread, where waking a second thread would cost more than the work. Splitting never
+/// changes results, since chunk partials are always combined in chunk order.
+pub const MIN_TASK_CHUNKS: usize = 24;
+
+/// The one chunking policy of the engine: `v` in chunks of [`CHUNK`] grains as a parallel
+/// iterator whose tasks take at least [`MIN_TASK_CHUNKS`] chunks. Zip further per-grain
+/// arrays onto it (`.zip(par::chunks(&b))`, `.zip(partials.par_iter_mut())`): a zip keeps
+/// the larger minimum length of its parts, so the policy holds for the whole loop.
+pub fn chunks<T: Sync>(v: &[T]) -> MinLen<Chunks<'_, T>> {
+    v.par_chunks(CHUNK).with_min_len(MIN_TASK_CHUNKS)
+}
+
+/// [`chunks`] of a mutable array.
+pub fn chunks_mut<T: Send>(v: &mut [T]) -> MinLen<ChunksMut<'_, T>> {
+    v.par_chunks_mut(CHUNK).with_min_len(MIN_TASK_CHUNKS)
+}
+
+/// Rows of `width` slots per grain, [`CHUNK`] grains' rows at a time (the neighbour list's
+/// layout), with the same policy.
+pub fn rows<T: Sync>(v: &[T], width: usize) -> MinLen<Chunks<'_, T>> {
+    v.par_chunks(CHUNK * width).with_min_len(MIN_TASK_CHUNKS)
+}
+
+/// [`rows`] of a mutable array.
+pub fn rows_mut<T: Send>(v: &mut [T], width: usize) -> MinLen<ChunksMut<'_, T>> {
+    v.par_chunks_mut(CHUNK * width)
+        .with_min_len(MIN_TASK_CHUNKS)
+}
+
 /// One bit per pool thread (index mod 64) that has run a chunk of a split parallel loop.
 static WORKERS: AtomicU64 = AtomicU64::new(0);
 

@@ -64,6 +64,17 @@ impl System {
             .fold(0.0, f64::max)
     }
 
+    /// Shear the configuration affinely by strain γ: `x += γ y` for every grain and the
+    /// Lees–Edwards offset `+= γ L`, so that every image moves with the same affine field.
+    /// The one place the affine shear is written (the integrators integrate the streaming
+    /// velocity step by step instead).
+    pub fn shear_affinely(&mut self, gamma: f64) {
+        for r in &mut self.pos {
+            r[0] += gamma * r[1];
+        }
+        self.space.offset += gamma * self.space.l;
+    }
+
     pub fn zero_momenta(&mut self) {
         for p in &mut self.mom {
             *p = [0.0; 3];

@@ -65,10 +65,7 @@ fn relax(eng: &mut Engine, force_tol: f64) -> Result<(u64, f64), CheckError> {
 /// (the cycle oscillates about the mean strain γ₀, not about 0; docs/modulus.md).
 pub fn sheared_relaxed(eng: &Engine, gamma: f64, force_tol: f64) -> Result<Engine, CheckError> {
     let mut sys = eng.sys.clone();
-    for r in &mut sys.pos {
-        r[0] += gamma * r[1];
-    }
-    sys.space.offset += gamma * sys.space.l;
+    sys.shear_affinely(gamma);
     sys.zero_momenta();
     let mut e = Engine::new(sys, eng.ff, eng.nl.skin);
     relax(&mut e, force_tol)?;
@@ -85,10 +82,7 @@ pub fn quasistatic_shear(eng: &Engine, eps: f64, force_tol: f64) -> Result<FdRes
     for (t, sign) in [-1.0, 1.0].into_iter().enumerate() {
         let g = sign * eps;
         let mut sys = eng.sys.clone();
-        for r in &mut sys.pos {
-            r[0] += g * r[1];
-        }
-        sys.space.offset += g * sys.space.l;
+        sys.shear_affinely(g);
         sys.zero_momenta();
         let mut e = Engine::new(sys, eng.ff, eng.nl.skin);
         (steps[t], fmax[t]) = relax(&mut e, force_tol)?;

@@ -10,7 +10,8 @@
 use rayon::prelude::*;
 
 use crate::md::engine::Engine;
-use crate::md::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
+use crate::md::neighbor::NeighborError;
+use crate::md::par::{self, CHUNK};
 
 #[derive(Debug, Clone, Copy)]
 pub struct FireParams {
@@ -108,12 +109,9 @@ pub fn fire(
             });
         }
         // P = F·v, over fixed chunks.
-        eng.sys
-            .mom
-            .par_chunks(CHUNK)
+        par::chunks(&eng.sys.mom)
             .zip(eng.force.par_chunks(CHUNK))
             .zip(partials.par_iter_mut())
-            .with_min_len(MIN_TASK_CHUNKS)
             .for_each(|((vc, fc), out)| {
                 let mut s = 0.0;
                 for (v, f) in vc.iter().zip(fc) {
@@ -142,12 +140,9 @@ pub fn fire(
         }
         // p += dt F, then mixing p ← (1−α) p + α |p| F̂ (momenta serve as velocities).
         let h = dt;
-        eng.sys
-            .mom
-            .par_chunks_mut(CHUNK)
+        par::chunks_mut(&mut eng.sys.mom)
             .zip(eng.force.par_chunks(CHUNK))
             .zip(partials.par_iter_mut())
-            .with_min_len(MIN_TASK_CHUNKS)
             .for_each(|((vc, fc), out)| {
                 let (mut vv, mut ff) = (0.0, 0.0);
                 for (v, f) in vc.iter_mut().zip(fc) {
@@ -167,12 +162,9 @@ pub fn fire(
             0.0
         };
         let dtm = dt / m;
-        eng.sys
-            .mom
-            .par_chunks_mut(CHUNK)
+        par::chunks_mut(&mut eng.sys.mom)
             .zip(eng.sys.pos.par_chunks_mut(CHUNK))
             .zip(eng.force.par_chunks(CHUNK))
-            .with_min_len(MIN_TASK_CHUNKS)
             .for_each(|((vc, rc), fc)| {
                 for ((v, r), f) in vc.iter_mut().zip(rc.iter_mut()).zip(fc) {
                     for c in 0..3 {

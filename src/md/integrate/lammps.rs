@@ -32,7 +32,8 @@ use rayon::prelude::*;
 
 use super::{StepObs, StrainPath};
 use crate::md::engine::Engine;
-use crate::md::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
+use crate::md::neighbor::NeighborError;
+use crate::md::par::{self, CHUNK};
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct LammpsVerlet {
@@ -93,11 +94,8 @@ impl LammpsVerlet {
         let d = (self.tilt - self.tilt_hold).abs();
         let delta = (0.5 * (eng.nl.skin - 2.0 * d)).max(0.0);
         let delta2 = delta * delta;
-        eng.sys
-            .pos
-            .par_chunks(CHUNK)
+        par::chunks(&eng.sys.pos)
             .zip(self.xhold.par_chunks(CHUNK))
-            .with_min_len(MIN_TASK_CHUNKS)
             .any(|(p, h)| {
                 p.iter().zip(h).any(|(a, b)| {
                     let dx = a[0] - b[0];
@@ -125,11 +123,8 @@ impl LammpsVerlet {
     }
 
     fn half_kick(eng: &mut Engine, h: f64) {
-        eng.sys
-            .mom
-            .par_chunks_mut(CHUNK)
+        par::chunks_mut(&mut eng.sys.mom)
             .zip(eng.force.par_chunks(CHUNK))
-            .with_min_len(MIN_TASK_CHUNKS)
             .for_each(|(pc, fc)| {
                 for (p, f) in pc.iter_mut().zip(fc) {
                     for c in 0..3 {
@@ -145,12 +140,9 @@ impl LammpsVerlet {
         let m = eng.sys.mass;
         let u_per_y = self.h_rate / eng.sys.space.l;
         self.partials.resize(eng.sys.n().div_ceil(CHUNK), [0.0; 6]);
-        eng.sys
-            .mom
-            .par_chunks(CHUNK)
+        par::chunks(&eng.sys.mom)
             .zip(eng.sys.pos.par_chunks(CHUNK))
             .zip(self.partials.par_iter_mut())
-            .with_min_len(MIN_TASK_CHUNKS)
             .for_each(|((pc, rc), out)| {
                 let mut k = [0.0; 6];
                 for (p, r) in pc.iter().zip(rc) {
@@ -194,11 +186,8 @@ impl LammpsVerlet {
         } else {
             Self::half_kick(eng, 0.5 * dt);
             let inv_m = dt / eng.sys.mass;
-            eng.sys
-                .pos
-                .par_chunks_mut(CHUNK)
+            par::chunks_mut(&mut eng.sys.pos)
                 .zip(eng.sys.mom.par_chunks(CHUNK))
-                .with_min_len(MIN_TASK_CHUNKS)
                 .for_each(|(rc, pc)| {
                     for (r, p) in rc.iter_mut().zip(pc) {
                         for c in 0..3 {

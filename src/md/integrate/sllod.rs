@@ -31,7 +31,8 @@ use rayon::prelude::*;
 
 use super::{StepObs, StrainPath};
 use crate::md::engine::Engine;
-use crate::md::neighbor::{NeighborError, CHUNK, MIN_TASK_CHUNKS};
+use crate::md::neighbor::NeighborError;
+use crate::md::par::{self, CHUNK};
 
 /// The SLLOD leapfrog (module docs). Holds only per-step scratch.
 #[derive(Debug, Default, Clone, serde::Serialize, serde::Deserialize)]
@@ -75,15 +76,12 @@ impl SllodLeapfrog {
         let n_atoms = eng.sys.n();
         self.partials.resize(n_atoms.div_ceil(CHUNK), [0.0; 6]);
         let force = &eng.force;
-        eng.sys
-            .mom
-            .par_chunks_mut(CHUNK)
+        par::chunks_mut(&mut eng.sys.mom)
             .zip(eng.sys.pos.par_chunks_mut(CHUNK))
             .zip(force.par_chunks(CHUNK))
             .zip(self.partials.par_iter_mut())
-            .with_min_len(MIN_TASK_CHUNKS)
             .for_each(|(((pc, rc), fc), part)| {
-                crate::md::par::mark_worker();
+                par::mark_worker();
                 let mut k = [0.0; 6];
                 for ((p, r), f) in pc.iter_mut().zip(rc.iter_mut()).zip(fc) {
                     let old = *p;
