@@ -49,6 +49,8 @@ pub struct Checkpoint {
     pub prep: PrepReport,
     pub title: String,
     pub meas: Measurements,
+    pub warnings: Vec<String>,
+    pub dt_stable: Option<f64>,
     /// Resume state of each output, in the order of `outputs::standard`, with its name.
     pub outputs: Vec<(String, Vec<u8>)>,
 }

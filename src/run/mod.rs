@@ -335,8 +335,8 @@ pub fn resume(
         prep: cp.prep,
         title: cp.title,
         meas: cp.meas,
-        warnings: Vec::new(),
-        dt_stable: None,
+        warnings: cp.warnings,
+        dt_stable: cp.dt_stable,
     };
     on_pool(|| {
         sh.run(

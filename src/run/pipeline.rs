@@ -137,6 +137,8 @@ impl Shear {
             prep: self.prep.clone(),
             title: self.title.clone(),
             meas,
+            warnings: self.warnings.clone(),
+            dt_stable: self.dt_stable,
             outputs: states,
         }
         .write(out_dir)
