@@ -142,6 +142,60 @@ pub const RUN_COLUMNS: &[ColumnSpec] = &[
     },
 ];
 
+/// Columns a sweep adds to the run table (`granshear sweep collect`): who made each row and
+/// how. Not results, so the reader accepts them and leaves them out of [`RunRow`].
+pub const PROVENANCE_COLUMNS: &[ColumnSpec] = &[
+    ColumnSpec {
+        name: "run_id",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "any text without commas",
+        doc: "the run's folder name under the sweep's runs/",
+    },
+    ColumnSpec {
+        name: "sample",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "integer >= 0",
+        doc: "the sweep's seeds-axis value (seed is the packing's own seed)",
+    },
+    ColumnSpec {
+        name: "packing",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "fresh or sequence",
+        doc: "fresh: one packing per gamma0 point; sequence: one packing through the amplitudes",
+    },
+    ColumnSpec {
+        name: "contact_model",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "any text without commas",
+        doc: "normal law / damping, e.g. hooke/velocity",
+    },
+    ColumnSpec {
+        name: "preparation",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "any text without commas",
+        doc: "preparation protocol: fire, damped or file",
+    },
+    ColumnSpec {
+        name: "commit",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "any text without commas",
+        doc: "git commit of the engine's source (+dirty: uncommitted changes), or unknown",
+    },
+    ColumnSpec {
+        name: "threads",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "integer >= 1",
+        doc: "engine threads of the run (results do not depend on it)",
+    },
+];
+
 /// One run. Public and plain so that the engine can fill and serialise it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunRow {
@@ -364,12 +418,16 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
     let mut index: HashMap<&'static str, usize> = HashMap::new();
     for (i, h) in headers.iter().enumerate() {
         let key = column_key(h);
+        if PROVENANCE_COLUMNS.iter().any(|c| c.name == key) {
+            continue;
+        }
         let Some(spec) = RUN_COLUMNS.iter().find(|c| c.name == key) else {
             return Err(fmt_err(format!(
                 "unknown column `{h}` (header field {}); allowed columns: {}",
                 i + 1,
                 RUN_COLUMNS
                     .iter()
+                    .chain(PROVENANCE_COLUMNS)
                     .map(|c| c.name)
                     .collect::<Vec<_>>()
                     .join(", ")

@@ -7,6 +7,7 @@ mod analysis;
 mod lammps;
 mod modulus;
 mod sim;
+mod sweep;
 mod validate;
 
 #[derive(Parser)]
@@ -47,6 +48,8 @@ enum Command {
     Model(analysis::ModelCmd),
     /// Compute the linear-response moduli of a configuration.
     Modulus(modulus::ModulusArgs),
+    /// Many runs from a sweep file: local pool, Slurm job array, status, collect.
+    Sweep(sweep::SweepArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -63,6 +66,7 @@ pub fn main() -> ExitCode {
         Command::Model(c) => analysis::model(c),
         Command::Contacts(a) => analysis::contacts(a),
         Command::Modulus(a) => modulus::run(a),
+        Command::Sweep(a) => sweep::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
