@@ -61,7 +61,7 @@ pub enum SweepError {
     Template {
         path: String,
         #[source]
-        source: SceneError,
+        source: Box<SceneError>,
     },
     #[error("sweep file {path}: run {run} ({axes})")]
     Scene {
@@ -69,7 +69,7 @@ pub enum SweepError {
         run: String,
         axes: String,
         #[source]
-        source: SceneError,
+        source: Box<SceneError>,
     },
     #[error("{path}")]
     Io {
@@ -435,23 +435,30 @@ pub fn parse_sweep(text: &str, origin: &Path) -> Result<Manifest, SweepError> {
         ));
     }
     let base = origin.parent().unwrap_or(Path::new("."));
-    let template = match &raw.scene {
+    let axes = cx.axes(&raw.axes)?;
+    let template_err = |source| SweepError::Template {
+        path: path.clone(),
+        source: Box::new(source),
+    };
+    // The template as a TOML table, and the origin its relative paths resolve against.
+    let (mut table, scene_origin) = match &raw.scene {
         toml::Value::String(p) => {
             let sp = base.join(p);
-            Scene::load(&sp).map_err(|source| SweepError::Template {
-                path: path.clone(),
-                source,
-            })?
-        }
-        toml::Value::Table(t) => {
-            let text = toml::to_string(t).expect("a TOML table serialises");
-            Scene::from_toml(&text, &base.join(format!("{path} [scene]"))).map_err(|source| {
-                SweepError::Template {
-                    path: path.clone(),
+            let text = fs::read_to_string(&sp).map_err(|source| {
+                template_err(SceneError::Read {
+                    path: sp.display().to_string(),
                     source,
-                }
-            })?
+                })
+            })?;
+            let t: toml::Table = toml::from_str(&text).map_err(|e| {
+                template_err(SceneError::Parse {
+                    path: sp.display().to_string(),
+                    msg: e.message().to_string(),
+                })
+            })?;
+            (t, sp)
         }
+        toml::Value::Table(t) => (t.clone(), base.join(format!("{path} [scene]"))),
         other => {
             return Err(cx.invalid(
                 "scene",
@@ -460,7 +467,36 @@ pub fn parse_sweep(text: &str, origin: &Path) -> Result<Manifest, SweepError> {
             ))
         }
     };
-    let axes = cx.axes(&raw.axes)?;
+    // Keys an axis sets need not be in the template: fill them with the axis' first value
+    // so that the template validates as a scene (every run overrides them anyway).
+    let real = |v: f64| toml::Value::Float(v);
+    let int = |v: u64| toml::Value::Integer(v.min(i64::MAX as u64) as i64);
+    if let Some(v) = &axes.n {
+        table.insert("n".into(), int(v[0]));
+    }
+    if let Some(v) = &axes.phi {
+        table.insert("phi".into(), real(v[0]));
+    }
+    if let Some(v) = &axes.delta {
+        table.insert("delta".into(), real(v[0]));
+    }
+    if let Some(v) = &axes.seeds {
+        table.insert("seed".into(), int(v[0]));
+    }
+    if let Some(toml::Value::Array(stages)) = table.get_mut("stage") {
+        for st in stages.iter_mut() {
+            if let toml::Value::Table(st) = st {
+                if let Some(v) = &axes.gamma0 {
+                    st.entry("gamma0").or_insert(real(v[0]));
+                }
+                if let Some(v) = &axes.omega {
+                    st.entry("omega").or_insert(real(v[0]));
+                }
+            }
+        }
+    }
+    let text = toml::to_string(&table).expect("a TOML table serialises");
+    let template = Scene::from_toml(&text, &scene_origin).map_err(template_err)?;
     let nstages = template.stages.len();
     if raw.sequence {
         match &axes.gamma0 {
@@ -598,7 +634,7 @@ pub fn parse_sweep(text: &str, origin: &Path) -> Result<Manifest, SweepError> {
                                 path: path.clone(),
                                 run: id.clone(),
                                 axes: desc.join(", "),
-                                source,
+                                source: Box::new(source),
                             })?;
                             let sched = Schedule::new(sc.dt, &sc.stage_specs());
                             let grains = sc.n.unwrap_or(0);
