@@ -105,6 +105,7 @@ fn killed_sweep_resumes_to_the_uninterrupted_table() {
     let mut kills = 0;
     let mut interrupted_seen = 0;
     let mut last_starts = 0;
+    let mut eta_checked = 0;
     // Kill -9 shortly after a seeded number of further runs has started.
     for _ in 0..3 {
         let todo = 8 - ids_done(&dir);
@@ -143,6 +144,16 @@ fn killed_sweep_resumes_to_the_uninterrupted_table() {
         // Status reads a killed sweep: nothing running, the rest left.
         let st = ok(&sweep(&["status", dir.to_str().unwrap()]));
         assert!(st.contains(" 0 running,"), "{st}");
+        let done = ids_done(&dir);
+        if done > 0 && done < 8 {
+            let left = remaining_atom_steps(&dir);
+            assert!(
+                st.contains(&format!("remaining: {left:.3e} atom-steps; measured")),
+                "{st}"
+            );
+            assert!(st.contains("2 at a time: about"), "{st}");
+            eta_checked += 1;
+        }
     }
     assert!(
         kills >= 2,
@@ -198,6 +209,24 @@ fn killed_sweep_resumes_to_the_uninterrupted_table() {
     local(&dir, "2", "1");
     assert_eq!(events(&dir).len(), n_ev);
     assert_eq!(std::fs::read(dir.join("table.csv")).unwrap(), want);
+}
+
+/// Shear atom-steps of the runs not done, from the manifest.
+fn remaining_atom_steps(dir: &Path) -> f64 {
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
+    m["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| {
+            !dir.join("runs")
+                .join(r["id"].as_str().unwrap())
+                .join("done.json")
+                .exists()
+        })
+        .map(|r| r["atom_steps"].as_u64().unwrap() as f64)
+        .sum()
 }
 
 fn ids_done(dir: &Path) -> usize {
@@ -396,10 +425,7 @@ fn status_counts_runs_and_remaining_atom_steps() {
         st.contains("8 runs: 8 done, 0 running, 0 left, 0 failed"),
         "{st}"
     );
-    assert!(
-        st.contains("remaining: 0.000e0 atom-steps; measured"),
-        "{st}"
-    );
+    assert!(st.contains("remaining: nothing"), "{st}");
 }
 
 #[test]
@@ -499,4 +525,11 @@ fn shipped_sweeps_expand() {
         }
     }
     assert!(n >= 2);
+    // The README's example sweep file is a valid sweep (as if it sat in sweeps/).
+    let readme = std::fs::read_to_string(root.join("../README.md")).unwrap();
+    let sec = &readme[readme.find("## Sweeps").unwrap()..];
+    let start = sec.find("```toml\n").unwrap() + 8;
+    let text = &sec[start..start + sec[start..].find("```").unwrap()];
+    let m = granshear::sweep::parse_sweep(text, &root.join("readme.toml")).unwrap();
+    assert_eq!(m.runs.len(), 2 * 8 * 2 * 2 * 4);
 }

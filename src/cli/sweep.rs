@@ -284,6 +284,7 @@ fn status(dir: &Path) -> Result<()> {
         println!("  running: {id} (pid {pid} on {host})");
     }
     match (s.speed, s.eta_s) {
+        _ if s.left == 0 && s.running.is_empty() => println!("remaining: nothing; every run has finished"),
         (Some(v), Some(eta)) => println!(
             "remaining: {:.3e} atom-steps; measured {v:.3e} atom-steps/s per run, {} at a time: about {} left",
             s.remaining_atom_steps as f64,
