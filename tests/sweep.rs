@@ -160,6 +160,10 @@ fn killed_sweep_resumes_to_the_uninterrupted_table() {
         "only {kills} kills landed before the sweep ended"
     );
     assert!(
+        eta_checked >= 1,
+        "no kill left a part-done sweep for `status`"
+    );
+    assert!(
         interrupted_seen >= 1,
         "no kill interrupted a run in flight (the redo path went untested)"
     );
