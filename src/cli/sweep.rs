@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use granshear::sweep::{self, Event, Outcome, SlurmOptions};
+use granshear::sweep::{self, Event, Outcome, SlurmOptions, TaskRun};
 
 #[derive(Args)]
 #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
@@ -320,9 +320,9 @@ fn run_task(dir: &Path, task: usize, array: Option<u32>, threads: Option<usize>)
     let mut failed = 0;
     for (id, o) in &out {
         match o {
-            None => println!("run {id}: skipped (already done)"),
-            Some(Outcome::Done { wall_s }) => println!("run {id}: done in {wall_s:.2} s"),
-            Some(Outcome::Failed { reason }) => {
+            TaskRun::Skipped(why) => println!("run {id}: skipped ({why})"),
+            TaskRun::Ran(Outcome::Done { wall_s }) => println!("run {id}: done in {wall_s:.2} s"),
+            TaskRun::Ran(Outcome::Failed { reason }) => {
                 failed += 1;
                 println!("run {id}: FAILED: {reason}");
             }

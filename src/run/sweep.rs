@@ -20,7 +20,6 @@
 //! The collected table holds no wall-clock time and no host name, so it is byte-identical
 //! however the runs were scheduled, interrupted or resumed; timings go to `timings.csv`.
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::fs;
 use std::io::Write;
@@ -760,8 +759,9 @@ pub fn load_manifest(dir: &Path) -> Result<Manifest, SweepError> {
 pub struct Attempt {
     pub pid: u32,
     pub host: String,
-    /// `git rev-parse HEAD` of the source tree the binary was built from ("+dirty" with
-    /// uncommitted changes to tracked files; "unknown" without git).
+    /// `git rev-parse HEAD` of the source tree the binary was built in, asked when the
+    /// process starts ("+dirty" with uncommitted changes to tracked files; "unknown"
+    /// without git or without that tree).
     pub commit: String,
     /// Engine threads of the run.
     pub threads: usize,
@@ -1503,7 +1503,18 @@ pub struct SlurmArray {
     /// Atom-steps per second per run used for the time limit, and where it came from.
     pub speed: f64,
     pub speed_source: String,
+    /// Whether the tasks run failed runs of their share again (`--retry-failed`).
+    pub retry_failed: bool,
     pub tasks: Vec<Vec<String>>,
+}
+
+/// What a task did with one run of its share.
+#[derive(Debug, Clone)]
+pub enum TaskRun {
+    Ran(Outcome),
+    /// Not run: already done, failed earlier (without `--retry-failed`), or running in
+    /// another live process.
+    Skipped(&'static str),
 }
 
 pub struct SlurmOptions {
@@ -1604,6 +1615,7 @@ pub fn emit_slurm(
         time_limit_s,
         speed,
         speed_source,
+        retry_failed: o.retry_failed,
         tasks,
     };
     let abs = |p: &Path| fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
@@ -1683,15 +1695,15 @@ pub fn load_array(dir: &Path, array: Option<u32>) -> Result<SlurmArray, SweepErr
     serde_json::from_str(&t).map_err(|e| folder_err(&p, format!("malformed: {e}")))
 }
 
-/// One array task's share, run in order on `threads` engine threads. Runs already done
-/// (a requeued task) are skipped; the outcome of each run is returned.
+/// One array task's share, run in order on `threads` engine threads. A requeued task
+/// skips what is done and redoes what its killed predecessor left interrupted.
 pub fn run_task(
     dir: &Path,
     array: &SlurmArray,
     task: usize,
     threads: usize,
     on_event: OnEvent<'_>,
-) -> Result<Vec<(String, Option<Outcome>)>, SweepError> {
+) -> Result<Vec<(String, TaskRun)>, SweepError> {
     let m = load_manifest(dir)?;
     let share = array.tasks.get(task).ok_or_else(|| {
         folder_err(
@@ -1721,21 +1733,16 @@ pub fn run_task(
             )
         })?;
         let o = match run_state(dir, id) {
-            RunState::Done => None,
-            _ => Some(exec.execute(spec, &pool, on_event)?),
+            RunState::Done => TaskRun::Skipped("already done"),
+            RunState::Failed { .. } if !array.retry_failed => {
+                TaskRun::Skipped("failed earlier; emit with --retry-failed to run it again")
+            }
+            RunState::Running { .. } => TaskRun::Skipped("running in another process"),
+            _ => TaskRun::Ran(exec.execute(spec, &pool, on_event)?),
         };
         out.push((id.clone(), o));
     }
     Ok(out)
-}
-
-/// Count of runs per state, for messages.
-pub fn state_counts(dir: &Path, m: &Manifest) -> BTreeMap<&'static str, usize> {
-    let mut c = BTreeMap::new();
-    for r in &m.runs {
-        *c.entry(run_state(dir, &r.id).label()).or_insert(0) += 1;
-    }
-    c
 }
 
 #[cfg(test)]
