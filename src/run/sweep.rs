@@ -1827,6 +1827,29 @@ omega = 0.1
     }
 
     #[test]
+    fn contact_model_prefers_the_registry_name_when_a_summary_has_one() {
+        let j = |t: &str| serde_json::from_str::<serde_json::Value>(t).unwrap();
+        assert_eq!(
+            contact_model(&j(r#"{"scene": {"delta": 1.5}}"#)).as_deref(),
+            Some("hertz/velocity")
+        );
+        assert_eq!(
+            contact_model(&j(
+                r#"{"contact_model": "hooke/tsuji", "scene": {"delta": 1}}"#
+            ))
+            .as_deref(),
+            Some("hooke/tsuji")
+        );
+        assert_eq!(
+            contact_model(&j(
+                r#"{"scene": {"delta": 1, "contact": {"normal": "hertz", "damping": "mass_velocity"}}}"#
+            ))
+            .as_deref(),
+            Some("hertz/mass_velocity")
+        );
+    }
+
+    #[test]
     fn slurm_time_rounds_up_to_minutes() {
         assert_eq!(slurm_time(301), "0-00:06:00");
         assert_eq!(slurm_time(90_000), "1-01:00:00");
