@@ -286,6 +286,24 @@ fn table_does_not_depend_on_the_worker_count_and_names_its_provenance() {
     // The table feeds the fits: the run-table reader accepts the provenance columns.
     let parsed = granshear::analysis::table::read_run_table(&a.join("table.csv")).unwrap();
     assert_eq!(parsed.len(), 8);
+    // Each run is the `granshear run` of its expanded scene (run folder's scene.toml).
+    let rd = a.join("runs").join(&ids(&a)[5]);
+    let solo = tmp.path().join("solo");
+    let o = Command::new(BIN)
+        .arg("run")
+        .arg(rd.join("scene.toml"))
+        .arg("--out")
+        .arg(&solo)
+        .output()
+        .unwrap();
+    ok(&o);
+    for f in ["runs.csv", "cycles.csv", "trace.csv"] {
+        assert_eq!(
+            std::fs::read(solo.join(f)).unwrap(),
+            std::fs::read(rd.join(f)).unwrap(),
+            "{f}"
+        );
+    }
     // Timings are kept out of the table, in their own file.
     let tim = std::fs::read_to_string(a.join("timings.csv")).unwrap();
     assert_eq!(tim.lines().count(), 2 + 8);
