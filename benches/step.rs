@@ -11,8 +11,8 @@ use granshear::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use granshear::md::order::Reorder;
 use granshear::md::par::on_pool;
 use granshear::prep::{random_system, relax};
-use granshear::run::scene::{PrepMethod, Preparation};
 use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
+use granshear::run::scene::{PrepMethod, Preparation};
 
 fn packing(n: usize) -> Engine {
     let sys = random_system(n, 0.66, &[0.7, 0.8, 0.9, 1.0], 1);

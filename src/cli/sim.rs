@@ -6,10 +6,10 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use granshear::io::data::write_data;
-use granshear::md::space::box_edge;
-use granshear::run::scene::{PrepMethod, Scene};
-use granshear::run::{self, Progress};
 use granshear::shear::protocol::Schedule;
+use granshear::run::{self, Progress};
+use granshear::run::scene::{PrepMethod, Scene};
+use granshear::md::space::box_edge;
 
 #[derive(Args)]
 pub struct RunArgs {

@@ -18,6 +18,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::md::contact::ContactLaw;
 use crate::io::data::write_data;
 use crate::io::trace::read_table;
 use crate::lammps::analyze::analyze;
@@ -25,12 +26,11 @@ use crate::lammps::deck::{lammps_version, write_deck};
 use crate::lammps::{
     coeffs_include, find_lmp, read_lammps_trace, run_lmp, DeckParams, LammpsError,
 };
-use crate::md::contact::ContactLaw;
+use crate::shear::protocol::{Schedule, StageSpec, Waveform};
+use crate::run::{self, RunError};
 use crate::run::scene::{
     IntegratorKind, NeighborCfg, OutputCfg, PrepMethod, Preparation, Scene, Species, StageCfg,
 };
-use crate::run::{self, RunError};
-use crate::shear::protocol::{Schedule, StageSpec, Waveform};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ValidateError {
