@@ -14,9 +14,4 @@ pub mod plot;
 pub mod prep;
 pub mod run;
 pub mod shear;
-// The sweep runner lives with the run driver (src/run/sweep.rs); declared here so the run
-// driver's module file stays untouched while it is being rewritten. Move the declaration
-// into src/run/mod.rs (`pub mod sweep;`) once that rewrite has landed.
-#[path = "run/sweep.rs"]
-pub mod sweep;
 pub mod validate;

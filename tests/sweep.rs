@@ -533,7 +533,7 @@ fn shipped_sweeps_expand() {
     for e in std::fs::read_dir(&root).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|e| e == "toml") {
-            let m = granshear::sweep::load_sweep(&p).unwrap();
+            let m = granshear::run::sweep::load_sweep(&p).unwrap();
             assert!(m.runs.len() >= 2, "{}", p.display());
             let dir = tmp.path().join(&m.name);
             let out = ok(&sweep(&[
@@ -552,6 +552,6 @@ fn shipped_sweeps_expand() {
     let sec = &readme[readme.find("## Sweeps").unwrap()..];
     let start = sec.find("```toml\n").unwrap() + 8;
     let text = &sec[start..start + sec[start..].find("```").unwrap()];
-    let m = granshear::sweep::parse_sweep(text, &root.join("readme.toml")).unwrap();
+    let m = granshear::run::sweep::parse_sweep(text, &root.join("readme.toml")).unwrap();
     assert_eq!(m.runs.len(), 2 * 8 * 2 * 2 * 4);
 }

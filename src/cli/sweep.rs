@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use granshear::sweep::{self, Event, Outcome, SlurmOptions, TaskRun};
+use granshear::run::sweep::{self, Event, Outcome, SlurmOptions, TaskRun};
 
 #[derive(Args)]
 #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]

@@ -13,6 +13,7 @@ pub mod checkpoint;
 pub mod outputs;
 pub mod pipeline;
 pub mod scene;
+pub mod sweep;
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;

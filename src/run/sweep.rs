@@ -931,14 +931,18 @@ pub type OnEvent<'a> = &'a (dyn Fn(Event<'_>) + Sync);
 
 /// Where the run would resume from after an interruption.
 ///
-/// Checkpoint hook: the engine has no checkpoints yet, so an interrupted run is cleared
-/// and redone from its scene. When the run driver writes checkpoints, look for the newest
-/// complete one in `rd` here and resume from it instead of clearing the folder.
-fn restart_point(rd: &Path) -> Result<(), SweepError> {
+/// A run folder with an engine checkpoint (and the scene.toml it belongs to) continues
+/// from it (`run::resume`: the same bytes as an uninterrupted run); any other interrupted
+/// folder is cleared and the run redone from its scene. Returns whether to resume.
+fn restart_point(rd: &Path) -> Result<bool, SweepError> {
+    if rd.join(run::checkpoint::FILE).exists() && rd.join(run::checkpoint::SCENE_FILE).exists() {
+        return Ok(true);
+    }
     if rd.exists() {
         fs::remove_dir_all(rd).map_err(io_err(rd))?;
     }
-    fs::create_dir_all(rd).map_err(io_err(rd))
+    fs::create_dir_all(rd).map_err(io_err(rd))?;
+    Ok(false)
 }
 
 fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
@@ -969,9 +973,11 @@ impl Executor<'_> {
         on_event: OnEvent<'_>,
     ) -> Result<Outcome, SweepError> {
         let rd = run_dir(self.dir, &spec.id);
-        restart_point(&rd)?;
+        let resume = restart_point(&rd)?;
         let scene_path = rd.join("scene.toml");
-        write_string_atomic(&scene_path, &spec.scene).map_err(io_err(&scene_path))?;
+        if !resume {
+            write_string_atomic(&scene_path, &spec.scene).map_err(io_err(&scene_path))?;
+        }
         let attempt = Attempt {
             pid: std::process::id(),
             host: host_name(),
@@ -1013,7 +1019,13 @@ impl Executor<'_> {
                     }
                 };
                 match catch_unwind(AssertUnwindSafe(|| {
-                    pool.install(|| run::run(&scene, &rd, &mut progress))
+                    pool.install(|| {
+                        if resume {
+                            run::resume(&rd, &run::RunOptions::default(), &mut progress)
+                        } else {
+                            run::run(&scene, &rd, &mut progress)
+                        }
+                    })
                 })) {
                     Ok(Ok(_)) => Ok(()),
                     Ok(Err(e)) => Err(error_chain(&e)),
