@@ -2,8 +2,11 @@
 //!
 //! G(φ, γ0) = G0 (φ − φ_J)^a 𝒢(γ0/(φ − φ_J)^b) with 𝒢(x) = B0/(1 + exp(Σ_{n=1..3} B_n (ln x)^n))
 //! (Eq. G_fit; G0 = k d0^(Δ−2) = 1 in reduced units, so B0 carries the amplitude). The paper
-//! writes "log"; it uses log for the natural logarithm elsewhere (n_c = −1/log(4p(1−p)) =
-//! 1/log(1 + (C−1)²) holds only for ln), so ln is the default and log10 an option.
+//! writes "log" and never says which. ln is the default because the paper's other "log"
+//! is a natural one: n_c = −1/log(4p(1−p)) (= 1/log(1 + (C−1)²) in any base, since
+//! 4p(1−p) = 1/(1 + (C−1)²)) is the cut-off of the form e^(−n/n_c), which needs ln; and
+//! with log10 the paper's B_n cannot give c ≈ 1/2 (the local c(x) peaks at 0.29, at x ≈ 11).
+//! log10 is an option.
 //!
 //! The fit minimises Σ (ln G_obs − ln G_model)²/σ², σ = 1 (relative scatter from the data,
 //! [`CovScale::ResidualVariance`]) or σ = G′_err/G′ with weights; every run is one point.
