@@ -3,7 +3,8 @@
 //! probabilities λ_2n, and the simulated mean-field exponent.
 
 use granshear::analysis::elastoplastic::{
-    element_modulus_numeric, f_element, f_moment, EpModel, FVariant,
+    element_modulus_numeric, f_element, f_moment, flattest_slope, half_power_window, scan,
+    window_threshold, EpModel, FVariant,
 };
 use granshear::analysis::meanfield::{
     fit_sizes, lambda_2n, lambda_sum, p_of_c, sample_realisations, MeanField, SizeHistogram,
@@ -58,6 +59,61 @@ fn ep_model_has_half_power_window_and_flat_below_s0() {
             assert!(sl.abs() < 1e-6, "{v:?}: slope {sl} at gamma0 = {g:e}");
             assert!((m.g(g) - 1.0).abs() < 1e-9);
         }
+    }
+}
+
+/// The ±tol window of slope −1/2 needs the *sum* of the two leading corrections below tol:
+/// s_c/s0 > 27 k π/(4 tol³ I²). The model's own scan must agree: bisect s_c/s0 for the
+/// least steep slope reaching −1/2 − tol and compare. Measured (tol = 0.02, 40 points per
+/// decade): 4.679e5 vs 4.599e5 predicted (direct F, +1.7 %), 1.433e5 vs 1.420e5 (paper's F,
+/// +0.9 %), the next order of the expansion; the old criterion (each correction bounded
+/// separately, 4/27 of this) is off by a factor 6.75.
+#[test]
+fn ep_window_threshold_matches_the_model_scan() {
+    let tol = 0.02;
+    for v in [FVariant::Direct, FVariant::Paper] {
+        let predicted = window_threshold(f_moment(v), tol);
+        let flattest = |ratio: f64| {
+            let s0 = 1e-12;
+            let m = EpModel::new(1.0, s0, ratio * s0, v).unwrap();
+            let pts = scan(&m, 0.1 * s0, 1e4 * ratio * s0, 40);
+            (
+                flattest_slope(&m, &pts)
+                    .expect("a local maximum of the slope")
+                    .1,
+                half_power_window(&pts, tol),
+            )
+        };
+        // No window at the old criterion's threshold (4/27 of the new one).
+        let (sl, w) = flattest(predicted * 4.0 / 27.0);
+        assert!(sl < -0.5 - tol && w.is_none(), "{v:?}: {sl}, {w:?}");
+        let (mut lo, mut hi) = (0.5 * predicted, 2.0 * predicted);
+        for _ in 0..14 {
+            let mid = (lo * hi).sqrt();
+            if flattest(mid).0 >= -0.5 - tol {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        let measured = (lo * hi).sqrt();
+        println!(
+            "{v:?}: window needs s_c/s0 > {measured:.4e} (scan), {predicted:.4e} (leading order)"
+        );
+        assert!(
+            (measured / predicted - 1.0).abs() < 0.05,
+            "{v:?}: scan {measured:e} vs predicted {predicted:e}"
+        );
+        assert!(half_power_window(
+            &scan(
+                &EpModel::new(1.0, 1e-12, 1.3 * measured * 1e-12, v).unwrap(),
+                1e-13,
+                1e-4,
+                40
+            ),
+            tol
+        )
+        .is_some());
     }
 }
 

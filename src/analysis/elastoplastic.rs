@@ -348,31 +348,125 @@ pub fn scan(m: &EpModel, gmin: f64, gmax: f64, per_decade: usize) -> Vec<GPoint>
 }
 
 /// The widest contiguous range of the scan where |slope + 1/2| ≤ tol and G > 0, spanning at
-/// least two grid points (a single point is the slope crossing −1/2, not a power law).
+/// least two grid points, and not a monotone crossing: a run whose neighbours lie on opposite
+/// sides of −1/2 is the slope passing through −1/2 (as it does just above s0, from 0 to
+/// steep), however fine the grid, not a power law.
 pub fn half_power_window(points: &[GPoint], tol: f64) -> Option<(f64, f64)> {
     let mut best: Option<(usize, usize)> = None;
     let mut start: Option<usize> = None;
+    let crossing = |a: usize, b: usize| {
+        a > 0
+            && b + 1 < points.len()
+            && (points[a - 1].slope + 0.5).signum() != (points[b + 1].slope + 0.5).signum()
+    };
+    let consider = |s: usize, e: usize, best: &mut Option<(usize, usize)>| {
+        if !crossing(s, e) && best.is_none_or(|(a, b)| e - s > b - a) {
+            *best = Some((s, e));
+        }
+    };
     for (i, p) in points.iter().enumerate() {
         let ok = p.g > 0.0 && (p.slope + 0.5).abs() <= tol;
         match (ok, start) {
             (true, None) => start = Some(i),
             (false, Some(s)) => {
-                if best.is_none_or(|(a, b)| i - 1 - s > b - a) {
-                    best = Some((s, i - 1));
-                }
+                consider(s, i - 1, &mut best);
                 start = None;
             }
             _ => {}
         }
     }
     if let Some(s) = start {
-        let e = points.len() - 1;
-        if best.is_none_or(|(a, b)| e - s > b - a) {
-            best = Some((s, e));
-        }
+        consider(s, points.len() - 1, &mut best);
     }
     best.filter(|(a, b)| b > a)
         .map(|(a, b)| (points[a].gamma0, points[b].gamma0))
+}
+
+/// k of the leading small-γ0 correction, k = 2^(3/2)/(3πI) with I = ∫ x^(−3/2) F dx: the
+/// early-yielding elements (F ≈ −(2x)^(3/2)/(3π)) cut off at s0.
+pub fn k_correction(moment: f64) -> f64 {
+    2f64.powf(1.5) / (3.0 * PI * moment)
+}
+
+/// Leading-order deviation of the local slope from −1/2 for s0 ≪ G0γ0 ≪ s_c (Eq. G3):
+/// δ(γ0) = k s0/(G0γ0) + √(π G0γ0/s_c)/I, I = `moment`. Both terms make the slope steeper,
+/// so they add; a window needs their *sum* below the tolerance.
+pub fn slope_deviation_leading(m: &EpModel, moment: f64, gamma0: f64) -> f64 {
+    let u = m.g0 * gamma0;
+    k_correction(moment) * m.s0 / u + (PI * u / m.sc).sqrt() / moment
+}
+
+/// Smallest s_c/s0 for which the leading δ(γ0) dips to `tol`: 27 k π/(4 tol³ I²).
+///
+/// Why 27/4: with A = k s0/u and B = √(πu/s_c)/I, δ = A + B is least where A = B/2
+/// (dA/du = −A/u, dB/du = B/(2u)), so δ_min = 3A = 3B/2 ≤ tol requires u = 3k s0/tol and
+/// u = (2 tol I/3)² s_c/π at once. Bounding A ≤ tol and B ≤ tol separately (as an earlier
+/// version did) gives k π/(tol³ I²), 27/4 too low.
+pub fn window_threshold(moment: f64, tol: f64) -> f64 {
+    27.0 * k_correction(moment) * PI / (4.0 * tol.powi(3) * moment * moment)
+}
+
+/// The γ0 range where the leading δ(γ0) ≤ `tol` (the two roots, by bisection in ln γ0 on
+/// either side of the minimum); None below [`window_threshold`].
+pub fn predicted_window(m: &EpModel, moment: f64, tol: f64) -> Option<(f64, f64)> {
+    let k = k_correction(moment);
+    // Minimum of δ: u^(3/2) = 2 k s0 I √(s_c/π).
+    let u_min = (2.0 * k * m.s0 * moment * (m.sc / PI).sqrt()).powf(2.0 / 3.0);
+    let g_min = u_min / m.g0;
+    let d = |g: f64| slope_deviation_leading(m, moment, g) - tol;
+    if d(g_min) > 0.0 {
+        return None;
+    }
+    let root = |inside: f64, outside: f64| {
+        let (mut a, mut b) = (inside.ln(), outside.ln());
+        for _ in 0..200 {
+            let c = 0.5 * (a + b);
+            if d(c.exp()) <= 0.0 {
+                a = c;
+            } else {
+                b = c;
+            }
+        }
+        (0.5 * (a + b)).exp()
+    };
+    Some((root(g_min, g_min * 1e-30), root(g_min, g_min * 1e30)))
+}
+
+/// The least steep local slope above s0/G0 (a local maximum of d ln G/d ln γ0, refined by
+/// golden-section search in ln γ0 between its scan neighbours) and where it is: −1/2 − δ_min,
+/// the number a window criterion must compare with the tolerance. The slope's monotone
+/// crossing of −1/2 just above s0 (from 0 below s0 to steep) is not a plateau and is skipped.
+pub fn flattest_slope(m: &EpModel, points: &[GPoint]) -> Option<(f64, f64)> {
+    let mut best: Option<(f64, f64)> = None;
+    for i in 1..points.len().saturating_sub(1) {
+        let (l, c, r) = (&points[i - 1], &points[i], &points[i + 1]);
+        if !(c.g > 0.0 && c.gamma0 * m.g0 > m.s0 && c.slope >= l.slope && c.slope >= r.slope) {
+            continue;
+        }
+        let f = |u: f64| m.slope(u.exp());
+        let (mut a, mut b) = (l.gamma0.ln(), r.gamma0.ln());
+        let g = 0.5 * (5f64.sqrt() - 1.0);
+        let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
+        let (mut f1, mut f2) = (f(x1), f(x2));
+        for _ in 0..40 {
+            if f1 > f2 {
+                b = x2;
+                (x2, f2) = (x1, f1);
+                x1 = b - g * (b - a);
+                f1 = f(x1);
+            } else {
+                a = x1;
+                (x1, f1) = (x2, f2);
+                x2 = a + g * (b - a);
+                f2 = f(x2);
+            }
+        }
+        let (x, sl) = if f1 > f2 { (x1, f1) } else { (x2, f2) };
+        if best.is_none_or(|(_, s)| sl > s) {
+            best = Some((x.exp(), sl));
+        }
+    }
+    best
 }
 
 /// Everything `granshear model elastoplastic` reports.
@@ -440,18 +534,15 @@ impl EpReport {
         };
         let centre = (m.s0 * m.sc).sqrt() / m.g0;
         let tol = self.slope_tol;
-        // Window edges from the two leading corrections; it exists if s_c/s0 > k π/(tol I)²/tol.
+        // The window of the two leading corrections together (their sum ≤ tol).
         let predicted = |i: f64| {
-            let k = 2f64.powf(1.5) / (3.0 * PI * i);
-            let (lo, hi) = (k * m.s0 / tol / m.g0, (tol * i).powi(2) / PI * m.sc / m.g0);
-            let need = k * PI / (tol * i).powi(2) / tol;
-            if lo < hi {
-                format!(
+            let need = window_threshold(i, tol);
+            match predicted_window(m, i, tol) {
+                Some((lo, hi)) => format!(
                     "{lo:.3e} .. {hi:.3e} (exists as s_c/s0 = {:.3e} > {need:.3e})",
                     m.sc / m.s0
-                )
-            } else {
-                format!("none: needs s_c/s0 > {need:.3e}, here {:.3e}", m.sc / m.s0)
+                ),
+                None => format!("none: needs s_c/s0 > {need:.3e}, here {:.3e}", m.sc / m.s0),
             }
         };
         let w = |x: Option<(f64, f64)>, model: &EpModel| {
@@ -459,8 +550,19 @@ impl EpReport {
                 "slope at the centre sqrt(s0 s_c)/G0 = {centre:.3e}: {:.4}",
                 model.slope(centre)
             );
+            let near = flattest_slope(
+                model,
+                if model.variant == FVariant::Direct {
+                    &self.scan_direct
+                } else {
+                    &self.scan_paper
+                },
+            )
+            .map_or(String::new(), |(g, sl)| {
+                format!("; least steep slope above s0/G0: {sl:.4} at gamma0 = {g:.3e}")
+            });
             match x {
-                None => format!("none ({c})"),
+                None => format!("none ({c}{near})"),
                 Some((a, b)) => format!("{a:.3e} .. {b:.3e} ({:.2} decades; {c})", (b / a).log10()),
             }
         };
@@ -473,7 +575,7 @@ impl EpReport {
              \x20 window where |d ln G/d ln gamma0 + 1/2| <= {}:\n    direct F: {}\n    paper's F: {}\n\
              \x20 (paper's stated window s0/G0 << gamma0 << s_c/G0 = {:.3e} .. {:.3e})\n\
              \x20 leading corrections (s0 << G0 gamma0 << s_c): slope = -1/2 - k s0/(G0 gamma0) - sqrt(pi G0 gamma0/s_c)/I, I = integral above, k = 2^(3/2)/(3 pi I)\n\
-             \x20   (the correction from s_c is O(sqrt(G0 gamma0/s_c)), not the paper's O(G0 gamma0/s_c)); predicted window for this tolerance:\n\
+             \x20   (the correction from s_c is O(sqrt(G0 gamma0/s_c)), not the paper's O(G0 gamma0/s_c)); predicted window where their sum <= tol (needs s_c/s0 > 27 k pi/(4 tol^3 I^2)):\n\
              \x20   direct F {}; paper's F {}\n",
             self.moment_direct,
             self.moment_paper,
