@@ -340,6 +340,7 @@ fn shear_run(
             r.g_storage_err = fin(st.g_storage_se);
             r.cycles = Some(st.cycles - st.warmup);
             r.source = Some("granshear".into());
+            r.phi_nominal = scene.phi; // None for a packing read from a file
             r
         })
         .collect();

@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use granshear::analysis::synthetic::{
     avalanche_sizes, jamming_rows, sawtooth, scaling_rows, trace_csv, Drop, PAPER_COLLAPSE,
 };
-use granshear::analysis::table::write_run_table;
+use granshear::analysis::table::{write_run_table, RunRow};
 
 fn granshear(args: &[&str], cwd: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_granshear"))
@@ -32,8 +32,13 @@ fn ok(o: &Output) -> String {
 
 /// Asserts exit code 2, no panic, and that stderr contains every needle.
 fn fails_with(o: &Output, needles: &[&str]) {
+    fails_with_code(o, 2, needles)
+}
+
+/// Asserts the exit code (2 bad input, 3 a failed fit), no panic, and the needles in stderr.
+fn fails_with_code(o: &Output, code: i32, needles: &[&str]) {
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert_eq!(o.status.code(), Some(code), "stderr: {err}");
     assert!(!err.contains("panicked"), "panic: {err}");
     for n in needles {
         assert!(err.contains(n), "stderr lacks `{n}`: {err}");
@@ -63,13 +68,22 @@ fn has_files(dir: &Path, names: &[&str]) {
 fn fit_scaling() {
     let dir = tempfile::tempdir().unwrap();
     let table = dir.path().join("runs.csv");
-    write_run_table(&table, &scaling_rows(&PAPER_COLLAPSE, 3, 0.05, 11)).unwrap();
+    let mut rows = scaling_rows(&PAPER_COLLAPSE, 3, 0.05, 11);
+    // Measured phi with float noise per seed and no phi_nominal (an older table): the
+    // bootstrap must still find the seeds of one cell.
+    for r in &mut rows {
+        r.phi += 2.2e-16 * r.seed as f64;
+    }
+    write_run_table(&table, &rows).unwrap();
     let out = ok(&granshear(
         &["fit", "scaling", "runs.csv", "--bootstrap", "10"],
         dir.path(),
     ));
     assert!(
-        out.contains("phi_J free") && out.contains("a + b c") && out.contains("x* = 10"),
+        out.contains("phi_J free")
+            && out.contains("a + b c")
+            && out.contains("x* = 10 (the paper's")
+            && out.contains("resampling seeds within each (N, nominal phi, gamma0) cell"),
         "{out}"
     );
     has_files(
@@ -331,5 +345,190 @@ fn model_meanfield_defaults() {
     fails_with(
         &granshear(&["model", "meanfield", "--c", "1.2"], dir.path()),
         &["0 < C < 1"],
+    );
+}
+
+/// Jamming rows as the engine writes them: the measured phi carries float noise that differs
+/// per seed, the nominal phi does not.
+fn noisy_jamming_rows() -> Vec<RunRow> {
+    let phis: Vec<f64> = (0..13).map(|i| 0.643 + 0.001 * i as f64).collect();
+    let mut rows = jamming_rows(&[0.6494, 0.66, 0.4, 2.0], &[1000, 4000], &phis, 12, 0.5, 9);
+    for r in &mut rows {
+        r.phi_nominal = Some(r.phi);
+        r.phi -= 3.1e-15 * (1 + r.seed % 5) as f64;
+    }
+    rows
+}
+
+#[test]
+fn fit_jamming_groups_by_nominal_phi_across_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let rows = noisy_jamming_rows();
+    let (small, big): (Vec<RunRow>, Vec<RunRow>) = rows.iter().cloned().partition(|r| r.n == 1000);
+    write_run_table(&dir.path().join("a.csv"), &small).unwrap();
+    write_run_table(&dir.path().join("b.csv"), &big).unwrap();
+    // `cat a.csv b.csv`: the header repeats.
+    let cat = std::fs::read_to_string(dir.path().join("a.csv")).unwrap()
+        + &std::fs::read_to_string(dir.path().join("b.csv")).unwrap();
+    std::fs::write(dir.path().join("cat.csv"), &cat).unwrap();
+    // An older table without the phi_nominal column falls back to the rounded measured phi.
+    let old: String = cat
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_string() + "\n")
+        .collect();
+    assert!(old.starts_with("phi,") && !old.contains("phi_nominal"));
+    std::fs::write(dir.path().join("old.csv"), &old).unwrap();
+    let mut phi_j = Vec::new();
+    for args in [
+        vec!["fit", "jamming", "a.csv", "b.csv", "--out", "j1"],
+        vec!["fit", "jamming", "cat.csv", "--out", "j2"],
+        vec!["fit", "jamming", "old.csv", "--out", "j3"],
+    ] {
+        let o = granshear(&args, dir.path());
+        let out = ok(&o);
+        // 2 sizes x 13 phi, 12 seeds each: not one cell per sample.
+        assert!(
+            out.contains("26 cells (N, nominal phi), 312 samples"),
+            "{out}"
+        );
+        assert!(!out.contains("FAILED"), "{out}");
+        phi_j.push(
+            out.lines()
+                .find(|l| l.contains("phi_j "))
+                .unwrap()
+                .to_string(),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(
+            args[2] == "old.csv",
+            err.contains("no phi_nominal"),
+            "{err}"
+        );
+    }
+    assert!(phi_j.iter().all(|l| l == &phi_j[0]), "{phi_j:?}");
+    // A header that disagrees with the schema further down is named with its line.
+    std::fs::write(
+        dir.path().join("bad.csv"),
+        cat.clone() + "phi,gamma0,typo\n",
+    )
+    .unwrap();
+    fails_with(
+        &granshear(&["fit", "jamming", "bad.csv"], dir.path()),
+        &["repeated header", "unknown column `typo`"],
+    );
+}
+
+#[test]
+fn degenerate_fits_fail_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    // Every sample jammed.
+    let mut rows = noisy_jamming_rows();
+    for r in &mut rows {
+        r.pressure = Some(1e-3);
+    }
+    write_run_table(&dir.path().join("all.csv"), &rows).unwrap();
+    fails_with(
+        &granshear(&["fit", "jamming", "all.csv"], dir.path()),
+        &["every sample is jammed", "add lower phi"],
+    );
+    // One intermediate cell in all: phi_J and alpha are not determined, LM still converges.
+    let mut rows = Vec::new();
+    for n in [1000, 4000] {
+        for phi in [0.640, 0.645, 0.650, 0.655, 0.660] {
+            for s in 0..6 {
+                let jam = phi > 0.647 || (phi == 0.645 && s < 3 && n == 1000);
+                let mut r = RunRow::new(phi, 1e-3, 1.0, n, s, 1e-3, "cosine");
+                r.pressure = Some(if jam { 1e-3 } else { 1e-9 });
+                r.phi_nominal = Some(phi);
+                rows.push(r);
+            }
+        }
+    }
+    write_run_table(&dir.path().join("near.csv"), &rows).unwrap();
+    let o = granshear(&["fit", "jamming", "near.csv", "--out", "j"], dir.path());
+    fails_with_code(
+        &o,
+        3,
+        &["fit failed", "phi_j", "the error exceeds the value"],
+    );
+    let summary = std::fs::read_to_string(dir.path().join("j/summary.txt")).unwrap();
+    assert!(
+        summary.contains("FAILED") && summary.contains("not judged"),
+        "{summary}"
+    );
+}
+
+#[test]
+fn fit_scaling_filters_and_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rows = scaling_rows(&PAPER_COLLAPSE, 2, 0.05, 4);
+    let mut other = scaling_rows(&PAPER_COLLAPSE, 2, 0.05, 5);
+    for r in &mut other {
+        r.n = 4000;
+    }
+    rows.extend(other);
+    write_run_table(&dir.path().join("runs.csv"), &rows).unwrap();
+    fails_with(
+        &granshear(
+            &["fit", "scaling", "runs.csv", "--bootstrap", "0"],
+            dir.path(),
+        ),
+        &["mixes system sizes N = [4000, 16000]", "--n N", "--pool-n"],
+    );
+    let out = ok(&granshear(
+        &[
+            "fit",
+            "scaling",
+            "runs.csv",
+            "--bootstrap",
+            "0",
+            "--n",
+            "4000",
+            "--gamma0-max",
+            "1e-2",
+        ],
+        dir.path(),
+    ));
+    // 5 phi x 4 gamma0 x 2 seeds.
+    assert!(
+        out.contains("points: 40 ") && out.contains("N = [4000]"),
+        "{out}"
+    );
+    // Only 2 points above the paper's x* = 10: x* comes from the data, and the summary says so.
+    assert!(
+        out.contains("x* = 10 leaves 2 of 40 points") && out.contains("10 points, x ="),
+        "{out}"
+    );
+    let out = ok(&granshear(
+        &[
+            "fit",
+            "scaling",
+            "runs.csv",
+            "--bootstrap",
+            "0",
+            "--pool-n",
+            "--phi-min",
+            "0.652",
+        ],
+        dir.path(),
+    ));
+    assert!(
+        out.contains("points: 80 ") && out.contains("(pooled, --pool-n)"),
+        "{out}"
+    );
+    fails_with(
+        &granshear(
+            &[
+                "fit",
+                "scaling",
+                "runs.csv",
+                "--n",
+                "4000",
+                "--gamma0-min",
+                "1",
+            ],
+            dir.path(),
+        ),
+        &["no rows of 100 left"],
     );
 }

@@ -23,7 +23,24 @@ fn run_table_round_trip_and_rejections() {
     assert!(
         text.starts_with("phi,gamma0,delta,n,seed,omega[1/tau],protocol,g_storage[k d0^(Delta-2)]")
     );
-    assert_eq!(read_run_table(&p).unwrap(), vec![r, r2]);
+    assert_eq!(read_run_table(&p).unwrap(), vec![r.clone(), r2.clone()]);
+    // The nominal phi is written, read back, and groups samples; without it the measured
+    // phi is rounded to 9 decimals, which removes float noise and nothing else.
+    let mut r3 = r.clone();
+    r3.phi = 0.6549999999999969;
+    assert_eq!(r3.phi_group(), 0.655);
+    r3.phi = 0.655012;
+    assert_eq!(r3.phi_group(), 0.655012);
+    r3.phi_nominal = Some(0.655);
+    assert_eq!(r3.phi_group(), 0.655);
+    write_run_table(&p, &[r3.clone()]).unwrap();
+    assert!(std::fs::read_to_string(&p)
+        .unwrap()
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",phi_nominal"));
+    assert_eq!(read_run_table(&p).unwrap(), vec![r3]);
 
     let header = "phi,gamma0,delta,n,seed,omega,protocol,g_storage,g_loss,pressure,z\n";
     let bad = |row: &str| {

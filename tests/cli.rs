@@ -155,6 +155,15 @@ fn run_writes_every_output_with_units() {
     assert_eq!(runs.len(), 2);
     assert_eq!(runs[0].g_storage, Some(g));
     assert_eq!(runs[1].protocol, "sine");
+    // The nominal phi of the scene groups samples; the measured one is recorded beside it.
+    let phi_nominal: f64 = SMALL
+        .lines()
+        .find_map(|l| l.strip_prefix("phi = "))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(runs[0].phi_nominal, Some(phi_nominal));
+    assert!((runs[0].phi - phi_nominal).abs() < 1e-12, "{}", runs[0].phi);
     // The final configuration reads back.
     let d = granshear::io::data::read_data(&out.join("final.data")).unwrap();
     assert_eq!(d.system.n(), 256);

@@ -43,7 +43,9 @@ pub fn h_tanh(a0: f64, a1: f64, x: f64) -> f64 {
 }
 
 /// Count jammed samples per (N, φ) for threshold `p_th`. Rows without a pressure are an
-/// error (a jamming table needs P in every row).
+/// error (a jamming table needs P in every row). Samples are grouped by the nominal φ
+/// ([`RunRow::phi_group`]): the measured φ of each packing differs in the last digits, and
+/// grouping by it would make a cell of every sample.
 pub fn cells(rows: &[RunRow], p_th: f64) -> Result<Vec<Cell>, AnalysisError> {
     let mut map: BTreeMap<(u64, u64), (f64, usize, usize)> = BTreeMap::new();
     for r in rows {
@@ -53,7 +55,8 @@ pub fn cells(rows: &[RunRow], p_th: f64) -> Result<Vec<Cell>, AnalysisError> {
                 r.phi, r.n, r.seed
             ))
         })?;
-        let e = map.entry((r.n, r.phi.to_bits())).or_insert((r.phi, 0, 0));
+        let phi = r.phi_group();
+        let e = map.entry((r.n, phi.to_bits())).or_insert((phi, 0, 0));
         e.2 += 1;
         if p > p_th {
             e.1 += 1;
@@ -76,6 +79,9 @@ pub struct JamFit {
     pub fit: FitResult,
     pub p_th: f64,
     pub cells: Vec<Cell>,
+    /// Why the fit is degenerate, if it is (φ_J or α undetermined, α at its bound, φ_J
+    /// outside the table's φ range): a converged LM run is not a measurement.
+    pub failure: Option<String>,
 }
 
 impl JamFit {
@@ -102,6 +108,48 @@ pub fn fit_cells(cells: &[Cell], p_th: f64) -> Result<JamFit, AnalysisError> {
         return Err(AnalysisError::Data(format!(
             "{} (N, phi) cells; need at least 6",
             cells.len()
+        )));
+    }
+    // All jammed (or none): the step of f is outside the table, and the fit has nothing to
+    // locate (LM would end at a flat likelihood, "zero Jacobian column").
+    let (jam, tot): (usize, usize) = cells
+        .iter()
+        .fold((0, 0), |(j, t), c| (j + c.jammed, t + c.samples));
+    let phi_range = || {
+        let (lo, hi) = cells
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| {
+                (a.min(c.phi), b.max(c.phi))
+            });
+        format!("{lo} .. {hi}")
+    };
+    if jam == tot {
+        return Err(AnalysisError::Data(format!(
+            "every sample is jammed (P > P_th = {p_th:e} in all {tot} samples, phi = {}): phi_J lies below the table; add lower phi or raise --p-th",
+            phi_range()
+        )));
+    }
+    if jam == 0 {
+        return Err(AnalysisError::Data(format!(
+            "no sample is jammed (P <= P_th = {p_th:e} in all {tot} samples, phi = {}): phi_J lies above the table; add higher phi or lower --p-th",
+            phi_range()
+        )));
+    }
+    // A step with no cell in between (every f is 0 or 1): the likelihood keeps growing as
+    // the step sharpens, so the width, α and A1 run off (LM ends at a zero Jacobian column).
+    if cells.iter().all(|c| c.jammed == 0 || c.jammed == c.samples) {
+        let below = cells
+            .iter()
+            .filter(|c| c.jammed == 0)
+            .map(|c| c.phi)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let above = cells
+            .iter()
+            .filter(|c| c.jammed == c.samples)
+            .map(|c| c.phi)
+            .fold(f64::INFINITY, f64::min);
+        return Err(AnalysisError::Data(format!(
+            "every (N, phi) cell is all jammed or all unjammed (largest unjammed phi {below}, smallest jammed phi {above}): the step is sharper than the phi grid, so its width and alpha are not determined; add phi between them or more samples"
         )));
     }
     // Start: φ where f crosses 1/2 for the largest N; width from the 0.2..0.8 range.
@@ -173,10 +221,17 @@ pub fn fit_cells(cells: &[Cell], p_th: f64) -> Result<JamFit, AnalysisError> {
     let fit = best.ok_or_else(|| {
         last_err.unwrap_or_else(|| AnalysisError::Fit("no start converged".into()))
     })?;
+    let mut failure = fit.degeneracy(&["phi_j", "alpha"], &[("alpha", -3.0, 3.0)]);
+    let pj = fit.value("phi_j");
+    if !(pmin..=pmax).contains(&pj) {
+        let w = format!("phi_J = {pj:.6} lies outside the table's phi range {pmin} .. {pmax}");
+        failure = Some(failure.map_or(w.clone(), |f| format!("{f}; {w}")));
+    }
     Ok(JamFit {
         fit,
         p_th,
         cells: cells.to_vec(),
+        failure,
     })
 }
 
@@ -202,11 +257,16 @@ pub fn pth_scan(rows: &[RunRow], thresholds: &[f64]) -> Vec<(f64, Result<JamFit,
 
 /// Whether φ_J(P_th) stays within the combined 1-s.e. band... reported as the largest shift
 /// in units of the combined standard error relative to the reference threshold.
+/// None if any fit of the scan failed or is degenerate (no shift can be judged then).
 pub fn max_shift_sigma(reference: &JamFit, scan: &[(f64, Result<JamFit, String>)]) -> Option<f64> {
+    if reference.failure.is_some() {
+        return None;
+    }
     let (p0, e0) = reference.fit.get("phi_j")?;
     let mut worst: f64 = 0.0;
     for (_, r) in scan {
-        let (p, e) = r.as_ref().ok()?.fit.get("phi_j")?;
+        let f = r.as_ref().ok().filter(|f| f.failure.is_none())?;
+        let (p, e) = f.fit.get("phi_j")?;
         worst = worst.max((p - p0).abs() / (e * e + e0 * e0).sqrt());
     }
     Some(worst)
@@ -246,7 +306,8 @@ pub fn write_scan(
                 Ok(f) => {
                     let g = |n: &str| f.fit.get(n).expect("param");
                     let v = ["phi_j", "alpha", "A0", "A1"].map(g);
-                    writeln!(w, "{t:e},{:.7},{:.2e},{:.5},{:.2e},{:.5},{:.2e},{:.5},{:.2e},{:.4},", v[0].0, v[0].1, v[1].0, v[1].1, v[2].0, v[2].1, v[3].0, v[3].1, f.fit.reduced_chi2)?;
+                    let why = f.failure.as_ref().map_or(String::new(), |e| format!("\"degenerate: {}\"", e.replace('"', "'")));
+                    writeln!(w, "{t:e},{:.7},{:.2e},{:.5},{:.2e},{:.5},{:.2e},{:.5},{:.2e},{:.4},{why}", v[0].0, v[0].1, v[1].0, v[1].1, v[2].0, v[2].1, v[3].0, v[3].1, f.fit.reduced_chi2)?;
                 }
                 Err(e) => writeln!(w, "{t:e},,,,,,,,,,\"{}\"", e.replace('"', "'"))?,
             }

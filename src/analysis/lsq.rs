@@ -102,6 +102,36 @@ impl FitResult {
         self.std_errors[amplitude] = v.sqrt();
     }
 
+    /// Why this fit is degenerate, if it is: a free parameter among `magnitudes` whose
+    /// standard error is not finite or exceeds its |value| (the data do not fix it), or a
+    /// free parameter within 1e-6 (relative to the range) of a bound of its domain in
+    /// `bounds` (name, lo, hi), where LM stopped against the edge rather than at a minimum.
+    /// Parameters not listed (shape coefficients that may well be ~0) are not judged.
+    pub fn degeneracy(&self, magnitudes: &[&str], bounds: &[(&str, f64, f64)]) -> Option<String> {
+        let mut why = Vec::new();
+        for &n in magnitudes {
+            let Some(i) = self.index(n) else { continue };
+            let (v, e) = (self.values[i], self.std_errors[i]);
+            let determined = e.is_finite() && e <= v.abs();
+            if !self.fixed[i] && !determined {
+                why.push(format!(
+                    "{n} = {v:.6e} ± {e:.2e}: the error exceeds the value"
+                ));
+            }
+        }
+        for &(n, lo, hi) in bounds {
+            let Some(i) = self.index(n) else { continue };
+            let v = self.values[i];
+            let eps = 1e-6 * (hi - lo);
+            if !self.fixed[i] && (v - lo < eps || hi - v < eps) {
+                why.push(format!(
+                    "{n} = {v:.6e} ran to the bound of its range [{lo:e}, {hi:e}]"
+                ));
+            }
+        }
+        (!why.is_empty()).then(|| why.join("; "))
+    }
+
     /// One line per parameter, `name = value ± se` (or `(fixed)`), then χ²/dof.
     pub fn summary(&self) -> String {
         let mut s = String::new();
@@ -287,8 +317,13 @@ pub fn least_squares<F: Residuals>(
     // magnitude (φ_J ~ 0.65 next to A ~ 1e-5) do not lose precision.
     let d: Vec<f64> = (0..nf).map(|i| jtj[(i, i)].sqrt()).collect();
     if d.iter().any(|&x| !super::positive(x)) {
+        let which: Vec<&str> = (0..nf)
+            .filter(|&i| !super::positive(d[i]))
+            .map(|i| names[free_idx[i]])
+            .collect();
         return Err(AnalysisError::Fit(format!(
-            "the data do not constrain every free parameter (zero Jacobian column) at {}",
+            "the data do not constrain {} (the residuals do not change with it) at {}",
+            which.join(", "),
             fmt_params(names, &full)
         )));
     }

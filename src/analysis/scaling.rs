@@ -18,8 +18,8 @@
 //! x > x* (default x* = 10), using a, b, φ_J of the fixed-φ_J collapse. a + b·c follows
 //! with the delta-method error (c taken as independent of a, b) and a bootstrap error.
 //!
-//! **Bootstrap.** Rows are resampled with replacement within each (φ, γ0) cell when every
-//! cell has at least two samples (seeds), otherwise over the whole table; each replicate
+//! **Bootstrap.** Rows are resampled with replacement within each (N, nominal φ, γ0) cell when
+//! every cell has at least two samples (seeds), otherwise over the whole table; each replicate
 //! refits everything; the bootstrap s.e. is the standard deviation over replicates.
 
 use std::collections::BTreeMap;
@@ -54,6 +54,9 @@ pub struct ScalingData {
     pub g: Vec<f64>,
     /// Standard error of ln G per point, for weighted fits.
     pub sigma_ln: Option<Vec<f64>>,
+    /// State point of each run, (N, nominal φ) ([`RunRow::phi_group`]): the bootstrap
+    /// resamples seeds within (N, nominal φ, γ0); the fit itself uses the measured φ.
+    pub cell: Vec<(u64, f64)>,
 }
 
 impl ScalingData {
@@ -72,6 +75,7 @@ impl ScalingData {
                 .sigma_ln
                 .as_ref()
                 .map(|s| idx.iter().map(|&i| s[i]).collect()),
+            cell: idx.iter().map(|&i| self.cell[i]).collect(),
         }
     }
 
@@ -87,6 +91,7 @@ impl ScalingData {
                     d.phi.push(r.phi);
                     d.gamma0.push(r.gamma0);
                     d.g.push(g);
+                    d.cell.push((r.n, r.phi_group()));
                     if weighted {
                         let e = r.g_storage_err.filter(|e| *e > 0.0).ok_or_else(|| {
                             AnalysisError::Data(format!(
@@ -246,6 +251,41 @@ pub fn collapsed(d: &ScalingData, p: &[f64]) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// Fewest collapsed points the default x* leaves above it for the power-law fit of c.
+pub const MIN_C_POINTS: usize = 6;
+
+/// Default x* from the data: the paper's x* = 10 (where its 𝒢 has local c ≈ 1/2) when at
+/// least [`MIN_C_POINTS`] points lie above it; otherwise the x that leaves
+/// the upper quarter of the collapsed points (at least [`MIN_C_POINTS`]) above it. Returns
+/// x* and a sentence saying which rule chose it.
+pub fn default_x_star(d: &ScalingData, p: &[f64]) -> (f64, String) {
+    let mut xs: Vec<f64> = collapsed(d, p).into_iter().map(|q| q.0).collect();
+    xs.sort_by(f64::total_cmp);
+    let n = xs.len();
+    let above10 = xs.iter().filter(|&&x| x > 10.0).count();
+    if above10 >= MIN_C_POINTS {
+        return (
+            10.0,
+            format!("x* = 10 (the paper's; {above10} of {n} points above it)"),
+        );
+    }
+    let keep = MIN_C_POINTS.max(n / 4).min(n);
+    // Just below the keep-th largest x, so that exactly `keep` points lie above.
+    let x = if keep >= n {
+        xs[0] * 0.999
+    } else {
+        (xs[n - keep] * xs[n - keep - 1]).sqrt()
+    };
+    (
+        x,
+        format!(
+            "x* = {x:.4} chosen from the data: x* = 10 leaves {above10} of {n} points, so x* leaves the upper quarter ({keep} points, x = {:.3} .. {:.3}) above it; set --x-star to choose",
+            xs[n - keep],
+            xs[n - 1]
+        ),
+    )
+}
+
 pub fn estimate_c(d: &ScalingData, p: &[f64], x_star: f64) -> Result<CEstimate, AnalysisError> {
     let pts: Vec<(f64, f64)> = collapsed(d, p)
         .into_iter()
@@ -253,8 +293,10 @@ pub fn estimate_c(d: &ScalingData, p: &[f64], x_star: f64) -> Result<CEstimate, 
         .collect();
     if pts.len() < 3 {
         return Err(AnalysisError::Data(format!(
-            "{} collapsed points with x > x* = {x_star}; need at least 3 (lower --x-star)",
-            pts.len()
+            "{} collapsed points with x > x* = {x_star}; need at least 3 (lower --x-star: the collapsed x range from {:.3} to {:.3})",
+            pts.len(),
+            collapsed(d, p).iter().map(|q| q.0).fold(f64::INFINITY, f64::min),
+            collapsed(d, p).iter().map(|q| q.0).fold(0.0, f64::max)
         )));
     }
     let xs: Vec<f64> = pts.iter().map(|q| q.0.ln()).collect();
@@ -282,7 +324,8 @@ pub struct ScalingOptions {
     pub free_phi_j: bool,
     pub base: LogBase,
     pub weighted: bool,
-    pub x_star: f64,
+    /// Lower end of the power-law fit of c; None: [`default_x_star`].
+    pub x_star: Option<f64>,
     pub bootstrap: usize,
     pub seed: u64,
 }
@@ -294,7 +337,7 @@ impl Default for ScalingOptions {
             free_phi_j: true,
             base: LogBase::E,
             weighted: false,
-            x_star: 10.0,
+            x_star: None,
             bootstrap: 200,
             seed: 1,
         }
@@ -318,6 +361,9 @@ pub struct BootstrapSe {
 pub struct ScalingAnalysis {
     pub data: ScalingData,
     pub skipped: usize,
+    /// x* used for c and how it was chosen.
+    pub x_star: f64,
+    pub x_star_note: String,
     pub opts: ScalingOptions,
     pub fixed: FitResult,
     pub free: Option<Result<FitResult, String>>,
@@ -326,6 +372,34 @@ pub struct ScalingAnalysis {
 }
 
 impl ScalingAnalysis {
+    /// Fits that failed or are degenerate, each with its reason (an exponent or amplitude
+    /// whose error exceeds its value, φ_J at the edge of its domain, no estimate of c).
+    pub fn failures(&self) -> Vec<String> {
+        let pmin = self.data.phi.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut out = Vec::new();
+        if let Some(w) = self.fixed.degeneracy(&["a", "b", "B0"], &[]) {
+            out.push(format!("collapse with phi_J fixed: {w}"));
+        }
+        match &self.free {
+            Some(Ok(f)) => {
+                if let Some(w) = f.degeneracy(&["phi_j", "a", "b", "B0"], &[("phi_j", 0.0, pmin)]) {
+                    out.push(format!("collapse with phi_J free: {w}"));
+                }
+            }
+            Some(Err(e)) => out.push(format!("collapse with phi_J free: {e}")),
+            None => {}
+        }
+        match &self.c {
+            Ok(c) => {
+                if let Some(w) = c.fit.degeneracy(&["c"], &[]) {
+                    out.push(format!("power-law c above x* = {}: {w}", c.x_star));
+                }
+            }
+            Err(e) => out.push(format!("c: {e}")),
+        }
+        out
+    }
+
     /// a + b·c and its delta-method error (c independent of a, b).
     pub fn a_plus_bc(&self) -> Option<(f64, f64)> {
         let c = self.c.as_ref().ok()?;
@@ -339,12 +413,8 @@ impl ScalingAnalysis {
 }
 
 pub fn analyse(rows: &[RunRow], o: &ScalingOptions) -> Result<ScalingAnalysis, AnalysisError> {
-    if !positive(o.x_star) {
-        return Err(AnalysisError::param(
-            "x_star",
-            o.x_star,
-            "must be finite and > 0",
-        ));
+    if let Some(x) = o.x_star.filter(|x| !positive(*x)) {
+        return Err(AnalysisError::param("x_star", x, "must be finite and > 0"));
     }
     if !(o.phi_j > 0.0 && o.phi_j < 1.0) {
         return Err(AnalysisError::param(
@@ -364,11 +434,16 @@ pub fn analyse(rows: &[RunRow], o: &ScalingOptions) -> Result<ScalingAnalysis, A
     let free = o.free_phi_j.then(|| {
         fit_scaling(&data, o.phi_j, true, o.base, Some(&fixed.values)).map_err(|e| e.to_string())
     });
-    let c = estimate_c(&data, &fixed.values, o.x_star).map_err(|e| e.to_string());
+    let (x_star, x_star_note) = match o.x_star {
+        Some(x) => (x, format!("x* = {x} (--x-star)")),
+        None => default_x_star(&data, &fixed.values),
+    };
+    let c = estimate_c(&data, &fixed.values, x_star).map_err(|e| e.to_string());
     let bootstrap = (o.bootstrap > 0).then(|| {
         bootstrap(
             &data,
             o,
+            x_star,
             &fixed,
             free.as_ref().and_then(|r| r.as_ref().ok()),
         )
@@ -376,6 +451,8 @@ pub fn analyse(rows: &[RunRow], o: &ScalingOptions) -> Result<ScalingAnalysis, A
     Ok(ScalingAnalysis {
         data,
         skipped,
+        x_star,
+        x_star_note,
         opts: o.clone(),
         fixed,
         free,
@@ -387,13 +464,15 @@ pub fn analyse(rows: &[RunRow], o: &ScalingOptions) -> Result<ScalingAnalysis, A
 fn bootstrap(
     d: &ScalingData,
     o: &ScalingOptions,
+    x_star: f64,
     fixed: &FitResult,
     free: Option<&FitResult>,
 ) -> BootstrapSe {
-    let mut cells: BTreeMap<(u64, u64), Vec<usize>> = BTreeMap::new();
+    let mut cells: BTreeMap<(u64, u64, u64), Vec<usize>> = BTreeMap::new();
     for i in 0..d.len() {
+        let (n, phi) = d.cell[i];
         cells
-            .entry((d.phi[i].to_bits(), d.gamma0[i].to_bits()))
+            .entry((n, phi.to_bits(), d.gamma0[i].to_bits()))
             .or_default()
             .push(i);
     }
@@ -422,7 +501,7 @@ fn bootstrap(
             failed += 1;
             continue;
         };
-        if let Ok(c) = estimate_c(&s, &f.values, o.x_star) {
+        if let Ok(c) = estimate_c(&s, &f.values, x_star) {
             let cv = c.c().0;
             cs.push(cv);
             abc.push(f.value("a") + f.value("b") * cv);
@@ -499,12 +578,13 @@ impl ScalingAnalysis {
             Some(Err(e)) => s.push_str(&format!("  phi_J free: {e}\n")),
             None => {}
         }
+        s.push_str(&format!("  {}\n", self.x_star_note));
         match &self.c {
             Ok(c) => {
                 let (cv, ce) = c.c();
                 let p = &self.fixed.values;
                 s.push_str(&format!(
-                    "  c (power-law fit of the collapsed data with x > x* = {}, {} points): c = {cv:.4} ± {ce:.4}{}\n    for reference, the fitted scaling function's local c(x) = -d ln calG/d ln x: {:.4} at x*, {:.4} at the largest x\n",
+                    "  c (power-law fit of the collapsed data with x > x* = {:.4}, {} points): c = {cv:.4} ± {ce:.4}{}\n    for reference, the fitted scaling function's local c(x) = -d ln calG/d ln x: {:.4} at x*, {:.4} at the largest x\n",
                     c.x_star,
                     c.n_points,
                     bs.map_or(String::new(), |b| format!(", bootstrap s.e. {:.4}", b.c)),
@@ -528,12 +608,15 @@ impl ScalingAnalysis {
                 "  bootstrap: {} replicates ({}), {} failed fits\n",
                 b.replicates,
                 if b.stratified {
-                    "resampling seeds within each (phi, gamma0) cell"
+                    "resampling seeds within each (N, nominal phi, gamma0) cell"
                 } else {
                     "resampling rows over the whole table"
                 },
                 b.failed
             ));
+        }
+        for f in self.failures() {
+            s.push_str(&format!("  FAILED: {f}\n"));
         }
         s
     }
@@ -581,7 +664,7 @@ impl ScalingAnalysis {
                 let (cv, ce) = c.c();
                 writeln!(
                     w,
-                    "c_powerlaw_x>{},c,{cv:.8e},{ce:.4e},{}",
+                    "c_powerlaw_x>{:.4},c,{cv:.8e},{ce:.4e},{}",
                     c.x_star,
                     bs.map_or(String::new(), |b| format!("{:.4e}", b.c))
                 )?;

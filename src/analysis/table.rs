@@ -140,7 +140,19 @@ pub const RUN_COLUMNS: &[ColumnSpec] = &[
         allowed: "any text without commas, or empty",
         doc: "who produced the row: granshear, lammps, synthetic …",
     },
+    ColumnSpec {
+        name: "phi_nominal",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "0 < phi_nominal < 1 or empty",
+        doc: "the scene's requested φ, the key that groups samples (seeds) of one state point; `phi` is measured from the packing and carries float noise; empty for a packing read from a file",
+    },
 ];
+
+/// Rounding of the measured φ that stands in for `phi_nominal` where a table lacks it: far
+/// above the float noise of a packing's measured φ (~1e-15) and far below any φ grid
+/// spacing (≥ 1e-4), so samples of one state point share a key and different points do not.
+pub const PHI_GROUP_DECIMALS: i32 = 9;
 
 /// One run. Public and plain so that the engine can fill and serialise it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -164,6 +176,8 @@ pub struct RunRow {
     pub g_storage_err: Option<f64>,
     pub cycles: Option<u64>,
     pub source: Option<String>,
+    /// The scene's nominal φ (None: not recorded, or a packing read from a file).
+    pub phi_nominal: Option<f64>,
 }
 
 impl RunRow {
@@ -192,7 +206,17 @@ impl RunRow {
             g_storage_err: None,
             cycles: None,
             source: None,
+            phi_nominal: None,
         }
+    }
+
+    /// The φ that groups samples into a state point: `phi_nominal`, else the measured φ
+    /// rounded to [`PHI_GROUP_DECIMALS`] decimals (so float noise does not split a cell).
+    pub fn phi_group(&self) -> f64 {
+        self.phi_nominal.unwrap_or_else(|| {
+            let f = 10f64.powi(PHI_GROUP_DECIMALS);
+            (self.phi * f).round() / f
+        })
     }
 
     /// Check every field against [`RUN_COLUMNS`]; Err((column, message)).
@@ -260,6 +284,11 @@ impl RunRow {
             format!("{:?}", self.g_storage_err),
         )?;
         chk(
+            self.phi_nominal.is_none_or(|p| p > 0.0 && p < 1.0),
+            "phi_nominal",
+            format!("{:?}", self.phi_nominal),
+        )?;
+        chk(
             self.source
                 .as_ref()
                 .is_none_or(|s| !s.contains([',', '\n', '"'])),
@@ -314,7 +343,7 @@ pub fn write_run_table(path: &Path, rows: &[RunRow]) -> Result<(), AnalysisError
         for r in rows {
             writeln!(
                 w,
-                "{},{},{},{},{},{:e},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{:e},{},{},{},{},{},{},{},{},{}",
                 r.phi,
                 r.gamma0,
                 r.delta,
@@ -328,7 +357,8 @@ pub fn write_run_table(path: &Path, rows: &[RunRow]) -> Result<(), AnalysisError
                 r.z.map_or(String::new(), |z| z.to_string()),
                 opt(r.g_storage_err),
                 r.cycles.map_or(String::new(), |c| c.to_string()),
-                r.source.clone().unwrap_or_default()
+                r.source.clone().unwrap_or_default(),
+                r.phi_nominal.map_or(String::new(), |p| p.to_string())
             )?;
         }
         Ok(())
@@ -342,31 +372,27 @@ pub fn read_run_table(path: &Path) -> Result<Vec<RunRow>, AnalysisError> {
     parse_run_table(&text, &path.display().to_string())
 }
 
-/// Parse and validate a run table; `label` names the source in errors. Lines starting with
-/// `#` are comments.
-pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisError> {
-    let fmt_err = |msg: String| AnalysisError::Format {
-        path: label.to_string(),
-        msg,
-    };
-    let mut rdr = csv::ReaderBuilder::new()
-        .comment(Some(b'#'))
-        .trim(csv::Trim::All)
-        .flexible(true)
-        .from_reader(text.as_bytes());
-    let headers = rdr
-        .headers()
-        .map_err(|e| fmt_err(format!("cannot read the header row: {e}")))?
-        .clone();
-    if headers.iter().all(|h| h.is_empty()) {
-        return Err(fmt_err("empty file: expected a header row".into()));
+/// Read several run tables and concatenate their rows (a sweep's `*/runs.csv`).
+pub fn read_run_tables(paths: &[impl AsRef<Path>]) -> Result<Vec<RunRow>, AnalysisError> {
+    let mut rows = Vec::new();
+    for p in paths {
+        rows.extend(read_run_table(p.as_ref())?);
     }
+    Ok(rows)
+}
+
+/// Column index of each name in a header record, checked against [`RUN_COLUMNS`].
+fn parse_header(
+    h: &csv::StringRecord,
+    where_: &str,
+    fmt_err: &dyn Fn(String) -> AnalysisError,
+) -> Result<HashMap<&'static str, usize>, AnalysisError> {
     let mut index: HashMap<&'static str, usize> = HashMap::new();
-    for (i, h) in headers.iter().enumerate() {
-        let key = column_key(h);
+    for (i, name) in h.iter().enumerate() {
+        let key = column_key(name);
         let Some(spec) = RUN_COLUMNS.iter().find(|c| c.name == key) else {
             return Err(fmt_err(format!(
-                "unknown column `{h}` (header field {}); allowed columns: {}",
+                "{where_}unknown column `{name}` (header field {}); allowed columns: {}",
                 i + 1,
                 RUN_COLUMNS
                     .iter()
@@ -377,7 +403,7 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
         };
         if index.insert(spec.name, i).is_some() {
             return Err(fmt_err(format!(
-                "column `{}` appears twice in the header",
+                "{where_}column `{}` appears twice in the header",
                 spec.name
             )));
         }
@@ -385,7 +411,7 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
     for c in RUN_COLUMNS {
         if c.presence != Presence::Optional && !index.contains_key(c.name) {
             return Err(fmt_err(format!(
-                "missing required column `{}` ({}); the header must contain: {}",
+                "{where_}missing required column `{}` ({}); the header must contain: {}",
                 c.name,
                 c.doc,
                 RUN_COLUMNS
@@ -397,17 +423,63 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
             )));
         }
     }
+    Ok(index)
+}
+
+/// A record is a (repeated) header if its first field names a column: `cat */runs.csv`
+/// repeats the header before each file's rows, and the files may differ in their columns
+/// (an older table without `phi_nominal`), so each header re-maps the rows below it.
+fn is_header(rec: &csv::StringRecord) -> bool {
+    rec.get(0).is_some_and(|f| {
+        let k = column_key(f);
+        f.parse::<f64>().is_err() && RUN_COLUMNS.iter().any(|c| c.name == k)
+    })
+}
+
+/// Parse and validate a run table; `label` names the source in errors. Lines starting with
+/// `#` are comments. A header line may repeat further down (concatenated tables); each one
+/// applies to the rows after it.
+pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisError> {
+    let fmt_err = |msg: String| AnalysisError::Format {
+        path: label.to_string(),
+        msg,
+    };
+    let mut rdr = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .has_headers(false)
+        .from_reader(text.as_bytes());
+    let mut header: Option<(HashMap<&'static str, usize>, usize)> = None;
     let mut rows = Vec::new();
     for rec in rdr.records() {
-        let rec = rec.map_err(|e| fmt_err(format!("malformed CSV: {e}")))?;
+        let rec = match rec {
+            Ok(r) => r,
+            Err(e) if header.is_none() => {
+                return Err(fmt_err(format!("cannot read the header row: {e}")))
+            }
+            Err(e) => return Err(fmt_err(format!("malformed CSV: {e}"))),
+        };
         let line = rec.position().map_or(0, |p| p.line());
-        if rec.len() != headers.len() {
+        if rec.iter().all(|f| f.is_empty()) {
+            continue;
+        }
+        if header.is_none() || is_header(&rec) {
+            let where_ = if header.is_none() {
+                String::new()
+            } else {
+                format!("line {line} (a repeated header): ")
+            };
+            header = Some((parse_header(&rec, &where_, &fmt_err)?, rec.len()));
+            continue;
+        }
+        let (index, width) = header.as_ref().expect("header parsed");
+        if rec.len() != *width {
             return Err(AnalysisError::Format {
                 path: label.to_string(),
                 msg: format!(
-                    "line {line}: {} fields, but the header has {}",
+                    "line {line}: {} fields, but the header has {width}",
                     rec.len(),
-                    headers.len()
                 ),
             });
         }
@@ -468,14 +540,23 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
             g_storage_err: num("g_storage_err")?,
             cycles: int("cycles")?,
             source,
+            phi_nominal: num("phi_nominal")?,
         };
         row.validate().map_err(|(col, msg)| field_err(col, msg))?;
         rows.push(row);
+    }
+    if header.is_none() {
+        return Err(fmt_err("empty file: expected a header row".into()));
     }
     if rows.is_empty() {
         return Err(fmt_err("no data rows after the header".into()));
     }
     Ok(rows)
+}
+
+/// How many rows lack `phi_nominal` (their cells are keyed by the rounded measured φ).
+pub fn rows_without_nominal_phi(rows: &[RunRow]) -> usize {
+    rows.iter().filter(|r| r.phi_nominal.is_none()).count()
 }
 
 /// The distinct values of a key over rows, sorted (used to insist on one Δ per fit).

@@ -30,20 +30,25 @@ pub enum LogBaseArg {
 
 #[derive(Args)]
 pub struct ScalingArgs {
-    /// Run table (CSV; schema in docs/analysis.md).
-    pub table: PathBuf,
-    /// Output directory [default: <table stem>_scaling next to the table].
+    /// Run table(s) (CSV; schema in docs/analysis.md). Several files are read one after the
+    /// other, and a file of concatenated tables (`cat */runs.csv`, header repeated) is read
+    /// whole.
+    #[arg(required = true)]
+    pub tables: Vec<PathBuf>,
+    /// Output directory [default: <first table's stem>_scaling next to the first table].
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// phi_J for the fixed-phi_J fit and start of the free fit (Appendix A: 0.6494 for Delta = 1).
+    /// phi_J for the fixed-phi_J fit and start of the free fit. The default is the paper's
+    /// Delta = 1 value; prefer the jamming point of your own packings (`fit jamming`).
     #[arg(long, default_value_t = 0.6494)]
     pub phi_j: f64,
     /// Skip the fit with phi_J free.
     #[arg(long)]
     pub fixed_only: bool,
-    /// Lower end x* of the power-law fit that estimates c.
-    #[arg(long, default_value_t = 10.0)]
-    pub x_star: f64,
+    /// Lower end x* of the power-law fit that estimates c [default: 10 if enough points lie
+    /// above it, else the upper quarter of the collapsed x; the summary says which].
+    #[arg(long)]
+    pub x_star: Option<f64>,
     /// Bootstrap replicates (0 = none).
     #[arg(long, default_value_t = 200)]
     pub bootstrap: usize,
@@ -58,12 +63,33 @@ pub struct ScalingArgs {
     /// Use only rows with this contact exponent (required if the table mixes several).
     #[arg(long)]
     pub delta: Option<f64>,
+    /// Use only rows with these system sizes N (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub n: Vec<u64>,
+    /// Pool several system sizes in one collapse. Without it a table with several N is
+    /// refused (choose with --n): finite-size effects would be fitted as scatter.
+    #[arg(long)]
+    pub pool_n: bool,
+    /// Use only rows with gamma0 >= this.
+    #[arg(long)]
+    pub gamma0_min: Option<f64>,
+    /// Use only rows with gamma0 <= this.
+    #[arg(long)]
+    pub gamma0_max: Option<f64>,
+    /// Use only rows with (nominal) phi >= this.
+    #[arg(long)]
+    pub phi_min: Option<f64>,
+    /// Use only rows with (nominal) phi <= this.
+    #[arg(long)]
+    pub phi_max: Option<f64>,
 }
 
 #[derive(Args)]
 pub struct JammingArgs {
-    /// Run table (CSV; schema in docs/analysis.md), one row per sample with its pressure.
-    pub table: PathBuf,
+    /// Run table(s) (CSV; schema in docs/analysis.md), one row per sample with its pressure;
+    /// several files, or concatenated tables, are read as one.
+    #[arg(required = true)]
+    pub tables: Vec<PathBuf>,
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Pressure threshold P_th [k d0^(Delta-2)] for "jammed".
@@ -199,6 +225,40 @@ pub struct ContactsArgs {
     pub out: PathBuf,
 }
 
+/// A fit ran but its result is not a measurement (degenerate, at a bound, or failed): the
+/// outputs are written for inspection, the summary says why, and the exit code is 3.
+#[derive(Debug)]
+pub struct FitFailed(pub Vec<String>);
+
+impl std::fmt::Display for FitFailed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "fit failed: {}", self.0.join("; "))
+    }
+}
+
+impl std::error::Error for FitFailed {}
+
+fn check_failures(failures: Vec<String>) -> Result<()> {
+    if failures.is_empty() {
+        Ok(())
+    } else {
+        Err(FitFailed(failures).into())
+    }
+}
+
+fn read_tables(paths: &[PathBuf]) -> Result<Vec<table::RunRow>> {
+    let rows = table::read_run_tables(paths)?;
+    let missing = table::rows_without_nominal_phi(&rows);
+    if missing > 0 {
+        eprintln!(
+            "note: {missing} of {} rows have no phi_nominal (older table, or a packing read from a file); their samples are grouped by the measured phi rounded to {} decimals",
+            rows.len(),
+            table::PHI_GROUP_DECIMALS
+        );
+    }
+    Ok(rows)
+}
+
 fn default_out(input: &Path, suffix: &str) -> PathBuf {
     let stem = input
         .file_stem()
@@ -250,11 +310,39 @@ fn select(
     Ok(rows)
 }
 
+/// The row filters of `fit scaling` and the one-N rule.
+fn filter_scaling(rows: Vec<table::RunRow>, a: &ScalingArgs) -> Result<Vec<table::RunRow>> {
+    let mut rows = rows;
+    let before = rows.len();
+    if !a.n.is_empty() {
+        rows.retain(|r| a.n.contains(&r.n));
+    }
+    let within = |v: f64, lo: Option<f64>, hi: Option<f64>| {
+        lo.is_none_or(|l| v >= l) && hi.is_none_or(|h| v <= h)
+    };
+    rows.retain(|r| {
+        within(r.gamma0, a.gamma0_min, a.gamma0_max) && within(r.phi_group(), a.phi_min, a.phi_max)
+    });
+    if rows.is_empty() {
+        bail!("no rows of {before} left after --n/--gamma0-min/--gamma0-max/--phi-min/--phi-max");
+    }
+    let ns = table::distinct(&rows, |r| r.n as f64);
+    if ns.len() > 1 && !a.pool_n {
+        bail!(
+            "the table mixes system sizes N = {:?}; fit one with --n N, or pool them with --pool-n",
+            ns.iter().map(|&n| n as u64).collect::<Vec<_>>()
+        );
+    }
+    Ok(rows)
+}
+
 pub fn fit(c: FitCmd) -> Result<()> {
     match c {
         FitCmd::Scaling(a) => {
-            let rows = table::read_run_table(&a.table)?;
+            let rows = read_tables(&a.tables)?;
             let rows = select(rows, a.delta, None)?;
+            let rows = filter_scaling(rows, &a)?;
+            let ns = table::distinct(&rows, |r| r.n as f64);
             let o = scaling::ScalingOptions {
                 phi_j: a.phi_j,
                 free_phi_j: !a.fixed_only,
@@ -267,58 +355,91 @@ pub fn fit(c: FitCmd) -> Result<()> {
                 bootstrap: a.bootstrap,
                 seed: a.seed,
             };
-            let r = scaling::analyse(&rows, &o)
-                .with_context(|| format!("scaling fit of {}", a.table.display()))?;
-            let dir = a.out.unwrap_or_else(|| default_out(&a.table, "scaling"));
+            let label = a.tables[0].display().to_string();
+            let r =
+                scaling::analyse(&rows, &o).with_context(|| format!("scaling fit of {label}"))?;
+            let dir = a
+                .out
+                .clone()
+                .unwrap_or_else(|| default_out(&a.tables[0], "scaling"));
             prepare(&dir)?;
             r.write_csv(&dir)?;
             r.figure(&dir.join("scaling.png"))?;
+            let mut summary = format!(
+                "input: {} table(s), {} rows, N = {:?}{}\n",
+                a.tables.len(),
+                rows.len(),
+                ns.iter().map(|&n| n as u64).collect::<Vec<_>>(),
+                if ns.len() > 1 {
+                    " (pooled, --pool-n)"
+                } else {
+                    ""
+                }
+            );
+            summary.push_str(&r.summary());
             finish(
                 &dir,
-                &r.summary(),
+                &summary,
                 &["collapse.csv", "scaling_params.csv", "scaling.png"],
-            )
+            )?;
+            check_failures(r.failures())
         }
         FitCmd::Jamming(a) => {
-            let rows = table::read_run_table(&a.table)?;
+            let rows = read_tables(&a.tables)?;
             let rows = select(rows, a.delta, Some(a.gamma0))?;
+            let label = a.tables[0].display().to_string();
             let fit = jamming::fit_table(&rows, a.p_th)
-                .with_context(|| format!("jamming fit of {}", a.table.display()))?;
+                .with_context(|| format!("jamming fit of {label}"))?;
             let scan = jamming::pth_scan(&rows, &a.p_th_scan);
-            let dir = a.out.unwrap_or_else(|| default_out(&a.table, "jamming"));
+            let dir = a
+                .out
+                .unwrap_or_else(|| default_out(&a.tables[0], "jamming"));
             prepare(&dir)?;
             jamming::write_cells(&dir.join("jammed_fraction.csv"), &fit)?;
             jamming::write_scan(&dir.join("pth_scan.csv"), &scan)?;
             jamming::figure(&dir.join("jamming.png"), &fit, &scan)?;
             let mut s = format!(
-                "jamming point by finite-size scaling (Appendix A, Eqs. f_scale, F:eq)\n  {} cells (N, phi), {} samples; P_th = {:e} k d0^(Delta-2); binomial maximum likelihood\n{}",
+                "jamming point by finite-size scaling (Appendix A, Eqs. f_scale, F:eq)\n  {} cells (N, nominal phi), {} samples; P_th = {:e} k d0^(Delta-2); binomial maximum likelihood\n{}",
                 fit.cells.len(),
                 fit.cells.iter().map(|c| c.samples).sum::<usize>(),
                 a.p_th,
                 fit.fit.summary()
             );
+            let mut failures = Vec::new();
+            if let Some(f) = &fit.failure {
+                s.push_str(&format!("  FAILED: {f}\n"));
+                failures.push(format!("P_th = {:e}: {f}", a.p_th));
+            }
             s.push_str("  phi_J vs P_th:\n");
             for (t, r) in &scan {
                 match r {
                     Ok(f) => {
                         let (p, e) = f.fit.get("phi_j").expect("phi_j");
-                        s.push_str(&format!("    P_th = {t:.1e}: phi_J = {p:.6} ± {e:.6}\n"));
+                        s.push_str(&format!("    P_th = {t:.1e}: phi_J = {p:.6} ± {e:.6}"));
+                        if let Some(w) = &f.failure {
+                            s.push_str(&format!(" FAILED: {w}"));
+                        }
+                        s.push('\n');
                     }
-                    Err(e) => s.push_str(&format!("    P_th = {t:.1e}: {e}\n")),
+                    Err(e) => s.push_str(&format!("    P_th = {t:.1e}: FAILED: {e}\n")),
                 }
             }
-            if let Some(m) = jamming::max_shift_sigma(&fit, &scan) {
-                s.push_str(&format!(
+            match jamming::max_shift_sigma(&fit, &scan) {
+                Some(m) => s.push_str(&format!(
                     "  largest shift of phi_J from the P_th = {:e} value: {m:.2} combined standard errors ({})\n",
                     a.p_th,
                     if m <= 1.0 { "stable within errors" } else { "NOT stable within errors" }
-                ));
+                )),
+                None => s.push_str(
+                    "  stability over P_th not judged: a fit of the scan failed or is degenerate\n",
+                ),
             }
             finish(
                 &dir,
                 &s,
                 &["jammed_fraction.csv", "pth_scan.csv", "jamming.png"],
-            )
+            )?;
+            check_failures(failures)
         }
     }
 }

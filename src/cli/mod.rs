@@ -66,6 +66,12 @@ pub fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // 3: a fit ran but is no measurement (outputs written, the summary says why);
+        // 2: bad input or any other error.
+        Err(e) if e.downcast_ref::<analysis::FitFailed>().is_some() => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(3)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(2)
