@@ -83,6 +83,9 @@ pub struct Panel {
     /// Fixed axis ranges; `None` fits the data (with a small margin).
     pub x_range: Option<(f64, f64)>,
     pub y_range: Option<(f64, f64)>,
+    /// Draw the legend in a strip right of the axes instead of inside them, where it
+    /// cannot cover data (panels with many series, or data in every corner).
+    pub legend_outside: bool,
 }
 
 impl Panel {
@@ -106,6 +109,10 @@ impl Panel {
         self.y_log = true;
         self
     }
+    pub fn legend_outside(mut self) -> Self {
+        self.legend_outside = true;
+        self
+    }
     pub fn with(mut self, s: Series) -> Self {
         self.series.push(s);
         self
@@ -114,6 +121,12 @@ impl Panel {
         self.series.push(s);
     }
 }
+
+/// Font family of every text in a figure. plotters 0.3's TrueType backend rasterises each
+/// glyph on its own canvas whose left edge is the glyph's origin, so ink left of the origin
+/// (a negative left side bearing: `J` and `j` in DejaVu Sans and most proportional faces) is
+/// cut off, and "phi_J" printed as "phi_". Monospace faces keep every glyph inside its cell.
+pub const FONT: &str = "monospace";
 
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
@@ -199,7 +212,7 @@ where
     YR::CoordDescType: ValueFormatter<f64>,
 {
     let mut chart = ChartBuilder::on(area)
-        .caption(&panel.title, ("sans-serif", 18))
+        .caption(&panel.title, (FONT, 17))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(70)
@@ -209,6 +222,8 @@ where
         .configure_mesh()
         .x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
+        .label_style((FONT, 12))
+        .axis_desc_style((FONT, 14))
         .x_label_formatter(&|v| fmt_tick(snap(*v, xspan)))
         .y_label_formatter(&|v| fmt_tick(snap(*v, yspan)))
         .light_line_style(WHITE.mix(0.0))
@@ -294,14 +309,62 @@ where
             }
         }
     }
-    if any_label {
+    if any_label && !panel.legend_outside {
         chart
             .configure_series_labels()
+            .label_font((FONT, 13))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK.mix(0.3))
             .position(SeriesLabelPosition::UpperRight)
             .draw()
             .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Width in pixels of the legend strip of a panel with `legend_outside`.
+fn legend_width(panel: &Panel) -> u32 {
+    let longest = panel
+        .series
+        .iter()
+        .map(|s| s.label.chars().count())
+        .max()
+        .unwrap_or(0) as u32;
+    (40 + 8 * longest).clamp(80, 400)
+}
+
+/// The legend of `panel` as a column of entries (marker or line, then the label) in `area`.
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    panel: &Panel,
+) -> Result<(), String> {
+    let font = (FONT, 13).into_font().color(&BLACK);
+    let mut y = 50;
+    for (k, s) in panel.series.iter().enumerate() {
+        if s.label.is_empty() {
+            continue;
+        }
+        let color = palette(s.color.unwrap_or(k));
+        match s.style {
+            Style::Points => area
+                .draw(&Circle::new((14, y), 3, color.filled()))
+                .map_err(|e| e.to_string())?,
+            Style::Guide => area
+                .draw(&PathElement::new(
+                    vec![(4, y), (24, y)],
+                    ShapeStyle::from(&BLACK.mix(0.6)).stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?,
+            Style::Line | Style::LinePoints => area
+                .draw(&PathElement::new(
+                    vec![(4, y), (24, y)],
+                    ShapeStyle::from(&color).stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?,
+        }
+        area.draw(&Text::new(s.label.clone(), (32, y - 7), font.clone()))
+            .map_err(|e| e.to_string())?;
+        y += 20;
     }
     Ok(())
 }
@@ -355,6 +418,17 @@ pub fn write_figure(
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
         let areas = root.split_evenly((rows, cols));
         for (panel, area) in panels.iter().zip(areas.iter()) {
+            let (area, legend) = if panel.legend_outside {
+                let w = area.dim_in_pixel().0;
+                let (a, l) = area.split_horizontally(w.saturating_sub(legend_width(panel)));
+                (a, Some(l))
+            } else {
+                (area.clone(), None)
+            };
+            let area = &area;
+            if let Some(l) = &legend {
+                draw_legend(l, panel).map_err(err)?;
+            }
             let (x0, x1) = panel.x_range.unwrap_or_else(|| data_range(panel, true));
             let (y0, y1) = panel.y_range.unwrap_or_else(|| data_range(panel, false));
             let spans = (

@@ -23,7 +23,7 @@ use std::path::Path;
 
 use super::{column_key, positive, AnalysisError};
 use crate::io::atomic::write_atomic;
-use crate::plot::{write_figure, Panel, Series};
+use crate::plot::{write_figure, Panel, Series, Style};
 
 /// A periodic (possibly triclinic) LAMMPS box.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -618,28 +618,86 @@ pub fn write_flag_dump(path: &Path, frame: &Frame, b: &Breakdown) -> Result<(), 
     .map_err(|e| AnalysisError::io(path, e))
 }
 
-pub fn figure(path: &Path, rows: &[Breakdown]) -> Result<(), AnalysisError> {
-    let pos: Vec<&Breakdown> = rows.iter().filter(|b| b.gamma > 0.0).collect();
-    let mut p = Panel::new(
-        "breakdown of the gamma = 0 contact network (Fig. conf)",
-        "gamma",
-        "fraction of gamma = 0 contacts broken",
-    );
-    if pos.len() == rows.len() && !rows.is_empty() {
-        p = p.log_x();
+/// Split rows (in snapshot order) into monotonic strain branches: under γ = γ0(1 − cos ωt)
+/// the strain rises and falls, and one γ axis would lay the unloading on top of the loading.
+/// Returns (first row, last row, +1 rising / −1 falling) per branch.
+pub fn strain_branches(rows: &[Breakdown]) -> Vec<(usize, usize, i8)> {
+    let mut out: Vec<(usize, usize, i8)> = Vec::new();
+    for k in 1..rows.len() {
+        let d = (rows[k].gamma - rows[k - 1].gamma).signum() as i8;
+        match out.last_mut() {
+            Some(b) if b.2 == d || d == 0 => b.1 = k,
+            _ => out.push((k - 1, k, if d == 0 { 1 } else { d })),
+        }
     }
-    p.push(Series::points(
-        "contacts",
+    if out.is_empty() && !rows.is_empty() {
+        out.push((0, rows.len() - 1, 1));
+    }
+    out
+}
+
+/// Broken fraction against γ, one series per loading / unloading branch, and against the
+/// snapshot, where the order of the branches shows.
+pub fn figure(path: &Path, rows: &[Breakdown]) -> Result<(), AnalysisError> {
+    let mut by_gamma = Panel::new(
+        "gamma = 0 contacts broken (Fig. conf)",
+        "gamma",
+        "fraction broken",
+    )
+    .legend_outside();
+    if rows.iter().all(|b| b.gamma > 0.0) && !rows.is_empty() {
+        by_gamma = by_gamma.log_x();
+    }
+    let branches = strain_branches(rows);
+    let (mut n_up, mut n_down) = (0, 0);
+    for (k, &(a, b, d)) in branches.iter().enumerate() {
+        let name = if d > 0 {
+            n_up += 1;
+            format!("loading {n_up} (gamma rising)")
+        } else {
+            n_down += 1;
+            format!("unloading {n_down} (gamma falling)")
+        };
+        let pts = |f: &dyn Fn(&Breakdown) -> f64| -> Vec<(f64, f64)> {
+            rows[a..=b].iter().map(|r| (r.gamma, f(r))).collect()
+        };
+        by_gamma.push(
+            Series::new(
+                format!("contacts, {name}"),
+                pts(&|r| r.fraction_broken()),
+                Style::LinePoints,
+            )
+            .with_color(2 * k),
+        );
+        by_gamma.push(
+            Series::new(
+                format!("grains, {name}"),
+                pts(&|r| r.lost.len() as f64 / r.grains.max(1) as f64),
+                Style::LinePoints,
+            )
+            .with_color(2 * k + 1),
+        );
+    }
+    let mut by_snap = Panel::new(
+        "in snapshot order",
+        "snapshot (index or timestep)",
+        "fraction",
+    )
+    .legend_outside();
+    by_snap.push(Series::new(
+        "contacts broken",
         rows.iter()
-            .map(|b| (b.gamma, b.fraction_broken()))
+            .map(|b| (b.label as f64, b.fraction_broken()))
             .collect(),
+        Style::LinePoints,
     ));
-    p.push(Series::points(
+    by_snap.push(Series::new(
         "grains that lost a contact",
         rows.iter()
-            .map(|b| (b.gamma, b.lost.len() as f64 / b.grains.max(1) as f64))
+            .map(|b| (b.label as f64, b.lost.len() as f64 / b.grains.max(1) as f64))
             .collect(),
+        Style::LinePoints,
     ));
-    write_figure(path, &[p], 1, (800, 600))?;
+    write_figure(path, &[by_gamma, by_snap], 1, (1000, 420))?;
     Ok(())
 }

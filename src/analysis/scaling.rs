@@ -688,14 +688,16 @@ impl ScalingAnalysis {
         gam.dedup();
         let mut raw = Panel::new("G vs phi - phi_J", "phi - phi_J", "G [k d0^(Delta-2)]")
             .log_x()
-            .log_y();
+            .log_y()
+            .legend_outside();
         let mut col = Panel::new(
             "scaling collapse, Eq. (G_scale)",
             "x = gamma0 / (phi - phi_J)^b",
             "G / (G0 (phi - phi_J)^a)",
         )
         .log_x()
-        .log_y();
+        .log_y()
+        .legend_outside();
         let cp = collapsed(&self.data, v);
         for (k, g) in gam.iter().enumerate() {
             let idx: Vec<usize> = (0..self.data.len())
@@ -751,7 +753,7 @@ impl ScalingAnalysis {
                 ],
             ));
         }
-        write_figure(path, &[raw, col], 2, (700, 560))?;
+        write_figure(path, &[raw, col], 2, (860, 560))?;
         Ok(())
     }
 }
