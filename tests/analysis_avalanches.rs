@@ -1,8 +1,8 @@
 //! Stress-drop detection on synthetic sawtooth traces with known drops, through the trace
 //! reader (header with units in a `#` line), for both protocols.
 
-use granshear::analysis::avalanche::detect_events;
-use granshear::analysis::synthetic::{sawtooth, trace_csv, Drop};
+use granshear::analysis::avalanche::{analyse, detect_events, AvalancheOptions};
+use granshear::analysis::synthetic::{sawtooth, sawtooth_loaded, trace_csv, Drop};
 use granshear::analysis::trace::parse_trace;
 
 fn drops() -> Vec<Drop> {
@@ -76,4 +76,71 @@ fn sawtooth_drops_found_exactly() {
         only_gamma.gamma_dot = None;
         assert_eq!(detect_events(&only_gamma, 1e-6), ev);
     }
+}
+
+/// Drops under steady loading (the strain keeps growing during each drop, G = 0.37): the raw
+/// size |S_end − S_start| misses G|Δγ|, the corrected size recovers the drop. The loading
+/// branches are exactly linear here, so the recovery is exact up to round-off: measured
+/// max relative error 2.7e-14 (over 40 drops of 2e-4 … 2e-2 lasting 1 … 30 samples); the
+/// tolerance is 100 times that. The raw sizes are off by up to 29 % (the slow small drops).
+#[test]
+fn drops_under_loading_recovered_by_the_correction() {
+    let per_cycle = 4000; // gamma0 = 1e-2: loading per sample <= 0.37 * 1.6e-5
+    let g = 0.37;
+    let mut drops = Vec::new();
+    let mut k = 0;
+    for i in 0..40 {
+        loop {
+            k += 97;
+            let ph = k % (per_cycle / 2);
+            if ph > 200 && ph < per_cycle / 2 - 200 {
+                break;
+            }
+        }
+        let size = 2e-4 * 10f64.powf(2.0 * (i % 9) as f64 / 8.0);
+        drops.push(Drop {
+            at: k,
+            steps: 1 + (i * 7) % 30,
+            size,
+        });
+    }
+    let cycles = k / per_cycle + 1;
+    let tr = sawtooth_loaded(cycles, per_cycle, &drops, g);
+    let tr = parse_trace(&trace_csv(&tr), "loaded", None, false).unwrap();
+    let ev = detect_events(&tr, 1e-9);
+    assert_eq!(ev.len(), drops.len());
+    let (mut worst, mut worst_raw) = (0f64, 0f64);
+    for (e, d) in ev.iter().zip(&drops) {
+        assert_eq!((e.start, e.end), (d.at, d.at + d.steps));
+        assert!(
+            (e.load_modulus / g - 1.0).abs() < 1e-9,
+            "G_load = {}",
+            e.load_modulus
+        );
+        worst = worst.max((e.size_corrected / d.size - 1.0).abs());
+        worst_raw = worst_raw.max((e.size / d.size - 1.0).abs());
+        // The raw size misses exactly the loading over the event.
+        assert!((d.size - e.size - g * e.strain_change.abs()).abs() < 1e-12 * d.size);
+    }
+    println!("max relative error: corrected {worst:.2e}, raw {worst_raw:.2e}");
+    assert!(worst < 3e-12, "corrected sizes off by {worst:e}");
+    assert!(
+        worst_raw > 0.05,
+        "raw sizes should be biased: {worst_raw:e}"
+    );
+    // Through `analyse`: both distributions, the corrected one from the true sizes.
+    let o = AvalancheOptions {
+        noise_floor: 1e-9,
+        ..Default::default()
+    };
+    let a = analyse(&tr, &o).unwrap();
+    let mut want: Vec<f64> = drops.iter().map(|d| d.size).collect();
+    let mut got = a.corrected.sizes.clone();
+    want.sort_by(f64::total_cmp);
+    got.sort_by(f64::total_cmp);
+    for (w, g) in want.iter().zip(&got) {
+        assert!((g / w - 1.0).abs() < 3e-12, "{g} vs {w}");
+    }
+    assert_eq!(a.raw.sizes.len(), drops.len());
+    assert!(a.summary().contains("raw sizes") && a.summary().contains("corrected"));
 }

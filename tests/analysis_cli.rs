@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use granshear::analysis::synthetic::{
-    avalanche_sizes, jamming_rows, sawtooth, scaling_rows, trace_csv, Drop, PAPER_COLLAPSE,
+    avalanche_sizes, jamming_rows, sawtooth, sawtooth_loaded, scaling_rows, trace_csv, Drop,
+    PAPER_COLLAPSE,
 };
 use granshear::analysis::table::{write_run_table, RunRow};
 
@@ -215,7 +216,8 @@ fn avalanches() {
     let cycles = k / per_cycle + 1;
     std::fs::write(
         dir.path().join("trace.csv"),
-        trace_csv(&sawtooth(cycles, per_cycle, false, &drops, &[])),
+        // Loading goes on during the drops (G = 0.01, below 1e-6/3 per sample).
+        trace_csv(&sawtooth_loaded(cycles, per_cycle, &drops, 0.01)),
     )
     .unwrap();
     let out = ok(&granshear(
@@ -236,7 +238,13 @@ fn avalanches() {
     let d = dir.path().join("trace_avalanches");
     has_files(
         &d,
-        &["events.csv", "rho.csv", "avalanches.png", "summary.txt"],
+        &[
+            "events.csv",
+            "rho.csv",
+            "rho_raw.csv",
+            "avalanches.png",
+            "summary.txt",
+        ],
     );
     assert_eq!(
         std::fs::read_to_string(d.join("events.csv"))
@@ -530,5 +538,44 @@ fn fit_scaling_filters_and_sizes() {
             dir.path(),
         ),
         &["no rows of 100 left"],
+    );
+}
+
+#[test]
+fn contacts_writes_next_to_its_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("run1");
+    std::fs::create_dir(&sub).unwrap();
+    // A square of 4 contacts; two break while gamma rises, one re-forms as it falls.
+    let mut csv = String::from("snapshot,gamma,i,j\n");
+    let snaps: [(f64, &[(u32, u32)]); 4] = [
+        (0.0, &[(1, 2), (2, 3), (3, 4), (1, 4)]),
+        (0.05, &[(1, 2), (2, 3), (3, 4)]),
+        (0.1, &[(1, 2), (2, 3)]),
+        (0.05, &[(1, 2), (2, 3), (3, 4)]),
+    ];
+    for (k, (g, cs)) in snaps.iter().enumerate() {
+        for (i, j) in cs.iter() {
+            csv.push_str(&format!("{k},{g},{i},{j}\n"));
+        }
+    }
+    std::fs::write(sub.join("net.csv"), csv).unwrap();
+    let out = ok(&granshear(&["contacts", "run1/net.csv"], dir.path()));
+    assert!(
+        out.contains("2 of 4 gamma = 0 contacts broken (0.5000)"),
+        "{out}"
+    );
+    assert!(!dir.path().join("contacts").exists());
+    has_files(
+        &sub.join("net_contacts"),
+        &["broken.csv", "contacts.png", "summary.txt"],
+    );
+    // Loading and unloading are separate branches of the strain (rows: the later snapshots).
+    let rows = granshear::analysis::contacts::analyse_snapshots(
+        &granshear::analysis::contacts::read_contact_csv(&sub.join("net.csv")).unwrap(),
+    );
+    assert_eq!(
+        granshear::analysis::contacts::strain_branches(&rows),
+        vec![(0, 1, 1), (1, 2, -1)]
     );
 }

@@ -144,8 +144,29 @@ pub fn sawtooth(
     drops: &[Drop],
     wiggles: &[usize],
 ) -> Trace {
+    sawtooth_impl(cycles, per_cycle, sine, drops, wiggles, 1.0, false)
+}
+
+/// Sawtooth under steady loading: as [`sawtooth`] with the cosine protocol and modulus
+/// `g_mod`, but the elastic loading G Δγ goes on during each drop (as in a real trace, where
+/// the strain keeps growing while grains rearrange), so |S_end − S_start| over a drop is
+/// `size` − g_mod |Δγ|. Each drop's rate size/steps must exceed the loading per sample for
+/// the samples to relax.
+pub fn sawtooth_loaded(cycles: usize, per_cycle: usize, drops: &[Drop], g_mod: f64) -> Trace {
+    sawtooth_impl(cycles, per_cycle, false, drops, &[], g_mod, true)
+}
+
+fn sawtooth_impl(
+    cycles: usize,
+    per_cycle: usize,
+    sine: bool,
+    drops: &[Drop],
+    wiggles: &[usize],
+    g_mod: f64,
+    load_during_drops: bool,
+) -> Trace {
     let n = cycles * per_cycle + 1;
-    let (g0, g_mod) = (1e-2, 1.0);
+    let g0 = 1e-2;
     let omega = 2.0 * std::f64::consts::PI / per_cycle as f64;
     let t: Vec<f64> = (0..n).map(|k| k as f64).collect();
     let gamma: Vec<f64> = t
@@ -171,9 +192,10 @@ pub fn sawtooth(
     let mut s = vec![0.0; n];
     for k in 0..n - 1 {
         let d = (0.5 * (gdot[k] + gdot[k + 1])).signum();
-        let mut ds = g_mod * (gamma[k + 1] - gamma[k]);
+        let load = g_mod * (gamma[k + 1] - gamma[k]);
+        let mut ds = load;
         if let Some(dr) = drops.iter().find(|dr| k >= dr.at && k < dr.at + dr.steps) {
-            ds = -d * dr.size / dr.steps as f64;
+            ds = -d * dr.size / dr.steps as f64 + if load_during_drops { load } else { 0.0 };
         } else if wiggles.contains(&k) {
             ds = -d * 1e-9;
         }

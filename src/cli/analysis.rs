@@ -133,6 +133,10 @@ pub struct AvalanchesArgs {
     /// Ignore events that start before this time [tau].
     #[arg(long)]
     pub t_min: Option<f64>,
+    /// Samples of the adjacent loading branch whose slope dS/dgamma gives G_load, the
+    /// loading subtracted over each event.
+    #[arg(long, default_value_t = avalanche::DEFAULT_LOAD_WINDOW)]
+    pub load_window: usize,
 }
 
 #[derive(Subcommand)]
@@ -221,8 +225,9 @@ pub struct ContactsArgs {
     pub reference: PathBuf,
     /// Later LAMMPS dump file(s) (all frames are used); omit with a contact CSV.
     pub later: Vec<PathBuf>,
-    #[arg(long, default_value = "contacts")]
-    pub out: PathBuf,
+    /// Output directory [default: <reference stem>_contacts next to the reference].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 /// A fit ran but its result is not a measurement (degenerate, at a bound, or failed): the
@@ -451,19 +456,21 @@ pub fn avalanches(a: AvalanchesArgs) -> Result<()> {
         s0: a.s0,
         bins_per_decade: a.bins_per_decade,
         t_min: a.t_min.unwrap_or(f64::NEG_INFINITY),
+        load_window: a.load_window,
     };
     let r = avalanche::analyse(&tr, &o)
         .with_context(|| format!("avalanches in {}", a.trace.display()))?;
     let dir = a.out.unwrap_or_else(|| default_out(&a.trace, "avalanches"));
     prepare(&dir)?;
     r.write_events(&dir.join("events.csv"))?;
-    r.write_histogram(&dir.join("rho.csv"))?;
+    r.write_histograms(&dir)?;
     r.figure(&dir.join("avalanches.png"))?;
     finish(
         &dir,
         &r.summary(),
-        &["events.csv", "rho.csv", "avalanches.png"],
-    )
+        &["events.csv", "rho.csv", "rho_raw.csv", "avalanches.png"],
+    )?;
+    check_failures(r.failures())
 }
 
 pub fn model(c: ModelCmd) -> Result<()> {
@@ -535,7 +542,10 @@ pub fn contacts(a: ContactsArgs) -> Result<()> {
         .reference
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-    prepare(&a.out)?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| default_out(&a.reference, "contacts"));
     let rows = if is_csv {
         if !a.later.is_empty() {
             bail!("a contact CSV carries all snapshots; give no later files");
@@ -555,15 +565,17 @@ pub fn contacts(a: ContactsArgs) -> Result<()> {
         }
         let rows = contacts::analyse_frames(&refs[0], &later)?;
         let last = later.last().expect("later");
+        prepare(&out)?;
         contacts::write_flag_dump(
-            &a.out.join("lost_contacts.dump"),
+            &out.join("lost_contacts.dump"),
             last,
             rows.last().expect("rows"),
         )?;
         rows
     };
-    contacts::write_breakdown_csv(&a.out.join("broken.csv"), &rows)?;
-    contacts::figure(&a.out.join("contacts.png"), &rows)?;
+    prepare(&out)?;
+    contacts::write_breakdown_csv(&out.join("broken.csv"), &rows)?;
+    contacts::figure(&out.join("contacts.png"), &rows)?;
     let mut s = String::from("contact-network breakdown (Fig. conf)\n");
     for b in &rows {
         s.push_str(&format!(
@@ -576,5 +588,9 @@ pub fn contacts(a: ContactsArgs) -> Result<()> {
             b.lost.len()
         ));
     }
-    finish(&a.out, &s, &["broken.csv", "contacts.png"])
+    let mut files = vec!["broken.csv", "contacts.png"];
+    if !is_csv {
+        files.push("lost_contacts.dump");
+    }
+    finish(&out, &s, &files)
 }
