@@ -102,6 +102,18 @@ fn run_writes_every_output_with_units() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(stdout.contains("atom-steps/s"), "{stdout}");
+    // Not a terminal: progress comes as plain lines, in order, while the run goes on.
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let at = |needle: &str| {
+        stderr
+            .find(needle)
+            .unwrap_or_else(|| panic!("no `{needle}` in {stderr}"))
+    };
+    assert!(
+        at("preparing the packing") < at("prepared: ")
+            && at("prepared: ") < at("stage 1 from step")
+    );
+    assert!(at("stage 1 from step") < at("shear 100 %"), "{stderr}");
     for f in [
         "packing.data",
         "trace.csv",
@@ -180,6 +192,21 @@ fn info_prints_box_and_cost() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
         s.contains("N = 16000") && s.contains("L = ") && s.contains("atom-steps"),
+        "{s}"
+    );
+    assert!(
+        s.contains("estimated shear time: ")
+            && s.contains("(stated: README Performance")
+            && s.contains("estimated preparation time: at most"),
+        "{s}"
+    );
+    let o = bin()
+        .args(["info", "scenes/paper_hooke.toml", "--speed", "1e7"])
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        s.contains("at 1.000e7 atom-steps/s (given by --speed)"),
         "{s}"
     );
 }

@@ -27,7 +27,7 @@ enum Command {
     /// Prepare the packing of a scene only (writes packing.data and prepare.json).
     Prepare(sim::SceneArg),
     /// Print the box, the schedule and the expected cost of a scene.
-    Info(sim::SceneArg),
+    Info(sim::InfoArgs),
     /// LAMMPS hand-over: export a scene as data file + deck + command line.
     #[command(subcommand)]
     Lammps(lammps::LammpsCmd),

@@ -1,5 +1,7 @@
 //! `granshear run`, `prepare`, `info`: the simulation verbs.
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -29,6 +31,25 @@ pub struct SceneArg {
     pub out: Option<PathBuf>,
 }
 
+#[derive(Args)]
+pub struct InfoArgs {
+    /// Scene file (TOML).
+    pub scene: PathBuf,
+    /// Output folder of an earlier run of this scene, whose summary.json gives a measured
+    /// speed (default: out/<scene name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Shear speed [atom-steps/s] for the time estimate, instead of a measured or the
+    /// stated default one.
+    #[arg(long)]
+    pub speed: Option<f64>,
+}
+
+/// Stated shear speed when nothing was measured: README, Performance, N = 4000, SLLOD,
+/// 1 thread on the project's 2-core machine (7.0e6 atom-steps/s, loop only; a run with
+/// trace output and observers is slower).
+const STATED_SPEED: f64 = 7.0e6;
+
 fn load(path: Option<&Path>) -> Result<Scene> {
     match path {
         None => Ok(Scene::builtin()),
@@ -36,20 +57,64 @@ fn load(path: Option<&Path>) -> Result<Scene> {
     }
 }
 
-/// A progress bar on stderr; indicatif hides it when stderr is not a terminal.
+/// Progress on stderr: indicatif bars on a terminal; elsewhere (output to a file, a batch
+/// job) indicatif draws nothing, so plain lines instead: one when preparation starts, one
+/// every 30 s while it runs, one when it ends, one per stage and one every 5 % of the shear.
 struct Bars {
     prep: Option<ProgressBar>,
     shear: Option<ProgressBar>,
+    lines: Option<Lines>,
+}
+
+/// State of the plain-line progress.
+struct Lines {
+    start: Instant,
+    last_line: Instant,
+    prep_started: bool,
+    last_prep: Option<(u64, f64)>,
+    shear_started: bool,
+    /// First step of each stage after the first.
+    stage_starts: Vec<u64>,
+    next_stage: usize,
+    next_percent: u64,
 }
 
 impl Bars {
-    fn new() -> Self {
+    fn new(scene: &Scene) -> Self {
+        let lines = (!std::io::stderr().is_terminal()).then(|| {
+            let sched = Schedule::new(scene.dt, &scene.stage_specs());
+            let mut acc = 0;
+            let stage_starts = sched
+                .stages
+                .iter()
+                .map(|s| {
+                    let start = acc;
+                    acc += s.steps();
+                    start
+                })
+                .collect();
+            Lines {
+                start: Instant::now(),
+                last_line: Instant::now(),
+                prep_started: false,
+                last_prep: None,
+                shear_started: false,
+                stage_starts,
+                next_stage: 0,
+                next_percent: 5,
+            }
+        });
         Self {
             prep: None,
             shear: None,
+            lines,
         }
     }
     fn update(&mut self, p: Progress) {
+        if let Some(l) = &mut self.lines {
+            l.update(p);
+            return;
+        }
         match p {
             Progress::Prepare { step, residual } => {
                 let bar = self.prep.get_or_insert_with(|| {
@@ -88,12 +153,70 @@ impl Bars {
     }
 }
 
+impl Lines {
+    fn elapsed(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+    fn update(&mut self, p: Progress) {
+        match p {
+            Progress::Prepare { step, residual } => {
+                if !self.prep_started {
+                    self.prep_started = true;
+                    eprintln!("[{:7.1} s] preparing the packing", self.elapsed());
+                    self.last_line = Instant::now();
+                }
+                self.last_prep = Some((step, residual));
+                if self.last_line.elapsed().as_secs_f64() >= 30.0 {
+                    eprintln!(
+                        "[{:7.1} s] preparing: step {step}, residual {residual:.2e}",
+                        self.elapsed()
+                    );
+                    self.last_line = Instant::now();
+                }
+            }
+            Progress::Shear { step, total } => {
+                if !self.shear_started {
+                    self.shear_started = true;
+                    match self.last_prep {
+                        Some((s, r)) => eprintln!(
+                            "[{:7.1} s] prepared: {s} steps, residual {r:.2e}; shearing {total} steps",
+                            self.elapsed()
+                        ),
+                        None => eprintln!(
+                            "[{:7.1} s] shearing {total} steps",
+                            self.elapsed()
+                        ),
+                    }
+                }
+                while self.next_stage < self.stage_starts.len()
+                    && step >= self.stage_starts[self.next_stage]
+                {
+                    eprintln!(
+                        "[{:7.1} s] stage {} from step {}",
+                        self.elapsed(),
+                        self.next_stage,
+                        self.stage_starts[self.next_stage]
+                    );
+                    self.next_stage += 1;
+                }
+                if total > 0 && self.next_percent <= 100 && step * 100 >= self.next_percent * total
+                {
+                    let pc = step * 100 / total;
+                    let t = self.elapsed();
+                    eprintln!("[{t:7.1} s] shear {pc:3} % ({step}/{total} steps)");
+                    self.next_percent = (pc / 5 + 1) * 5;
+                }
+            }
+        }
+    }
+}
+
 pub fn run(a: RunArgs) -> Result<()> {
     let scene = load(a.scene.as_deref())?;
     let out = a
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(&scene.name));
-    let mut bars = Bars::new();
+    let mut bars = Bars::new(&scene);
     let res = run::run(&scene, &out, &mut |p| bars.update(p));
     bars.finish();
     let s = res.with_context(|| format!("running scene \"{}\"", scene.name))?;
@@ -122,7 +245,7 @@ pub fn prepare(a: SceneArg) -> Result<()> {
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(&scene.name));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let mut bars = Bars::new();
+    let mut bars = Bars::new(&scene);
     let res = run::prepare(&scene, &mut |p| bars.update(p));
     bars.finish();
     let (eng, rep) = res.with_context(|| format!("preparing scene \"{}\"", scene.name))?;
@@ -149,7 +272,7 @@ pub fn prepare(a: SceneArg) -> Result<()> {
     Ok(())
 }
 
-pub fn info(a: SceneArg) -> Result<()> {
+pub fn info(a: InfoArgs) -> Result<()> {
     let scene = load(Some(&a.scene))?;
     let (n, l, phi) = match scene.preparation.method {
         PrepMethod::File => {
@@ -196,5 +319,63 @@ pub fn info(a: SceneArg) -> Result<()> {
         scene.preparation.max_steps,
         scene.preparation.max_steps as f64 * n as f64
     );
+    // Time: a speed given, else measured by an earlier run of the scene, else stated.
+    let out = a
+        .out
+        .unwrap_or_else(|| PathBuf::from("out").join(&scene.name));
+    let earlier = std::fs::read_to_string(out.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    let measured = earlier.as_ref().and_then(|js| {
+        let speed = js["timing"]["atom_steps_per_s"]
+            .as_f64()
+            .filter(|v| *v > 0.0)?;
+        Some((speed, js["timing"]["prepare_s"].as_f64(), js["n"].as_u64()))
+    });
+    if let Some(v) = a.speed {
+        if !(v.is_finite() && v > 0.0) {
+            anyhow::bail!("--speed = {v}: must be finite and > 0 (atom-steps/s)");
+        }
+    }
+    let (speed, source) = match (a.speed, measured) {
+        (Some(v), _) => (v, "given by --speed".to_string()),
+        (None, Some((v, _, _))) => (
+            v,
+            format!("measured by the earlier run in {}", out.display()),
+        ),
+        (None, None) => (
+            STATED_SPEED,
+            "stated: README Performance, N = 4000, 1 thread, loop only (no earlier run found; --speed to set)".to_string(),
+        ),
+    };
+    let shear_s = total as f64 * n as f64 / speed;
+    println!(
+        "estimated shear time: {} at {speed:.3e} atom-steps/s ({source})",
+        human(shear_s)
+    );
+    let prep = match (scene.preparation.method, measured) {
+        (PrepMethod::File, _) => "none (packing read from a file)".to_string(),
+        (_, Some((_, Some(p), Some(n0)))) => format!(
+            "{} (the earlier run's {p:.1} s at N = {n0}, scaled by N)",
+            human(p * n as f64 / n0 as f64)
+        ),
+        _ => format!(
+            "at most {} ({} steps x {n} grains at the speed above; relaxation usually stops earlier: 18.5 s of a 40 s N = 4000 FIRE run in one trial)",
+            human(scene.preparation.max_steps as f64 * n as f64 / speed),
+            scene.preparation.max_steps
+        ),
+    };
+    println!("estimated preparation time: {prep}");
     Ok(())
+}
+
+/// Seconds as s, min or h.
+fn human(s: f64) -> String {
+    if s < 120.0 {
+        format!("{s:.1} s")
+    } else if s < 7200.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
 }
