@@ -224,8 +224,8 @@ where
         .y_desc(panel.y_label.as_str())
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 14))
-        .x_label_formatter(&|v| fmt_tick(snap(*v, xspan)))
-        .y_label_formatter(&|v| fmt_tick(snap(*v, yspan)))
+        .x_label_formatter(&|v| log_tick(panel.x_log, fmt_tick(snap(*v, xspan)), *v))
+        .y_label_formatter(&|v| log_tick(panel.y_log, fmt_tick(snap(*v, yspan)), *v))
         .light_line_style(WHITE.mix(0.0))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -367,6 +367,20 @@ fn draw_legend<DB: DrawingBackend>(
         y += 20;
     }
     Ok(())
+}
+
+/// On a log axis that spans less than a few decades plotters labels 1, 2, … 9 × 10^k, and
+/// the labels of 6 … 9 run into each other; keep those with mantissa 1 … 5.
+fn log_tick(log: bool, label: String, v: f64) -> String {
+    if !log || !(v > 0.0) {
+        return label;
+    }
+    let m = v / 10f64.powf(v.log10().floor());
+    if [1.0, 2.0, 3.0, 4.0, 5.0, 10.0].iter().any(|k| (m / k - 1.0).abs() < 1e-6) {
+        label
+    } else {
+        String::new()
+    }
 }
 
 fn fmt_tick(v: f64) -> String {

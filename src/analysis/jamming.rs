@@ -330,12 +330,14 @@ pub fn figure(
         format!("jammed fraction, P_th = {:e} k d0^(Delta-2)", fit.p_th),
         "phi",
         "f",
-    );
+    )
+    .legend_outside();
     let mut col = Panel::new(
         "finite-size scaling, Eq. (f_scale)",
         "(phi - phi_J) N^alpha",
         "f",
-    );
+    )
+    .legend_outside();
     for (i, &n) in sizes.iter().enumerate() {
         let cs: Vec<&Cell> = fit.cells.iter().filter(|c| c.n == n).collect();
         raw.push(
@@ -396,6 +398,6 @@ pub fn figure(
         )
         .with_errors(ok.iter().map(|v| v.2 * 1e4).collect()),
     );
-    write_figure(path, &[raw, col, sc], 3, (620, 500))?;
+    write_figure(path, &[raw, col, sc], 3, (760, 500))?;
     Ok(())
 }
