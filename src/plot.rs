@@ -372,11 +372,14 @@ fn draw_legend<DB: DrawingBackend>(
 /// On a log axis that spans less than a few decades plotters labels 1, 2, … 9 × 10^k, and
 /// the labels of 6 … 9 run into each other; keep those with mantissa 1 … 5.
 fn log_tick(log: bool, label: String, v: f64) -> String {
-    if !log || !(v > 0.0) {
+    if !log || v.is_nan() || v <= 0.0 {
         return label;
     }
     let m = v / 10f64.powf(v.log10().floor());
-    if [1.0, 2.0, 3.0, 4.0, 5.0, 10.0].iter().any(|k| (m / k - 1.0).abs() < 1e-6) {
+    if [1.0, 2.0, 3.0, 4.0, 5.0, 10.0]
+        .iter()
+        .any(|k| (m / k - 1.0).abs() < 1e-6)
+    {
         label
     } else {
         String::new()

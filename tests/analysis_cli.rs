@@ -579,3 +579,47 @@ fn contacts_writes_next_to_its_input() {
         vec![(0, 1, 1), (1, 2, -1)]
     );
 }
+
+#[test]
+fn avalanche_fit_without_cutoff_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    // A pure power law (s_c = 1e3, far beyond every drop): the fit cannot see a cut-off.
+    let sizes = avalanche_sizes(600, 1.5, 1e-6, 1e3, 0.0, 3);
+    let per_cycle = 4000;
+    let mut drops = Vec::new();
+    let mut k = 0;
+    for &s in &sizes {
+        loop {
+            k += 23;
+            let ph = k % (per_cycle / 2);
+            if ph > 40 && ph < per_cycle / 2 - 40 {
+                break;
+            }
+        }
+        drops.push(Drop {
+            at: k,
+            steps: 1,
+            size: s,
+        });
+    }
+    std::fs::write(
+        dir.path().join("t.csv"),
+        trace_csv(&sawtooth_loaded(k / per_cycle + 1, per_cycle, &drops, 0.01)),
+    )
+    .unwrap();
+    let o = granshear(
+        &[
+            "avalanches",
+            "t.csv",
+            "--noise-floor",
+            "1e-9",
+            "--s0",
+            "1e-6",
+        ],
+        dir.path(),
+    );
+    println!("{}", String::from_utf8_lossy(&o.stdout));
+    fails_with_code(&o, 3, &["fit failed", "s_c"]);
+    let summary = std::fs::read_to_string(dir.path().join("t_avalanches/summary.txt")).unwrap();
+    assert!(summary.contains("FAILED"), "{summary}");
+}
