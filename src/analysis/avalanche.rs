@@ -677,7 +677,7 @@ impl AvalancheAnalysis {
             self.loading_per_sample,
             corr,
             if self.loading_per_sample > 0.1 * self.corrected.s0 {
-                " (> 0.1 s0: drops smaller than the loading per sample are not seen; sample every step, output.sample_every = 1)"
+                " (more than 0.1 s0: a drop must beat the loading per sample to be seen; sample more often, output.sample_every = 1 is every step, or raise s0)"
             } else {
                 ""
             }
