@@ -15,7 +15,8 @@
 //! **c.** The fitted 𝒢 has no constant large-x slope (its log-slope is
 //! −(B1 + 2B2 ln x + 3B3 ln²x)·e^E/(1 + e^E)), so c is estimated from the data: a power-law
 //! fit ln y = k − c ln x of the collapsed points y = G/(G0(φ−φ_J)^a), x = γ0/(φ−φ_J)^b with
-//! x > x* (default x* = 10), using a, b, φ_J of the fixed-φ_J collapse. a + b·c follows
+//! x > x* (default: the paper's 10 if enough points lie above it, [`default_x_star`]), using
+//! a, b, φ_J of the fixed-φ_J collapse. a + b·c follows
 //! with the delta-method error (c taken as independent of a, b) and a bootstrap error.
 //!
 //! **Bootstrap.** Rows are resampled with replacement within each (N, nominal φ, γ0) cell when
