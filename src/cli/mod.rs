@@ -28,7 +28,7 @@ enum Command {
     /// Prepare the packing of a scene only (writes packing.data and prepare.json).
     Prepare(sim::SceneArg),
     /// Print the box, the schedule and the expected cost of a scene.
-    Info(sim::SceneArg),
+    Info(sim::InfoArgs),
     /// LAMMPS hand-over: export a scene as data file + deck + command line.
     #[command(subcommand)]
     Lammps(lammps::LammpsCmd),
@@ -70,6 +70,12 @@ pub fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // 3: a fit ran but is no measurement (outputs written, the summary says why);
+        // 2: bad input or any other error.
+        Err(e) if e.downcast_ref::<analysis::FitFailed>().is_some() => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(3)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             // 3: the engine stopped a failing run; 130: interrupted (checkpoint written);

@@ -336,6 +336,7 @@ impl Observer for RunTable {
                 row.g_storage_err = fin(st.g_storage_se);
                 row.cycles = Some(st.cycles - st.warmup);
                 row.source = Some("granshear".into());
+                row.phi_nominal = f.scene.phi;
                 row
             })
             .collect();
