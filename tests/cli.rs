@@ -149,6 +149,10 @@ fn run_writes_every_output_with_units() {
         .collect();
     assert_eq!(rows[0][12], "true");
     let g1: f64 = rows[1][6].parse().unwrap();
+    println!(
+        "cycle 1 G' {g1:e} vs stage mean {g:e}: diff {:e}",
+        (g1 - g).abs()
+    );
     assert!((g1 - g).abs() <= 1e-15 * g.abs(), "{g1} vs {g}");
     // The run table reads back through the analysis' own reader: one row per stage.
     let runs = granshear::analysis::table::read_run_table(&out.join("runs.csv")).unwrap();

@@ -46,10 +46,17 @@ fn linear_spring_restitution_is_exp_minus_pi_first_order_in_dt() {
     let exact = (-std::f64::consts::PI).exp();
     let (e, tc) = collide(ContactLaw::Hooke, 1.0, 0.1, 1e-4);
     let rel = (e - exact).abs() / exact;
+    let dtc = (tc - std::f64::consts::PI).abs();
+    println!(
+        "dt = 1e-4: e = {e:.9}, rel err {rel:.3e}; contact duration {tc:.6}, |t_c - pi| {dtc:.3e}"
+    );
+    // First order in dt: measured 1.3e-4 = 1.3 dt, held at 1e-3 (10 dt). The contact time
+    // is counted in whole steps: one step of counting plus the O(dt) shift of the lagged
+    // dashpot, so held at two steps (measured 0.93 step).
     assert!(rel < 1e-3, "e = {e}, exact {exact}, rel err {rel:e}");
     assert!(
-        (tc - std::f64::consts::PI).abs() < 2e-3,
-        "contact duration {tc}"
+        dtc < 2e-4,
+        "contact duration {tc}: more than two steps off pi"
     );
     // Order of convergence: the dashpot switches on and off abruptly (the contact begins
     // and ends at a phase within a step that changes with dt) and sees a half-step-old
@@ -69,13 +76,17 @@ fn linear_spring_restitution_is_exp_minus_pi_first_order_in_dt() {
     );
     let slope = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
         / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+    println!("fitted order of convergence {slope:.4}");
+    // First order; the fit over 16 jittering points is held to ±0.15.
     assert!(
         (0.85..1.15).contains(&slope),
         "convergence order {slope}, expected 1"
     );
 }
 
-/// Restitution at the production time step, recorded in docs/physics.md.
+/// Restitution at the production time step: the band e = 0.01045 … 0.01761 published in
+/// docs/physics.md. The run is deterministic, so the ends are held to 5e-5 (five units of
+/// the last published digit): a change of the dashpot or of the step order moves them.
 #[test]
 fn restitution_at_production_dt() {
     let exact = (-std::f64::consts::PI).exp();
@@ -94,13 +105,20 @@ fn restitution_at_production_dt() {
         hi < exact,
         "at dt = 0.2 the lagged dashpot dissipates more: e = {lo}..{hi}"
     );
+    assert!(
+        (lo - 0.01045).abs() < 5e-5 && (hi - 0.01761).abs() < 5e-5,
+        "e = {lo}..{hi} at dt = 0.2, docs/physics.md publishes 0.01045..0.01761"
+    );
 }
 
 #[test]
 fn restitution_does_not_depend_on_approach_speed_for_the_linear_spring() {
     let a = collide(ContactLaw::Hooke, 1.0, 0.01, 1e-3).0;
     let b = collide(ContactLaw::Hooke, 1.0, 0.3, 1e-3).0;
-    assert!((a - b).abs() < 1e-6 * a.max(b) + 1e-6, "{a} vs {b}");
+    let rel = (a - b).abs() / a.max(b);
+    println!("e(v0 = 0.01) = {a:.12}, e(v0 = 0.3) = {b:.12}, rel diff {rel:.3e}");
+    // Measured 4.0e-7 at dt = 1e-3 (the onset phase differs between the two speeds).
+    assert!(rel < 4e-5, "{a} vs {b}: rel diff {rel:e}");
 }
 
 #[test]
@@ -115,10 +133,11 @@ fn hertz_elastic_collision_conserves_kinetic_energy() {
     });
     assert!(touched);
     let ke1: f64 = eng.sys.mom.iter().map(|p| 0.5 * p[0] * p[0]).sum();
-    assert!(
-        ((ke1 - ke0) / ke0).abs() < 1e-6,
-        "KE before {ke0}, after {ke1}"
-    );
+    let rel = ((ke1 - ke0) / ke0).abs();
+    println!("Hertz elastic collision: |dKE|/KE = {rel:.3e}");
+    // Measured 5.6e-7 (docs/physics.md): the leapfrog's O(dt²) energy error left when the
+    // grains part; held at 100× that.
+    assert!(rel < 5e-5, "KE before {ke0}, after {ke1}");
     assert!(
         eng.sys.mom[0][0] < 0.0,
         "grains separate after the collision"

@@ -70,15 +70,18 @@ fn check_energy(law: ContactLaw, seed: u64) {
     let (a1, d1, e1) = energy_run(&base, 0.05, 10_000);
     let (a2, d2, e2) = energy_run(&base, 0.025, 10_000);
     let ratio = a1 / a2;
-    println!("{law:?}: amplitude {a1:.3e} (dt 0.05), {a2:.3e} (dt 0.025), ratio {ratio:.3}; drift {d1:.2e}, {d2:.2e}; E {e1:.6e}");
+    println!("{law:?}: amplitude {a1:.3e} (dt 0.05), {a2:.3e} (dt 0.025), ratio {ratio:.5}; drift {d1:.2e}, {d2:.2e}; E {e1:.6e}; relative drift {:.2e}, {:.2e}", (d1 / e1).abs(), (d2 / e2).abs());
+    // Measured ratio 4.000 (Hooke) and 4.001 (Hertz): |ratio − 4| ≤ 1e-3, held at 0.1.
     assert!(
-        (ratio - 4.0).abs() <= 0.6,
-        "{law:?}: energy-error amplitude ratio {ratio}, expected 4 ± 0.6 (second order)"
+        (ratio - 4.0).abs() <= 0.1,
+        "{law:?}: energy-error amplitude ratio {ratio}, expected 4 ± 0.1 (second order)"
     );
-    for (d, e) in [(d1, e1), (d2, e2)] {
+    // Measured relative drift (docs/physics.md): ≤ 5.1e-8 at dt 0.05, ≤ 2.4e-9 at
+    // dt 0.025; held at about 100× that.
+    for (d, e, tol) in [(d1, e1, 5e-6), (d2, e2, 3e-7)] {
         assert!(
-            d.abs() < 1e-5 * e,
-            "{law:?}: energy drift {d:e} of total {e:e}"
+            d.abs() < tol * e,
+            "{law:?}: energy drift {d:e} of total {e:e} (tolerance {tol:e} of E)"
         );
     }
 }
@@ -115,6 +118,7 @@ fn peculiar_momentum_is_conserved_with_damping_and_shear() {
                 worst = worst.max((p[c] - p0[c]).abs());
             }
         }
+        println!("{waveform:?}: max |P(t) - P(0)| = {worst:.3e} (sum |p| = {scale:.3e})");
         // Round-off: a few ulps of the summed force per step, accumulated over the run.
         assert!(
             worst < 1e-13,

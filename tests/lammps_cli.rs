@@ -95,6 +95,10 @@ fn export_run_analyze_round_trip() {
     .unwrap();
     let g_mode = js["stages"][0]["g_storage"].as_f64().unwrap();
     // Both integrate every step of the same trajectory (to round-off).
+    println!(
+        "G' granshear LAMMPS-order {g_mode:.17e} vs LAMMPS {g_lammps:.17e}: rel {:.2e}",
+        ((g_mode - g_lammps) / g_lammps).abs()
+    );
     assert!(
         ((g_mode - g_lammps) / g_lammps).abs() < 1e-9,
         "G' granshear {g_mode} vs LAMMPS {g_lammps}"

@@ -94,6 +94,7 @@ fn data_round_trip_through_granshear_and_lammps() {
             worst = worst.max(ulps(c.system.pos[i][k], want[k]));
         }
     }
+    println!("positions through LAMMPS: worst {worst} ulp");
     assert!(worst <= 4, "positions moved by {worst} ulp through LAMMPS");
     assert!((c.system.mass - 1.0).abs() < 1e-15);
 }

@@ -25,15 +25,27 @@ fn quick_validation_against_lammps_meets_its_targets() {
         match r.case.kind {
             Amplitude::Small => {
                 let d = &r.seeds[0].lammps_mode;
+                println!(
+                    "{}: max|dS|/max|S| {:.3e}, |dP|/P {:.3e}, |dG'|/G' {:.3e}",
+                    r.case.name, d.ds_rel, d.dp_rel, d.dg_storage_rel
+                );
+                // Measured (validation/REPORT.md, the same runs): max|dS|/max|S| ≤ 1.23e-12,
+                // |dP|/P ≤ 8.0e-15, |dG'|/G' ≤ 8.9e-13: round-off. Held at about 100× that
+                // (the report's own looser targets, 1e-6/1e-8/1e-6, are what it prints).
                 assert!(
-                    d.ds_rel <= 1e-6,
+                    d.ds_rel <= 1e-10,
                     "{}: max|dS|/max|S| = {:e}",
                     r.case.name,
                     d.ds_rel
                 );
-                assert!(d.dp_rel <= 1e-8, "{}: |dP|/P = {:e}", r.case.name, d.dp_rel);
                 assert!(
-                    d.dg_storage_rel <= 1e-6,
+                    d.dp_rel <= 1e-12,
+                    "{}: |dP|/P = {:e}",
+                    r.case.name,
+                    d.dp_rel
+                );
+                assert!(
+                    d.dg_storage_rel <= 1e-10,
                     "{}: |dG'|/G' = {:e}",
                     r.case.name,
                     d.dg_storage_rel
@@ -49,6 +61,7 @@ fn quick_validation_against_lammps_meets_its_targets() {
                         ("mean |dP|", w[0].1.dp_mean_rel, w[1].1.dp_mean_rel),
                     ] {
                         let order = (a / b).log2();
+                        println!("{}: {what} order {order:.4}", r.case.name);
                         assert!(
                             (0.8..1.2).contains(&order),
                             "{}: {what} difference {a:e} at dt {} -> {b:e} at dt {}: order {order}",
@@ -61,7 +74,26 @@ fn quick_validation_against_lammps_meets_its_targets() {
             }
             Amplitude::Large => {
                 let (_, p) = r.paired_g_storage();
+                println!(
+                    "{}: paired dG' mean {:e}, s.e. {:e}, |mean|/s.e. {:.3}",
+                    r.case.name,
+                    p.mean,
+                    p.se,
+                    (p.mean / p.se).abs()
+                );
                 assert!(p.n >= 8);
+                // At γ₀ = 1e-2 the traces never part: each seed's G′ agrees to round-off
+                // (measured ≤ 3.4e-12).
+                for (k, s) in r.seeds.iter().enumerate().filter(|_| r.case.gamma0 <= 1e-2) {
+                    let g = s.lammps_mode.dg_storage_rel;
+                    println!("{} seed {}: |dG'|/G' {g:.3e}", r.case.name, k + 1);
+                    assert!(
+                        g <= 3e-10,
+                        "{} seed {}: |dG'|/G' = {g:e}",
+                        r.case.name,
+                        k + 1
+                    );
+                }
                 assert!(
                     p.pass,
                     "{}: paired dG' mean {:e} vs s.e. {:e}",

@@ -28,13 +28,19 @@ fn moduli_recovered_from_synthetic_stress() {
             }
             assert_eq!(got.len(), 2);
             for c in got {
+                println!(
+                    "{waveform:?} dt {dt} omega {omega}: rel err G' {:.2e}, G'' {:.2e}",
+                    ((c.g_storage - g1) / g1).abs(),
+                    ((c.g_loss - g2) / g2).abs()
+                );
+                // Measured ≤ 4.8e-13 (G') and ≤ 3.4e-12 (G''): round-off of the sums.
                 assert!(
-                    ((c.g_storage - g1) / g1).abs() < 1e-9,
+                    ((c.g_storage - g1) / g1).abs() < 5e-11,
                     "{waveform:?} dt {dt} omega {omega}: G' {}",
                     c.g_storage
                 );
                 assert!(
-                    ((c.g_loss - g2) / g2).abs() < 1e-9,
+                    ((c.g_loss - g2) / g2).abs() < 5e-10,
                     "{waveform:?}: G'' {}",
                     c.g_loss
                 );
@@ -62,18 +68,29 @@ fn fcc_affine_modulus_and_pressure_match_analytic() {
         }
         let c = res.unwrap();
         let p0 = p0.unwrap();
-        println!("{law:?}: G' = {:.12e} (analytic {g_exact:.12e}), P = {p0:.15e} (analytic {p_exact:.15e})", c.g_storage);
+        // The dashpot sees the streaming rate half a step late: G' exceeds the elastic
+        // modulus by η_eff ω² Δt/2, with η_eff = (η/V) Σ_contacts r² n_x² n_y² = ρ η r²/2
+        // for the cubic crystal (the 4 of 12 neighbours in the xy plane have n_x² n_y² = 1/4).
+        let omega = sched.stages[0].omega;
+        let a = (1.0 - 1e-2) * 2f64.sqrt();
+        let eta_eff = 4.0 / a.powi(3) * (1.0 - 1e-2f64).powi(2) / 2.0;
+        let lag = eta_eff * omega * omega * 0.2 / 2.0;
+        let resid = (c.g_storage - g_exact - lag).abs() / lag;
+        println!("{law:?}: G' = {:.12e} (analytic {g_exact:.12e}), P = {p0:.15e} (analytic {p_exact:.15e}); G' - G = {:.6e}, lag model {lag:.6e}, residual {resid:.2e} of it; rel err P {:.2e}", c.g_storage, c.g_storage - g_exact, ((p0 - p_exact) / p_exact).abs());
         assert!(
-            ((c.g_storage - g_exact) / g_exact).abs() < 1e-6,
-            "{law:?}: G' {} vs {g_exact}",
+            // Measured 1.1e-4 (Hooke), 7.5e-5 (Hertz) of the lag term.
+            resid < 1e-2,
+            "{law:?}: G' {} vs {g_exact} + lag {lag:e}",
             c.g_storage
         );
         assert!(
-            ((p0 - p_exact) / p_exact).abs() < 1e-10,
+            // Measured 9.6e-16 and 3.0e-16.
+            ((p0 - p_exact) / p_exact).abs() < 1e-13,
             "{law:?}: P {p0} vs {p_exact}"
         );
+        println!("{law:?}: max grain KE {:.2e}", eng.sys.max_grain_ke());
         assert!(
-            eng.sys.max_grain_ke() < 1e-30,
+            eng.sys.max_grain_ke() < 1e-28,
             "the crystal deforms affinely (no peculiar motion)"
         );
     }

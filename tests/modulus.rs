@@ -23,8 +23,9 @@ fn fcc_crystal_is_affine_and_matches_the_analytic_moduli() {
         assert_eq!(m.rattlers, 0);
         assert_eq!(m.contacts, 6 * 256);
         assert!((m.z - 12.0).abs() < 1e-12);
-        assert!(m.g_nonaffine.abs() < 1e-14 * g_exact, "{}", m.g_nonaffine);
-        assert!(m.k_nonaffine.abs() < 1e-14 * k_exact, "{}", m.k_nonaffine);
+        // Zero by symmetry; what is left is round-off squared (measured ≤ 2.5e-28 of G).
+        assert!(m.g_nonaffine.abs() < 3e-26 * g_exact, "{}", m.g_nonaffine);
+        assert!(m.k_nonaffine.abs() < 3e-26 * k_exact, "{}", m.k_nonaffine);
         assert!(((m.g_lr - g_exact) / g_exact).abs() < 1e-12, "{law:?}");
         assert!(((m.k_lr - k_exact) / k_exact).abs() < 1e-12, "{law:?}");
         assert!(((m.pressure - p_exact) / p_exact).abs() < 1e-12);
@@ -35,6 +36,15 @@ fn fcc_crystal_is_affine_and_matches_the_analytic_moduli() {
             .iter()
             .flat_map(|u| u.iter())
             .fold(0.0f64, |a, b| a.max(b.abs()));
+        println!(
+            "FCC {law:?}: rel err G {:.2e}, K {:.2e}, P {:.2e}, G_prestress {:.2e}; non-affine G/G {:.2e}, K/K {:.2e}; max |u| {umax:.2e}",
+            ((m.g_lr - g_exact) / g_exact).abs(),
+            ((m.k_lr - k_exact) / k_exact).abs(),
+            ((m.pressure - p_exact) / p_exact).abs(),
+            ((m.g_prestress + p_exact) / p_exact).abs(),
+            (m.g_nonaffine / g_exact).abs(),
+            (m.k_nonaffine / k_exact).abs()
+        );
         assert!(umax < 1e-12, "non-affine displacement {umax}");
     }
 }
@@ -174,9 +184,15 @@ fn hessian_and_mixed_derivatives_match_force_differences() {
         let ((pp, vp), (pm, vm)) = (p(hs), p(-hs));
         let k_fd = -vol * (pp - pm) / (vp - vm);
         let k_aff = aff.k_born + aff.k_prestress;
-        println!("{law:?}: G_affine {g_aff:.12e} vs FD {g_fd:.12e}; K_affine {k_aff:.12e} vs FD {k_fd:.12e}");
-        assert!(((g_aff - g_fd) / g_aff).abs() < 1e-6);
-        assert!(((k_aff - k_fd) / k_aff).abs() < 1e-6);
+        let (eg, ek) = (
+            ((g_aff - g_fd) / g_aff).abs(),
+            ((k_aff - k_fd) / k_aff).abs(),
+        );
+        println!("{law:?}: G_affine {g_aff:.12e} vs FD {g_fd:.12e} ({eg:.2e}); K_affine {k_aff:.12e} vs FD {k_fd:.12e} ({ek:.2e})");
+        // Central differences at h ≤ 1e-6: truncation O(h²) ~ 1e-12, round-off ε S / h ~
+        // 1e-10; measured ≤ 1.0e-10 (G) and ≤ 1.5e-9 (K).
+        assert!(eg < 1e-8, "{law:?}: G_affine {g_aff} vs FD {g_fd}");
+        assert!(ek < 2e-7, "{law:?}: K_affine {k_aff} vs FD {k_fd}");
     }
 }
 
@@ -212,13 +228,22 @@ fn cg_pseudo_inverse_matches_dense_eigendecomposition() {
             "{law:?} N = 128: {} rattlers, zero modes {zero}, negative {neg}, lambda in [{lmin:.4e}, {lmax:.4e}]; Ritz [{:.4e}, {:.4e}]; non-affine CG {:.12e} dense {g_dense:.12e}; CG {} its, residual {:.1e}",
             m.rattlers, m.cg_shear.lambda_min, m.cg_shear.lambda_max, m.g_nonaffine, m.cg_shear.iterations, m.cg_shear.residual
         );
+        println!(
+            "{law:?} N = 128: rel err non-affine {:.2e}, lambda_max {:.2e}, lambda_min {:.2e}",
+            ((m.g_nonaffine - g_dense) / g_dense).abs(),
+            ((m.cg_shear.lambda_max - lmax) / lmax).abs(),
+            ((m.cg_shear.lambda_min - lmin) / lmin).abs()
+        );
         assert_eq!(zero, 3, "only the global translations are zero modes");
         assert_eq!(neg, 0, "a FIRE minimum has no negative eigenvalue");
         assert!(m.cg_shear.converged && m.cg_shear.residual <= 1e-10);
-        assert!(((m.g_nonaffine - g_dense) / g_dense).abs() < 1e-9);
+        // Measured: non-affine ≤ 1.2e-13, λ_max ≤ 1.6e-15, λ_min ≤ 1.3e-12 (relative); the
+        // CG bound tol² λ_max/λ_min on the non-affine term is below 1e-16 here.
+        assert!(((m.g_nonaffine - g_dense) / g_dense).abs() < 1e-11);
         assert!(m.cg_shear.lambda_min >= lmin * (1.0 - 1e-9));
         assert!(m.cg_shear.lambda_max <= lmax * (1.0 + 1e-9));
-        assert!(((m.cg_shear.lambda_max - lmax) / lmax).abs() < 1e-3);
+        assert!(((m.cg_shear.lambda_max - lmax) / lmax).abs() < 2e-13);
+        assert!(((m.cg_shear.lambda_min - lmin) / lmin).abs() < 2e-10);
     }
 }
 
@@ -248,6 +273,12 @@ fn finite_difference_matches_on_a_small_packing() {
         "N = 128 Hooke: G_lr {:.8e} FD {:.8e} (FIRE {:?}); K_lr {:.8e} FD {:.8e}",
         m.g_lr, g.modulus, g.fire_steps, m.k_lr, k.modulus
     );
-    assert!(((g.modulus - m.g_lr) / m.g_lr).abs() < 1e-3);
-    assert!(((k.modulus - m.k_lr) / m.k_lr).abs() < 1e-3);
+    let (eg, ek) = (
+        ((g.modulus - m.g_lr) / m.g_lr).abs(),
+        ((k.modulus - m.k_lr) / m.k_lr).abs(),
+    );
+    println!("N = 128 Hooke: FD rel err G {eg:.2e}, K {ek:.2e}");
+    // Measured 4.5e-8 (G) and 7.0e-9 (K).
+    assert!(eg < 5e-6, "G: FD {} vs G_lr {}", g.modulus, m.g_lr);
+    assert!(ek < 1e-6, "K: FD {} vs K_lr {}", k.modulus, m.k_lr);
 }

@@ -105,6 +105,12 @@ fn modulus_writes_csv_and_field_dump_for_granshear_and_lammps_files() {
     for row in &rows {
         assert_eq!(row.len(), header.len());
         let g = col(&header, row, "G_lr");
+        println!(
+            "CSV vs library: G_lr {:.2e}, K_lr {:.2e}, G_affine - G_nonaffine - G_lr {:.2e} (rel)",
+            ((g - m.g_lr) / m.g_lr).abs(),
+            ((col(&header, row, "K_lr") - m.k_lr) / m.k_lr).abs(),
+            ((col(&header, row, "G_affine") - col(&header, row, "G_nonaffine") - g) / g).abs()
+        );
         assert!(((g - m.g_lr) / m.g_lr).abs() < 1e-9, "{g} vs {}", m.g_lr);
         let k = col(&header, row, "K_lr");
         assert!(((k - m.k_lr) / m.k_lr).abs() < 1e-9);

@@ -1,5 +1,5 @@
 //! The Hessian modulus as an oracle for the MD (issue 5): on a random packing of N = 256
-//! grains at φ = 0.70, G_lr must agree within 1% with the storage modulus G′ of one MD
+//! grains at φ = 0.70, G_lr must agree (to about 100× the measured difference) with the storage modulus G′ of one MD
 //! cycle at γ₀ = 1e-6, ωτ = 1e-4 (paper Eq. G:def, η = 1, Δt = 0.2τ: 314159 steps), and
 //! with the quasistatic finite difference (affine strain ±1e-6, FIRE to 1e-13, stress
 //! difference); K_lr with its finite difference likewise. One test per law, so the two
@@ -62,28 +62,36 @@ fn oracle(law: ContactLaw) {
         "  wall: packing + Hessian {t_lr:.1} s, finite differences {t_fd:.1} s, MD {t_md:.1} s"
     );
     assert!(m.cg_shear.converged && m.cg_bulk.converged);
+    // Tolerances about 100× the deterministic differences measured (docs/modulus.md,
+    // docs/tests.md): (MD vs G_lr, MD vs G_lr(γ₀), FD vs G_lr, FD vs K_lr).
+    let tol = match law {
+        // measured +8.8e-6, −1.4e-7, +2.5e-7, +3.5e-9
+        ContactLaw::Hooke => [1e-3, 2e-5, 3e-5, 4e-7],
+        // measured +8.9e-5, +5.1e-5, +2.6e-6, +1.6e-8
+        ContactLaw::Hertz => [1e-2, 5e-3, 3e-4, 2e-6],
+    };
     assert!(
-        ((md.g_storage - m.g_lr) / m.g_lr).abs() < 1e-2,
+        ((md.g_storage - m.g_lr) / m.g_lr).abs() < tol[0],
         "{law:?}: MD G' {} vs G_lr {}",
         md.g_storage,
         m.g_lr
     );
-    // Tighter: against the Hessian at the mean strain the only difference left is the
-    // finite frequency (measured -1.4e-7 Hooke, +5.1e-5 Hertz: docs/modulus.md).
+    // Against the Hessian at the mean strain the only difference left is the finite
+    // frequency.
     assert!(
-        ((md.g_storage - m_mean.g_lr) / m_mean.g_lr).abs() < 1e-3,
+        ((md.g_storage - m_mean.g_lr) / m_mean.g_lr).abs() < tol[1],
         "{law:?}: MD G' {} vs G_lr(gamma0) {}",
         md.g_storage,
         m_mean.g_lr
     );
     assert!(
-        ((g_fd.modulus - m.g_lr) / m.g_lr).abs() < 1e-3,
+        ((g_fd.modulus - m.g_lr) / m.g_lr).abs() < tol[2],
         "{law:?}: FD {} vs G_lr {}",
         g_fd.modulus,
         m.g_lr
     );
     assert!(
-        ((k_fd.modulus - m.k_lr) / m.k_lr).abs() < 1e-3,
+        ((k_fd.modulus - m.k_lr) / m.k_lr).abs() < tol[3],
         "{law:?}: FD {} vs K_lr {}",
         k_fd.modulus,
         m.k_lr

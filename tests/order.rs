@@ -26,6 +26,10 @@ fn sorted_and_unsorted_runs_write_the_same_grains() {
         let sb = run(&b, integ, false);
         let ga = sa.stages[0].g_storage;
         let gb = sb.stages[0].g_storage;
+        println!(
+            "{integ}: G' sorted {ga:.17e} vs plain {gb:.17e}: rel {:.2e}",
+            ((ga - gb) / gb).abs()
+        );
         assert!(
             (ga - gb).abs() <= 1e-9 * gb.abs(),
             "{integ}: G' {ga} (sorted) vs {gb}"
@@ -35,6 +39,14 @@ fn sorted_and_unsorted_runs_write_the_same_grains() {
         assert_eq!(fa.system.diam, fb.system.diam, "{integ}: grains reordered");
         assert_eq!(fa.system.species, fb.system.species);
         let (va, vb) = (fa.velocities.unwrap(), fb.velocities.unwrap());
+        let (mut dpos, mut dvel) = (0.0f64, 0.0f64);
+        for i in 0..fa.system.n() {
+            for c in 0..3 {
+                dpos = dpos.max((fa.system.pos[i][c] - fb.system.pos[i][c]).abs());
+                dvel = dvel.max((va[i][c] - vb[i][c]).abs());
+            }
+        }
+        println!("{integ}: max |dx| {dpos:.2e}, max |dv| {dvel:.2e}");
         for i in 0..fa.system.n() {
             for c in 0..3 {
                 let (pa, pb) = (fa.system.pos[i][c], fb.system.pos[i][c]);

@@ -68,10 +68,12 @@ fn damped_md_packing_above_jamming_reaches_the_paper_threshold() {
 fn packing_below_jamming_has_no_pressure() {
     let (_e, rep) = packing(0.60, PrepMethod::Fire, 0.0, 4);
     println!("phi 0.60 FIRE: {rep:?}");
-    assert!(rep.pressure < 1e-6, "P = {}", rep.pressure);
+    // What is left is the overlap FIRE leaves at net forces ≤ 1e-12: measured P = 3.2e-13.
+    assert!(rep.pressure < 3e-11, "P = {}", rep.pressure);
     // Damped MD below jamming needs the global drag to stop the free grains.
     let (_e, rep) = packing(0.60, PrepMethod::Damped, 0.05, 4);
     println!("phi 0.60 damped+drag: {rep:?}");
-    assert!(rep.pressure < 1e-6, "P = {}", rep.pressure);
+    // Measured P = 0 (no contact left).
+    assert!(rep.pressure < 3e-11, "P = {}", rep.pressure);
     assert!(rep.max_grain_ke < 1e-14);
 }

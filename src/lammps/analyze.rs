@@ -212,13 +212,19 @@ mod tests {
         let a = analyze(&LammpsTrace { params, rows }, None).unwrap();
         assert_eq!(a.stride, 4);
         assert_eq!(a.cycles.len(), 2);
+        println!(
+            "strided trace: G' rel err {:.2e}, G'' {:.2e}",
+            ((a.stage.g_storage - g1) / g1).abs(),
+            ((a.stage.g_loss - g2) / g2).abs()
+        );
+        // Measured 1.7e-16 and 1.5e-16: the cycle sums are exact up to round-off.
         assert!(
-            ((a.stage.g_storage - g1) / g1).abs() < 1e-9,
+            ((a.stage.g_storage - g1) / g1).abs() < 2e-14,
             "{}",
             a.stage.g_storage
         );
         assert!(
-            ((a.stage.g_loss - g2) / g2).abs() < 1e-9,
+            ((a.stage.g_loss - g2) / g2).abs() < 2e-14,
             "{}",
             a.stage.g_loss
         );

@@ -119,15 +119,22 @@ mod tests {
 
     #[test]
     fn force_is_minus_energy_derivative_and_stiffness_its_derivative() {
+        // Central differences at h = 1e-5 δ: truncation (h/δ)²/6 ≈ 2e-11 relative (Hertz),
+        // round-off ε/(h/δ) ≈ 2e-11; measured worst 1.7e-11 (force), 1.5e-11 (stiffness).
+        let (mut wf, mut ws) = (0.0f64, 0.0f64);
         for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
             for &d in &[1e-6, 1e-3, 0.05, 0.3] {
                 let h = d * 1e-5;
                 let fd = (law.energy(1.7, d + h) - law.energy(1.7, d - h)) / (2.0 * h);
-                assert!((fd - law.force(1.7, d)).abs() < 1e-8 * law.force(1.7, d).max(1e-12));
+                let ef = (fd - law.force(1.7, d)).abs() / law.force(1.7, d);
                 let sd = (law.force(1.7, d + h) - law.force(1.7, d - h)) / (2.0 * h);
-                assert!((sd - law.stiffness(1.7, d)).abs() < 1e-7 * law.stiffness(1.7, d));
+                let es = (sd - law.stiffness(1.7, d)).abs() / law.stiffness(1.7, d);
+                println!("{law:?} delta {d:e}: force {ef:.2e}, stiffness {es:.2e}");
+                (wf, ws) = (wf.max(ef), ws.max(es));
             }
         }
+        assert!(wf < 2e-9, "force vs -dU/d delta: {wf:e}");
+        assert!(ws < 2e-9, "stiffness vs d force/d delta: {ws:e}");
         let h = ContactLaw::Hertz.force(2.0, 0.04);
         assert!((h - 2.0 * 0.04f64.powf(1.5)).abs() < 1e-15 * h);
         assert_eq!(ContactLaw::from_delta(1.5), Some(ContactLaw::Hertz));

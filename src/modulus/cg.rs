@@ -245,8 +245,12 @@ mod tests {
 
     #[test]
     fn ritz_extremes_of_a_known_tridiagonal() {
-        // CG on diag(1, 2, ..., 6) with b = ones converges in 6 steps; its Lanczos matrix
-        // has the eigenvalues 1 and 6 at the ends.
+        // CG on H = diag(1, 2, ..., 6) (per Cartesian component) projected orthogonal to
+        // the translations: the operator is P H P on the 5-dimensional zero-mean space,
+        // whose eigenvalues interlace 1..6 (one in each of (1, 2), ..., (5, 6)). The
+        // alternating right-hand side excites all five, so CG reaches the whole Krylov space
+        // and by Kaniel–Paige the Ritz extremes are then the exact extremes of P H P, up to
+        // round-off; the reference is a dense eigendecomposition of P H P.
         let n = 6;
         let diag: Vec<[[f64; 3]; 3]> = (0..n)
             .map(|a| {
@@ -275,14 +279,52 @@ mod tests {
         let mut hx = vec![[0.0; 3]; n];
         h.matvec(&x, &mut hx);
         project(&mut hx);
+        let mut worst = 0.0f64;
         for a in 0..n {
             for c in 0..3 {
-                assert!((hx[a][c] - b[a][c]).abs() < 1e-10);
+                worst = worst.max((hx[a][c] - b[a][c]).abs());
             }
         }
+        // Dense reference: eigenvalues of P diag(1..6) P, minus the zero of the translation.
+        let pm = nalgebra::DMatrix::<f64>::from_fn(n, n, |i, j| {
+            (if i == j { 1.0 } else { 0.0 }) - 1.0 / n as f64
+        });
+        let d = nalgebra::DMatrix::<f64>::from_fn(
+            n,
+            n,
+            |i, j| {
+                if i == j {
+                    (i + 1) as f64
+                } else {
+                    0.0
+                }
+            },
+        );
+        let mut ev: Vec<f64> = (&pm * d * &pm)
+            .symmetric_eigen()
+            .eigenvalues
+            .iter()
+            .copied()
+            .collect();
+        ev.sort_by(f64::total_cmp);
+        assert!(ev[0].abs() < 1e-12, "translation mode {}", ev[0]);
+        let (lmin, lmax) = (ev[1], ev[n - 1]);
+        assert!((1.0..2.0).contains(&lmin) && (5.0..6.0).contains(&lmax));
+        let (emin, emax) = (
+            (rep.lambda_min - lmin).abs() / lmin,
+            (rep.lambda_max - lmax).abs() / lmax,
+        );
+        println!(
+            "CG {} its, residual {:.2e}, |Hx - b| {worst:.2e}; Ritz [{:.17}, {:.17}], dense [{lmin:.17}, {lmax:.17}], rel err {emin:.2e}, {emax:.2e}",
+            rep.iterations, rep.residual, rep.lambda_min, rep.lambda_max
+        );
+        // Measured (5 iterations): |Hx - b| 1.1e-16, Ritz errors 1.0e-15 and 0 (round-off
+        // of the CG coefficients); held at about 100× that.
+        assert_eq!(rep.iterations, 5, "the Krylov space has dimension 5");
+        assert!(worst < 1e-14, "|Hx - b| = {worst:e}");
         assert!(
-            rep.lambda_min >= 1.0 - 1e-9 && rep.lambda_max <= 6.0 + 1e-9,
-            "{rep:?}"
+            emin < 1e-13 && emax < 1e-13,
+            "{rep:?} vs dense [{lmin}, {lmax}]"
         );
     }
 }

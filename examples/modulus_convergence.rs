@@ -1,28 +1,21 @@
-//! How slow must "quasistatic" be? (issue 5, reported in docs/modulus.md.) Closer to
-//! jamming, at φ = 0.66, the MD storage modulus of one cycle at γ₀ = 1e-6 is measured at
-//! ωτ = 1e-3, 1e-4 and 1e-5 on one N = 256 packing per law and set against G_lr. The
-//! ωτ = 1e-5 cycle is 3.14 million steps (several minutes), so the study is ignored by
-//! default; run it with
+//! How slow must "quasistatic" be? (issue 5, reported in docs/modulus.md.) Studies that
+//! print the tables of docs/modulus.md; they assert nothing beyond "CG converged", so they
+//! are an example, not tests (the strict checks of the same quantities are in
+//! tests/modulus_md.rs). Run
 //!
-//!     cargo test --release --test modulus_convergence -- --ignored --nocapture
+//!     cargo run --release --example modulus_convergence -- [STUDY ...]
 //!
-//! `backbone_statistics_nearer_jamming` (also ignored) writes the table of P, Z,
-//! rattlers, G_lr, K_lr and CG statistics at φ = 0.66, 0.65, 0.645 (N = 256) and 0.66,
-//! 0.65 (N = 1000) of docs/modulus.md; alone:
-//!
-//!     cargo test --release --test modulus_convergence backbone -- --ignored --nocapture
-//!
-//! `small_amplitude_*_phi_070` (ignored) repeat the φ = 0.70 MD cycle of
-//! tests/modulus_md.rs at γ₀ = 1e-7 instead of 1e-6 (docs/modulus.md, random packings);
-//! alone: `cargo test --release --test modulus_convergence small_amplitude -- --ignored
-//! --nocapture`.
-//!
-//! `convergence_hertz_phi_066_gamma0_1e7` (ignored) repeats the Hertz study at γ₀ = 1e-7.
-//!
-//! `strain_scan_*_phi_066` (ignored) follow the φ = 0.66 packings of the ω study through
-//! small quasistatic strains (FIRE at each γ) and print G_lr and the contact network
-//! there: `cargo test --release --test modulus_convergence strain_scan -- --ignored
-//! --nocapture`.
+//! with STUDY one of (default: all, tens of minutes):
+//! - `convergence`: at φ = 0.66 the MD storage modulus of one cycle at γ₀ = 1e-6 at
+//!   ωτ = 1e-3, 1e-4 and 1e-5 on one N = 256 packing per law, set against G_lr (the
+//!   ωτ = 1e-5 cycle is 3.14 million steps, several minutes);
+//! - `convergence_hertz_1e7`: the Hertz study again at γ₀ = 1e-7;
+//! - `backbone`: the table of P, Z, rattlers, G_lr, K_lr and CG statistics at φ = 0.66,
+//!   0.65, 0.645 (N = 256) and 0.66, 0.65 (N = 1000);
+//! - `small_amplitude`: the φ = 0.70 MD cycle of tests/modulus_md.rs at γ₀ = 1e-7;
+//! - `strain_scan`: the φ = 0.66 packings followed through small quasistatic strains
+//!   (FIRE at each γ), G_lr and the contact network there.
+#[path = "../tests/common/mod.rs"]
 mod common;
 
 use std::time::Instant;
@@ -77,30 +70,22 @@ fn study_at(law: ContactLaw, gamma0: f64, omegas: &[f64]) {
     }
 }
 
-#[test]
-#[ignore]
 fn convergence_hooke_phi_066() {
     study(ContactLaw::Hooke);
 }
 
-#[test]
-#[ignore]
 fn convergence_hertz_phi_066() {
     study(ContactLaw::Hertz);
 }
 
 /// The Hertz study again at γ₀ = 1e-7: the cycle (γ from 0 to 2γ₀) then stays below the
 /// strain ≈ 5e-7 at which a contact of this packing closes (`strain_scan_hertz_phi_066`).
-#[test]
-#[ignore]
 fn convergence_hertz_phi_066_gamma0_1e7() {
     study_at(ContactLaw::Hertz, 1e-7, &[1e-3, 1e-4, 1e-5]);
 }
 
 /// The "backbone statistics nearer jamming" table of docs/modulus.md: seed 1, FIRE to
 /// 1e-12 (`relaxed_packing`), then the linear response, timed alone.
-#[test]
-#[ignore]
 fn backbone_statistics_nearer_jamming() {
     println!("| N | phi | law | P | Z | rattlers | G_lr | K_lr | CG its | Ritz lambda_min | restarts | residual | FIRE s | LR s |");
     for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
@@ -129,7 +114,10 @@ fn backbone_statistics_nearer_jamming() {
                 m.cg_shear.restarts + m.cg_bulk.restarts,
                 m.cg_shear.residual.max(m.cg_bulk.residual)
             );
-            assert!(m.cg_shear.converged && m.cg_bulk.converged);
+            assert!(
+                m.cg_shear.converged && m.cg_bulk.converged,
+                "CG did not converge at N = {n}, phi = {phi}, {law:?}"
+            );
         }
     }
 }
@@ -157,14 +145,10 @@ fn small_amplitude(law: ContactLaw) {
     );
 }
 
-#[test]
-#[ignore]
 fn small_amplitude_hooke_phi_070() {
     small_amplitude(ContactLaw::Hooke);
 }
 
-#[test]
-#[ignore]
 fn small_amplitude_hertz_phi_070() {
     small_amplitude(ContactLaw::Hertz);
 }
@@ -231,14 +215,52 @@ fn strain_scan(law: ContactLaw) {
     }
 }
 
-#[test]
-#[ignore]
 fn strain_scan_hooke_phi_066() {
     strain_scan(ContactLaw::Hooke);
 }
 
-#[test]
-#[ignore]
 fn strain_scan_hertz_phi_066() {
     strain_scan(ContactLaw::Hertz);
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let all = [
+        "convergence",
+        "convergence_hertz_1e7",
+        "backbone",
+        "small_amplitude",
+        "strain_scan",
+    ];
+    let chosen: Vec<&str> = if args.is_empty() {
+        all.to_vec()
+    } else {
+        args.iter().map(|s| s.as_str()).collect()
+    };
+    for s in &chosen {
+        if !all.contains(s) {
+            eprintln!("unknown study {s:?}; allowed: {}", all.join(", "));
+            std::process::exit(2);
+        }
+    }
+    granshear::md::par::on_pool(|| {
+        for s in chosen {
+            match s {
+                "convergence" => {
+                    convergence_hooke_phi_066();
+                    convergence_hertz_phi_066();
+                }
+                "convergence_hertz_1e7" => convergence_hertz_phi_066_gamma0_1e7(),
+                "backbone" => backbone_statistics_nearer_jamming(),
+                "small_amplitude" => {
+                    small_amplitude_hooke_phi_070();
+                    small_amplitude_hertz_phi_070();
+                }
+                _ => {
+                    strain_scan_hooke_phi_066();
+                    strain_scan_hertz_phi_066();
+                }
+            }
+        }
+    });
 }
