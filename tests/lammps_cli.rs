@@ -100,7 +100,8 @@ fn export_run_analyze_round_trip() {
         ((g_mode - g_lammps) / g_lammps).abs()
     );
     assert!(
-        ((g_mode - g_lammps) / g_lammps).abs() < 1e-9,
+        // Measured 3.8e-15.
+        ((g_mode - g_lammps) / g_lammps).abs() < 4e-13,
         "G' granshear {g_mode} vs LAMMPS {g_lammps}"
     );
 }

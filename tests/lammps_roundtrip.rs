@@ -75,6 +75,7 @@ fn data_round_trip_through_granshear_and_lammps() {
     assert_eq!(c.system.space.offset, sys.space.reduced_offset(), "tilt");
     assert_eq!(c.system.space.l, l, "box");
     let mut worst = 0;
+    let mut worst_abs = 0.0f64;
     for i in 0..64 {
         assert_eq!(c.system.diam[i], sys.diam[i], "diameter of atom {}", i + 1);
         assert_eq!(
@@ -92,9 +93,16 @@ fn data_round_trip_through_granshear_and_lammps() {
         let want = to_tilted_cell(sys.pos[i], l, sys.space.reduced_offset());
         for k in 0..3 {
             worst = worst.max(ulps(c.system.pos[i][k], want[k]));
+            worst_abs = worst_abs.max((c.system.pos[i][k] - want[k]).abs());
         }
     }
-    println!("positions through LAMMPS: worst {worst} ulp");
+    println!(
+        "positions through LAMMPS: worst {worst} ulp, |dx| {worst_abs:.2e} = {:.2} eps L",
+        worst_abs / (f64::EPSILON * l)
+    );
+    // Measured 4 ulp (1.9 ε L): the tolerance sits at the measured value on purpose, the
+    // check is there to catch a lost printed digit (≥ 5 ulp); the LAMMPS build is pinned and
+    // the value does not vary between runs.
     assert!(worst <= 4, "positions moved by {worst} ulp through LAMMPS");
     assert!((c.system.mass - 1.0).abs() < 1e-15);
 }

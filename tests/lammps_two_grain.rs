@@ -550,6 +550,7 @@ fn step_order_spec_matches_lammps() {
         .collect();
     assert_eq!(spec_rows.len(), 4, "four scenarios expected:\n{text}");
     for row in &spec_rows {
+        println!("{row}");
         let nums: Vec<f64> = row
             .split_whitespace()
             .skip(3)
@@ -575,6 +576,7 @@ fn step_order_spec_matches_lammps() {
         .filter(|l| l.contains("wrong: tilt_current") || l.contains("wrong: dashpot_full_step"))
     {
         let df: f64 = row.split_whitespace().nth(4).unwrap().parse().unwrap();
+        println!("{row}");
         assert!(df > 1e-6, "a wrong variant matched LAMMPS: {row}");
     }
 }

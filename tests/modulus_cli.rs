@@ -111,15 +111,18 @@ fn modulus_writes_csv_and_field_dump_for_granshear_and_lammps_files() {
             ((col(&header, row, "K_lr") - m.k_lr) / m.k_lr).abs(),
             ((col(&header, row, "G_affine") - col(&header, row, "G_nonaffine") - g) / g).abs()
         );
-        assert!(((g - m.g_lr) / m.g_lr).abs() < 1e-9, "{g} vs {}", m.g_lr);
+        // Measured 1.7e-14 (G_lr) and 1.5e-13 (K_lr): the CSV holds the row of the file as
+        // read back, not of `eng` (see below); held at about 100×.
+        assert!(((g - m.g_lr) / m.g_lr).abs() < 2e-12, "{g} vs {}", m.g_lr);
         let k = col(&header, row, "K_lr");
-        assert!(((k - m.k_lr) / m.k_lr).abs() < 1e-9);
+        assert!(((k - m.k_lr) / m.k_lr).abs() < 2e-11);
         assert_eq!(col(&header, row, "rattlers") as usize, m.rattlers);
         assert_eq!(col(&header, row, "Delta"), 1.5);
         assert!(col(&header, row, "cg_shear_residual") <= 1e-10);
         let ga = col(&header, row, "G_affine");
         let gn = col(&header, row, "G_nonaffine");
-        assert!((ga - gn - g).abs() < 1e-12 * g);
+        // Measured 0: the three columns are written at full precision.
+        assert!((ga - gn - g).abs() < 1e-14 * g);
     }
     // The CLI reads the granshear file losslessly: the same numbers to the last digit as
     // the library on the file's configuration. (Not on `eng` itself: the writer folds grains

@@ -31,13 +31,16 @@ fn sorted_and_unsorted_runs_write_the_same_grains() {
             ((ga - gb) / gb).abs()
         );
         assert!(
-            (ga - gb).abs() <= 1e-9 * gb.abs(),
+            (ga - gb).abs() <= 1e-11 * gb.abs(),
             "{integ}: G' {ga} (sorted) vs {gb}"
         );
         let fa = read_data(&a.join("final.data")).unwrap();
         let fb = read_data(&b.join("final.data")).unwrap();
         assert_eq!(fa.system.diam, fb.system.diam, "{integ}: grains reordered");
         assert_eq!(fa.system.species, fb.system.species);
+        // Measured (both integrators): G′ 9.0e-14 relative, positions 1.3e-14, velocities
+        // 8.2e-16, dump numbers 1.3e-14 (abs): the summation order changes, so round-off;
+        // held at about 100×.
         let (va, vb) = (fa.velocities.unwrap(), fb.velocities.unwrap());
         let (mut dpos, mut dvel) = (0.0f64, 0.0f64);
         for i in 0..fa.system.n() {
@@ -50,9 +53,12 @@ fn sorted_and_unsorted_runs_write_the_same_grains() {
         for i in 0..fa.system.n() {
             for c in 0..3 {
                 let (pa, pb) = (fa.system.pos[i][c], fb.system.pos[i][c]);
-                assert!((pa - pb).abs() < 1e-9, "{integ}: grain {i} at {pa} vs {pb}");
                 assert!(
-                    (va[i][c] - vb[i][c]).abs() < 1e-9,
+                    (pa - pb).abs() < 2e-12,
+                    "{integ}: grain {i} at {pa} vs {pb}"
+                );
+                assert!(
+                    (va[i][c] - vb[i][c]).abs() < 1e-13,
                     "{integ}: velocity of {i}"
                 );
             }
@@ -62,6 +68,7 @@ fn sorted_and_unsorted_runs_write_the_same_grains() {
         let ta = std::fs::read_to_string(a.join("snapshots.lammpstrj")).unwrap();
         let tb = std::fs::read_to_string(b.join("snapshots.lammpstrj")).unwrap();
         let (la, lb): (Vec<&str>, Vec<&str>) = (ta.lines().collect(), tb.lines().collect());
+        let mut dump_worst = 0.0f64;
         assert_eq!(la.len(), lb.len());
         assert_eq!(read_dump(&a.join("snapshots.lammpstrj")).unwrap().len(), 2);
         for (x, y) in la.iter().zip(&lb) {
@@ -71,11 +78,13 @@ fn sorted_and_unsorted_runs_write_the_same_grains() {
                     // ids, types, counts, timesteps: exactly equal
                     _ if is_int(u) && is_int(v) => assert_eq!(u, v, "{integ}: {x} vs {y}"),
                     (Ok(fu), Ok(fv)) => {
-                        assert!((fu - fv).abs() < 1e-9, "{integ}: dump {x} vs {y}")
+                        dump_worst = dump_worst.max((fu - fv).abs());
+                        assert!((fu - fv).abs() < 2e-12, "{integ}: dump {x} vs {y}")
                     }
                     _ => assert_eq!(u, v, "{integ}: dump header {x} vs {y}"),
                 }
             }
         }
+        println!("{integ}: dump numbers max |diff| {dump_worst:.2e}");
     }
 }
