@@ -118,7 +118,7 @@ fn restitution_does_not_depend_on_approach_speed_for_the_linear_spring() {
     let rel = (a - b).abs() / a.max(b);
     println!("e(v0 = 0.01) = {a:.12}, e(v0 = 0.3) = {b:.12}, rel diff {rel:.3e}");
     // Measured 4.0e-7 at dt = 1e-3 (the onset phase differs between the two speeds).
-    assert!(rel < 4e-5, "{a} vs {b}: rel diff {rel:e}");
+    assert!(rel < 2e-5, "{a} vs {b}: rel diff {rel:e}");
 }
 
 #[test]
