@@ -135,7 +135,7 @@ fn hertz_elastic_collision_conserves_kinetic_energy() {
     let ke1: f64 = eng.sys.mom.iter().map(|p| 0.5 * p[0] * p[0]).sum();
     let rel = ((ke1 - ke0) / ke0).abs();
     println!("Hertz elastic collision: |dKE|/KE = {rel:.3e}");
-    // Measured 5.6e-7 (docs/physics.md): the leapfrog's O(dt²) energy error left when the
+    // Measured 5.6e-7 (docs/physics.md): the leapfrog's energy error left when the
     // grains part; held at 100× that.
     assert!(rel < 5e-5, "KE before {ke0}, after {ke1}");
     assert!(
