@@ -10,9 +10,9 @@ use granshear::md::forces::ForceField;
 use granshear::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use granshear::md::order::Reorder;
 use granshear::md::par::on_pool;
-use granshear::prep::{random_system, relax};
+use granshear::prep::{random_system, relax, Relaxer};
+use granshear::run::scene::Preparation;
 use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
-use granshear::run::scene::{PrepMethod, Preparation};
 
 fn packing(n: usize) -> Engine {
     let sys = random_system(n, 0.66, &[0.7, 0.8, 0.9, 1.0], 1);
@@ -26,11 +26,10 @@ fn packing(n: usize) -> Engine {
         0.2,
     );
     let prep = Preparation {
-        method: PrepMethod::Damped,
         drag: 0.01,
         ..Preparation::default()
     };
-    on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {})).expect("packing relaxes");
+    on_pool(|| relax(&mut eng, Relaxer::Damped, &prep, 0.2, |_, _| {})).expect("packing relaxes");
     // As a run does before shearing: grains renumbered in spatial order (src/order.rs).
     let sorted = Reorder::spatial(&eng.sys).system_to_internal(&eng.sys);
     Engine::new(sorted, eng.ff, 0.2)

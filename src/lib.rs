@@ -6,6 +6,7 @@
 //! `lammps` and `validate` hand the same scene to LAMMPS and compare; `modulus` is the
 //! Hessian linear response; `analysis` reads run tables only.
 pub mod analysis;
+pub mod fuzz_entry;
 pub mod io;
 pub mod lammps;
 pub mod md;

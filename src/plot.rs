@@ -2,6 +2,12 @@
 //! of series on linear or logarithmic axes. Every figure granshear draws goes through
 //! [`write_figure`], so all PNGs share fonts, colours and the atomic-write rule (the PNG
 //! is drawn under a temporary name and renamed, like every other output).
+//!
+//! Text is drawn with DejaVu Sans compiled into the binary (assets/fonts/, Bitstream Vera
+//! licence beside it) through plotters' `ab_glyph` backend, so a figure draws the same on a
+//! machine without fontconfig or any system font. A figure that fails is an error of its
+//! own, and the temporary file is removed: callers treat it as a warning, after the data
+//! files are written (data first, pictures second).
 
 use std::path::Path;
 
@@ -9,6 +15,19 @@ use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 
 use crate::io::atomic::partial_path;
+
+/// DejaVu Sans 2.37 (assets/fonts/DejaVu-LICENSE.txt).
+static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+
+/// Register the embedded font under the family name the panels ask for.
+fn register_font() -> Result<(), String> {
+    static ONCE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    ONCE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+            .map_err(|_| "the embedded font (DejaVu Sans) does not parse".to_string())
+    })
+    .clone()
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
@@ -346,13 +365,36 @@ pub fn write_figure(
         path: path.display().to_string(),
         msg,
     };
+    register_font().map_err(err)?;
+    let drawn = draw_into(&tmp, panels, cols, rows, panel_size).map_err(err);
+    if let Err(e) = drawn {
+        // No partial picture left behind.
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, path).map_err(|source| {
+        let _ = std::fs::remove_file(&tmp);
+        PlotError::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    })
+}
+
+fn draw_into(
+    tmp: &Path,
+    panels: &[Panel],
+    cols: usize,
+    rows: usize,
+    panel_size: (u32, u32),
+) -> Result<(), String> {
     {
         let root = BitMapBackend::new(
-            &tmp,
+            tmp,
             (panel_size.0 * cols as u32, panel_size.1 * rows as u32),
         )
         .into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
         let areas = root.split_evenly((rows, cols));
         for (panel, area) in panels.iter().zip(areas.iter()) {
             let (x0, x1) = panel.x_range.unwrap_or_else(|| data_range(panel, true));
@@ -373,14 +415,11 @@ pub fn write_figure(
                     spans,
                 ),
             };
-            r.map_err(err)?;
+            r?;
         }
-        root.present().map_err(|e| err(e.to_string()))?;
+        root.present().map_err(|e| e.to_string())?;
     }
-    std::fs::rename(&tmp, path).map_err(|source| PlotError::Io {
-        path: path.display().to_string(),
-        source,
-    })
+    Ok(())
 }
 
 #[cfg(test)]

@@ -4,12 +4,12 @@ mod common;
 use granshear::md::contact::ContactLaw;
 use granshear::md::engine::Engine;
 use granshear::md::forces::ForceField;
-use granshear::prep::{random_system, relax};
-use granshear::run::scene::{PrepMethod, Preparation};
+use granshear::prep::{random_system, relax, Relaxer};
+use granshear::run::scene::Preparation;
 
 fn packing(
     phi: f64,
-    method: PrepMethod,
+    method: Relaxer,
     drag: f64,
     seed: u64,
 ) -> (Engine, granshear::prep::PrepReport) {
@@ -24,19 +24,19 @@ fn packing(
         0.2,
     );
     let prep = Preparation {
-        method,
         drag,
         max_steps: 400_000,
         ..Preparation::default()
     };
-    let rep = relax(&mut eng, &prep, 0.2, |_, _| {}).expect("relaxation ends within its step cap");
+    let rep = relax(&mut eng, method, &prep, 0.2, |_, _| {})
+        .expect("relaxation ends within its step cap");
     (eng, rep)
 }
 
 #[test]
 fn fire_packing_above_jamming_is_jammed_and_at_rest() {
     for seed in [1, 2] {
-        let (eng, rep) = packing(0.66, PrepMethod::Fire, 0.0, seed);
+        let (eng, rep) = packing(0.66, Relaxer::Fire, 0.0, seed);
         println!("phi 0.66 seed {seed}: {rep:?}");
         assert!(rep.max_grain_ke < 1e-14);
         assert!(eng.sys.max_grain_ke() < 1e-14);
@@ -57,7 +57,7 @@ fn fire_packing_above_jamming_is_jammed_and_at_rest() {
 /// steps the largest grain KE was still 3.0e-12, on a grain with net force 4e-15).
 #[test]
 fn damped_md_packing_above_jamming_reaches_the_paper_threshold() {
-    let (_eng, rep) = packing(0.66, PrepMethod::Damped, 0.01, 3);
+    let (_eng, rep) = packing(0.66, Relaxer::Damped, 0.01, 3);
     println!("damped phi 0.66: {rep:?}");
     assert!(rep.max_grain_ke < 1e-14);
     assert!(rep.pressure > 1e-6, "P = {}", rep.pressure);
@@ -66,11 +66,11 @@ fn damped_md_packing_above_jamming_reaches_the_paper_threshold() {
 
 #[test]
 fn packing_below_jamming_has_no_pressure() {
-    let (_e, rep) = packing(0.60, PrepMethod::Fire, 0.0, 4);
+    let (_e, rep) = packing(0.60, Relaxer::Fire, 0.0, 4);
     println!("phi 0.60 FIRE: {rep:?}");
     assert!(rep.pressure < 1e-6, "P = {}", rep.pressure);
     // Damped MD below jamming needs the global drag to stop the free grains.
-    let (_e, rep) = packing(0.60, PrepMethod::Damped, 0.05, 4);
+    let (_e, rep) = packing(0.60, Relaxer::Damped, 0.05, 4);
     println!("phi 0.60 damped+drag: {rep:?}");
     assert!(rep.pressure < 1e-6, "P = {}", rep.pressure);
     assert!(rep.max_grain_ke < 1e-14);

@@ -21,8 +21,9 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::io::Write;
 use std::path::Path;
 
-use super::{column_key, positive, AnalysisError};
+use super::{column_key, AnalysisError};
 use crate::io::atomic::write_atomic;
+use crate::io::dump::DumpFrame;
 use crate::plot::{write_figure, Panel, Series};
 
 /// A periodic (possibly triclinic) LAMMPS box.
@@ -111,192 +112,81 @@ pub fn read_dump(path: &Path) -> Result<Vec<Frame>, AnalysisError> {
     parse_dump(&text, &path.display().to_string())
 }
 
-/// Parse all frames of a LAMMPS text dump.
+/// Parse all frames of a LAMMPS text dump with granshear's one dump parser
+/// ([`crate::io::dump::parse_dump`]) and take what the breakdown needs from each.
 pub fn parse_dump(text: &str, label: &str) -> Result<Vec<Frame>, AnalysisError> {
-    let lines: Vec<&str> = text.lines().collect();
+    let frames = crate::io::dump::parse_dump(text, label).map_err(|e| AnalysisError::Format {
+        path: label.to_string(),
+        msg: format!("line {}: {}", e.line, e.msg),
+    })?;
+    frames_of_dump(&frames, label)
+}
+
+/// The breakdown's view of parsed dump frames: a fully periodic box and the columns `id`,
+/// `diameter` (or `radius`), positions; `type` optional (1 without it).
+pub fn frames_of_dump(frames: &[DumpFrame], label: &str) -> Result<Vec<Frame>, AnalysisError> {
     let err = |line: usize, msg: String| AnalysisError::Format {
         path: label.to_string(),
-        msg: format!("line {}: {msg}", line + 1),
+        msg: format!("line {line}: {msg}"),
     };
-    let num = |line: usize, s: &str| -> Result<f64, AnalysisError> {
-        s.parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| err(line, format!("`{s}` is not a finite number")))
-    };
-    let mut frames = Vec::new();
-    let mut i = 0;
-    while i < lines.len() {
-        if lines[i].trim().is_empty() {
-            i += 1;
-            continue;
-        }
-        let expect = |i: usize, item: &str| -> Result<(), AnalysisError> {
-            match lines.get(i) {
-                Some(l) if l.trim_start().starts_with(item) => Ok(()),
-                Some(l) => Err(err(i, format!("expected `{item}`, found `{}`", l.trim()))),
-                None => Err(err(i, format!("file ends where `{item}` was expected"))),
-            }
-        };
-        expect(i, "ITEM: TIMESTEP")?;
-        let timestep: u64 = lines
-            .get(i + 1)
-            .and_then(|l| l.trim().parse().ok())
-            .ok_or_else(|| err(i + 1, "bad timestep".into()))?;
-        expect(i + 2, "ITEM: NUMBER OF ATOMS")?;
-        let n: usize = lines
-            .get(i + 3)
-            .and_then(|l| l.trim().parse().ok())
-            .ok_or_else(|| err(i + 3, "bad number of atoms".into()))?;
-        expect(i + 4, "ITEM: BOX BOUNDS")?;
-        let head = lines[i + 4].trim();
-        let triclinic = head.contains("xy");
-        if !head
-            .split_whitespace()
-            .skip(if triclinic { 6 } else { 3 })
-            .take(3)
-            .all(|f| f == "pp")
-        {
-            return Err(err(
-                i + 4,
-                format!("only fully periodic boxes (pp pp pp) are supported, found `{head}`"),
-            ));
-        }
-        let mut b = [[0.0; 3]; 3];
-        for (k, row) in b.iter_mut().enumerate() {
-            let l = lines
-                .get(i + 5 + k)
-                .ok_or_else(|| err(i + 5 + k, "missing box line".into()))?;
-            let f: Vec<&str> = l.split_whitespace().collect();
-            let want = if triclinic { 3 } else { 2 };
-            if f.len() != want {
+    frames
+        .iter()
+        .map(|f| {
+            if !f.periodic() {
                 return Err(err(
-                    i + 5 + k,
-                    format!("box line needs {want} numbers, found `{}`", l.trim()),
+                    f.atoms_line - 4,
+                    format!(
+                        "boundary `{}`: only fully periodic boxes (pp pp pp) are supported",
+                        f.boundary.join(" ")
+                    ),
                 ));
             }
-            for (m, s) in f.iter().enumerate() {
-                row[m] = num(i + 5 + k, s)?;
-            }
-        }
-        let (xy, xz, yz) = if triclinic {
-            (b[0][2], b[1][2], b[2][2])
-        } else {
-            (0.0, 0.0, 0.0)
-        };
-        // LAMMPS writes bounding-box extents for triclinic boxes.
-        let xlo = b[0][0] - 0f64.min(xy).min(xz).min(xy + xz);
-        let xhi = b[0][1] - 0f64.max(xy).max(xz).max(xy + xz);
-        let ylo = b[1][0] - 0f64.min(yz);
-        let yhi = b[1][1] - 0f64.max(yz);
-        let sim_box = SimBox {
-            lo: [xlo, ylo, b[2][0]],
-            len: [xhi - xlo, yhi - ylo, b[2][1] - b[2][0]],
-            xy,
-            xz,
-            yz,
-            triclinic,
-        };
-        if sim_box.len.iter().any(|&l| !positive(l)) {
-            return Err(err(
-                i + 5,
-                format!("box has a non-positive edge: {:?}", sim_box.len),
-            ));
-        }
-        expect(i + 8, "ITEM: ATOMS")?;
-        let cols: Vec<String> = lines[i + 8]
-            .split_whitespace()
-            .skip(2)
-            .map(column_key)
-            .collect();
-        let find = |names: &[&str]| names.iter().find_map(|n| cols.iter().position(|c| c == n));
-        let id_c = find(&["id"]).ok_or_else(|| err(i + 8, "ATOMS needs an `id` column".into()))?;
-        let ty_c = find(&["type"]);
-        let (d_c, radius) = match (find(&["diameter"]), find(&["radius"])) {
-            (Some(c), _) => (c, false),
-            (None, Some(c)) => (c, true),
-            _ => {
-                return Err(err(
-                    i + 8,
-                    "ATOMS needs a `diameter` (or `radius`) column".into(),
-                ))
-            }
-        };
-        let (pc, scaled) = if let (Some(x), Some(y), Some(z)) =
-            (find(&["x"]), find(&["y"]), find(&["z"]))
-        {
-            ([x, y, z], false)
-        } else if let (Some(x), Some(y), Some(z)) = (find(&["xu"]), find(&["yu"]), find(&["zu"])) {
-            ([x, y, z], false)
-        } else if let (Some(x), Some(y), Some(z)) = (find(&["xs"]), find(&["ys"]), find(&["zs"])) {
-            ([x, y, z], true)
-        } else {
-            return Err(err(
-                i + 8,
-                "ATOMS needs position columns x y z (or xu yu zu, or xs ys zs)".into(),
-            ));
-        };
-        let mut fr = Frame {
-            timestep,
-            sim_box,
-            ids: Vec::with_capacity(n),
-            types: Vec::with_capacity(n),
-            diameters: Vec::with_capacity(n),
-            pos: Vec::with_capacity(n),
-        };
-        let mut seen = HashSet::new();
-        for k in 0..n {
-            let li = i + 9 + k;
-            let l = lines
-                .get(li)
-                .ok_or_else(|| err(li, format!("file ends after {k} of {n} atoms")))?;
-            let f: Vec<&str> = l.split_whitespace().collect();
-            if f.len() != cols.len() {
-                return Err(err(
-                    li,
-                    format!("{} fields, but ITEM: ATOMS names {}", f.len(), cols.len()),
-                ));
-            }
-            let id: u64 = f[id_c].parse().map_err(|_| {
+            let cols: Vec<String> = f.columns.iter().map(|c| column_key(c)).collect();
+            let find = |n: &str| cols.iter().position(|c| c == n);
+            let id_c =
+                find("id").ok_or_else(|| err(f.atoms_line, "ATOMS needs an `id` column".into()))?;
+            let (d_c, scale) = match (find("diameter"), find("radius")) {
+                (Some(c), _) => (c, 1.0),
+                (None, Some(c)) => (c, 2.0),
+                _ => {
+                    return Err(err(
+                        f.atoms_line,
+                        "ATOMS needs a `diameter` (or `radius`) column".into(),
+                    ))
+                }
+            };
+            let pos = f.positions().ok_or_else(|| {
                 err(
-                    li,
-                    format!("id `{}` is not a non-negative integer", f[id_c]),
+                    f.atoms_line,
+                    "ATOMS needs position columns x y z (or xu yu zu, or xs ys zs)".into(),
                 )
             })?;
-            if !seen.insert(id) {
-                return Err(err(li, format!("duplicate atom id {id}")));
-            }
-            let d = num(li, f[d_c])? * if radius { 2.0 } else { 1.0 };
-            if !positive(d) {
-                return Err(err(li, format!("diameter must be > 0, found {d}")));
-            }
-            let mut r = [num(li, f[pc[0]])?, num(li, f[pc[1]])?, num(li, f[pc[2]])?];
-            if scaled {
-                let c = sim_box.to_cart_delta(r);
-                r = [
-                    c[0] + sim_box.lo[0],
-                    c[1] + sim_box.lo[1],
-                    c[2] + sim_box.lo[2],
-                ];
-            }
-            fr.ids.push(id);
-            fr.types.push(ty_c.map_or(Ok(1), |c| {
-                f[c].parse::<i64>()
-                    .map_err(|_| err(li, format!("type `{}` is not an integer", f[c])))
-            })?);
-            fr.diameters.push(d);
-            fr.pos.push(r);
-        }
-        frames.push(fr);
-        i += 9 + n;
-    }
-    if frames.is_empty() {
-        return Err(AnalysisError::Format {
-            path: label.to_string(),
-            msg: "no frames (expected `ITEM: TIMESTEP`)".into(),
-        });
-    }
-    Ok(frames)
+            let ty_c = find("type");
+            let sim_box = SimBox {
+                lo: f.lo,
+                len: [0, 1, 2].map(|a| f.hi[a] - f.lo[a]),
+                xy: f.xy,
+                xz: f.xz,
+                yz: f.yz,
+                triclinic: f.triclinic,
+            };
+            Ok(Frame {
+                timestep: f.timestep,
+                sim_box,
+                ids: f.rows.iter().map(|r| r[id_c] as u64).collect(),
+                types: f
+                    .rows
+                    .iter()
+                    .map(|r| ty_c.map_or(1, |c| r[c] as i64))
+                    .collect(),
+                diameters: f.rows.iter().map(|r| r[d_c] * scale).collect(),
+                pos: pos
+                    .iter()
+                    .map(|p| [p[0] + f.lo[0], p[1] + f.lo[1], p[2] + f.lo[2]])
+                    .collect(),
+            })
+        })
+        .collect()
 }
 
 /// Contacts of a frame as sorted (id_i, id_j), id_i < id_j.
@@ -324,7 +214,10 @@ pub fn frame_contacts(fr: &Frame) -> Result<Vec<(u64, u64)>, AnalysisError> {
             ]
         })
         .collect();
-    let nc: [usize; 3] = [0, 1, 2].map(|k| ((w[k] / dmax).floor() as usize).clamp(1, 200));
+    // At most about one cell per grain along each axis: a huge box of few grains must not
+    // size a huge cell array.
+    let cap = ((n as f64).cbrt().ceil() as usize).clamp(3, 200);
+    let nc: [usize; 3] = [0, 1, 2].map(|k| ((w[k] / dmax).floor() as usize).clamp(1, cap));
     let mut out = Vec::new();
     let test = |a: usize, b: usize, out: &mut Vec<(u64, u64)>| {
         let mut ds = [

@@ -13,9 +13,9 @@ use granshear::lammps::analyze::analyze;
 use granshear::lammps::deck::{command_line, write_deck};
 use granshear::lammps::{coeffs_include, read_lammps_trace, DeckParams};
 use granshear::plot::{write_figure, Panel, Series};
-use granshear::shear::protocol::Schedule;
-use granshear::run::{self, ENGINE_VERSION};
 use granshear::run::scene::Scene;
+use granshear::run::{self, ENGINE_VERSION};
+use granshear::shear::protocol::Schedule;
 
 #[derive(Subcommand)]
 pub enum LammpsCmd {

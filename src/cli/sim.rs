@@ -6,10 +6,10 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use granshear::io::data::write_data;
-use granshear::shear::protocol::Schedule;
-use granshear::run::{self, Progress};
-use granshear::run::scene::{PrepMethod, Scene};
 use granshear::md::space::box_edge;
+use granshear::run::scene::{Scene, Start, ValidScene};
+use granshear::run::{self, Progress};
+use granshear::shear::protocol::Schedule;
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -29,7 +29,7 @@ pub struct SceneArg {
     pub out: Option<PathBuf>,
 }
 
-fn load(path: Option<&Path>) -> Result<Scene> {
+fn load(path: Option<&Path>) -> Result<ValidScene> {
     match path {
         None => Ok(Scene::builtin()),
         Some(p) => Ok(Scene::load(p)?),
@@ -113,6 +113,9 @@ pub fn run(a: RunArgs) -> Result<()> {
         s.timing.shear_steps, s.n, s.timing.shear_s, s.timing.atom_steps_per_s, s.timing.threads, s.timing.neighbor_builds
     );
     println!("output in {}", out.display());
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
     Ok(())
 }
 
@@ -151,20 +154,17 @@ pub fn prepare(a: SceneArg) -> Result<()> {
 
 pub fn info(a: SceneArg) -> Result<()> {
     let scene = load(Some(&a.scene))?;
-    let (n, l, phi) = match scene.preparation.method {
-        PrepMethod::File => {
-            let path = scene.preparation.file.as_ref().expect("validated");
+    let (n, l, phi) = match scene.start() {
+        Start::File(path) => {
             let d = granshear::io::data::read_data(path)?;
             (d.system.n(), d.system.space.l, d.system.phi())
         }
-        _ => {
-            let n = scene.n.expect("validated") as usize;
+        &Start::Random { n, phi, .. } => {
             let ns = scene.species.diameters.len();
             let diam: Vec<f64> = granshear::prep::species_of(n, ns)
                 .iter()
                 .map(|&k| scene.species.diameters[k as usize])
                 .collect();
-            let phi = scene.phi.expect("validated");
             (n, box_edge(&diam, phi), phi)
         }
     };

@@ -37,8 +37,8 @@ pub enum DataError {
     Content { path: String, msg: String },
 }
 
-/// (type index, diameter, density, position) of one atom line.
-type AtomRow = (u32, f64, f64, [f64; 3]);
+/// (type index, diameter, density, position, line number) of one atom line.
+type AtomRow = (u32, f64, f64, [f64; 3], usize);
 
 /// A configuration read from a data file.
 #[derive(Debug, Clone)]
@@ -162,7 +162,7 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
         .next()
         .map(|(_, l)| l.trim().to_string())
         .unwrap_or_default();
-    let mut natoms: Option<usize> = None;
+    let mut natoms: Option<(usize, usize)> = None;
     let mut ntypes: Option<usize> = None;
     let mut lo_hi = [[0.0f64; 2]; 3];
     let mut have = [false; 3];
@@ -182,16 +182,26 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
         let num = |k: usize| -> Result<f64, DataError> {
             toks.get(k)
                 .and_then(|t| t.parse::<f64>().ok())
-                .ok_or_else(|| fmt_err(ln + 1, format!("expected a number in `{line}`")))
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    fmt_err(
+                        ln + 1,
+                        format!("field {} of `{line}`: allowed a finite number", k + 1),
+                    )
+                })
         };
         let rest = toks[1..].join(" ");
         let rest2 = toks.get(2..).map(|t| t.join(" ")).unwrap_or_default();
         if rest == "atoms" {
-            natoms = Some(
-                toks[0]
-                    .parse()
-                    .map_err(|_| fmt_err(ln + 1, format!("bad atom count `{}`", toks[0])))?,
-            );
+            natoms = Some((
+                toks[0].parse().map_err(|_| {
+                    fmt_err(
+                        ln + 1,
+                        format!("atom count `{}`: allowed an integer >= 1", toks[0]),
+                    )
+                })?,
+                ln + 1,
+            ));
         } else if rest == "atom types" {
             ntypes = Some(
                 toks[0]
@@ -228,10 +238,22 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
             ));
         }
     }
-    let natoms = natoms.ok_or_else(|| content("header has no `N atoms` line".into()))?;
+    let (natoms, natoms_line) =
+        natoms.ok_or_else(|| content("header has no `N atoms` line".into()))?;
     let ntypes = ntypes.ok_or_else(|| content("header has no `N atom types` line".into()))?;
     if natoms < 1 {
-        return Err(content(format!("`{natoms} atoms`: need at least 1 atom")));
+        return Err(fmt_err(
+            natoms_line,
+            format!("`{natoms} atoms`: allowed 1 ..= the number of atom lines"),
+        ));
+    }
+    // The count must be backed by content before it sizes anything: one atom per line.
+    let nlines = text.lines().count();
+    if natoms > nlines {
+        return Err(fmt_err(
+            natoms_line,
+            format!("`{natoms} atoms`, but the file has only {nlines} lines: allowed 1 ..= {nlines} (one atom per line; truncated file?)"),
+        ));
     }
     if !(1..=1000).contains(&ntypes) {
         return Err(content(format!(
@@ -255,6 +277,13 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
             len[0], len[1], len[2]
         )));
     }
+    if tilt[0].abs() > 100.0 * l {
+        return Err(content(format!(
+            "tilt xy = {}: allowed |xy| <= 100 L = {}",
+            tilt[0],
+            100.0 * l
+        )));
+    }
     if tilt[1] != 0.0 || tilt[2] != 0.0 {
         return Err(content(format!(
             "tilt xz = {}, yz = {}: only an xy tilt (simple shear) is allowed",
@@ -264,8 +293,17 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
     // Sections.
     let mut atoms: Vec<Option<AtomRow>> = vec![None; natoms];
     let mut vel: Option<Vec<Option<[f64; 3]>>> = None;
+    let mut seen_sections: HashMap<String, usize> = HashMap::new();
     while let Some((hdr_line, hdr)) = section.take() {
         let name = hdr.split('#').next().unwrap_or("").trim().to_string();
+        if let Some(first) = seen_sections.insert(name.clone(), hdr_line) {
+            return Err(fmt_err(
+                hdr_line,
+                format!(
+                    "section `{name}` appears a second time (first at line {first}): allowed once"
+                ),
+            ));
+        }
         let style = hdr.split('#').nth(1).map(|s| s.trim().to_string());
         let mut rows: Vec<(usize, Vec<&str>)> = Vec::new();
         for (ln, raw) in lines.by_ref() {
@@ -342,10 +380,27 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
                         f(5)? - lo_hi[1][0],
                         f(6)? - lo_hi[2][0],
                     ];
+                    // Periodic images are fine (LAMMPS remaps them), garbage is not.
+                    for (a, &x) in r.iter().enumerate() {
+                        let reach = 100.0 * l + tilt[0].abs();
+                        if !(-reach..=l + reach).contains(&x) {
+                            return Err(fmt_err(
+                                ln,
+                                format!(
+                                    "field {} ({}) = {}: allowed within 100 box lengths of the box, {} ..= {}",
+                                    a + 5,
+                                    ["x", "y", "z"][a],
+                                    t[a + 4],
+                                    lo_hi[a][0] - reach,
+                                    lo_hi[a][1] + reach
+                                ),
+                            ));
+                        }
+                    }
                     if atoms[id - 1].is_some() {
                         return Err(fmt_err(ln, format!("atom id {id} appears twice")));
                     }
-                    atoms[id - 1] = Some((ty - 1, d, dens, r));
+                    atoms[id - 1] = Some((ty - 1, d, dens, r, ln));
                 }
             }
             "Velocities" => {
@@ -384,6 +439,12 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
                             }
                         }
                     }
+                    if v[id - 1].is_some() {
+                        return Err(fmt_err(
+                            ln,
+                            format!("atom id {id} appears twice in Velocities"),
+                        ));
+                    }
                     v[id - 1] = Some(c);
                 }
                 vel = Some(v);
@@ -394,19 +455,33 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
             }
         }
     }
+    if !seen_sections.contains_key("Atoms") {
+        return Err(content(
+            "no `Atoms` section: a data file needs `Atoms # sphere` with one line per atom".into(),
+        ));
+    }
     let mut pos = Vec::with_capacity(natoms);
     let mut diam = Vec::with_capacity(natoms);
     let mut species = Vec::with_capacity(natoms);
     let mut type_d: HashMap<u32, f64> = HashMap::new();
     let mut mass0: Option<f64> = None;
     for (i, a) in atoms.iter().enumerate() {
-        let (ty, d, dens, r) = a.ok_or_else(|| {
+        let (ty, d, dens, r, ln) = a.ok_or_else(|| {
             content(format!(
                 "atom id {} is missing from the Atoms section",
                 i + 1
             ))
         })?;
         let m = dens * std::f64::consts::PI / 6.0 * d * d * d;
+        if !(m.is_finite() && m > 0.0) {
+            return Err(fmt_err(
+                ln,
+                format!(
+                    "mass density*pi/6*diameter^3 = {m} of atom {}: allowed a finite number > 0",
+                    i + 1
+                ),
+            ));
+        }
         match mass0 {
             None => mass0 = Some(m),
             Some(m0) if (m - m0).abs() > 1e-9 * m0 => {

@@ -76,12 +76,21 @@ pub fn write_frame(
 pub struct DumpFrame {
     pub timestep: u64,
     /// Box: lo and hi of each axis (the `xlo xhi` of the frame, not the bounding box) and
-    /// the tilt xy (0 for an orthogonal box).
+    /// the tilts (0 for an orthogonal box).
     pub lo: [f64; 3],
     pub hi: [f64; 3],
     pub xy: f64,
+    pub xz: f64,
+    pub yz: f64,
+    /// The BOX BOUNDS line named tilts (`xy xz yz`).
+    pub triclinic: bool,
+    /// Boundary flags of the BOX BOUNDS line (`pp pp pp` for a fully periodic box; empty
+    /// when the line names none, as old dumps do).
+    pub boundary: Vec<String>,
     /// Column names of the ATOMS line.
     pub columns: Vec<String>,
+    /// Line number of the ATOMS line (for messages about its columns).
+    pub atoms_line: usize,
     /// Rows sorted by atom id (column `id`), values in column order.
     pub rows: Vec<Vec<f64>>,
 }
@@ -91,7 +100,13 @@ impl DumpFrame {
         self.columns.iter().position(|c| c == name)
     }
 
-    /// Positions from `x y z` (or scaled `xs ys zs`, or unwrapped `xu yu zu`).
+    /// True when every boundary is periodic (`pp pp pp`, or no flags given).
+    pub fn periodic(&self) -> bool {
+        self.boundary.iter().all(|b| b == "pp")
+    }
+
+    /// Positions from `x y z` (or unwrapped `xu yu zu`, or scaled `xs ys zs`), relative to
+    /// the box corner `lo`.
     pub fn positions(&self) -> Option<Vec<[f64; 3]>> {
         let l = [
             self.hi[0] - self.lo[0],
@@ -114,7 +129,13 @@ impl DumpFrame {
             return Some(
                 self.rows
                     .iter()
-                    .map(|r| [r[a] * l[0] + r[b] * self.xy, r[b] * l[1], r[c] * l[2]])
+                    .map(|r| {
+                        [
+                            r[a] * l[0] + r[b] * self.xy + r[c] * self.xz,
+                            r[b] * l[1] + r[c] * self.yz,
+                            r[c] * l[2],
+                        ]
+                    })
                     .collect(),
             );
         }
@@ -141,6 +162,10 @@ pub fn read_dump(path: &std::path::Path) -> Result<Vec<DumpFrame>, DumpError> {
     parse_dump(&text, &path.display().to_string())
 }
 
+/// The one LAMMPS dump parser of granshear (runs, `lammps analyze`, `contacts`). Checked
+/// before anything is sized: the atom count against the lines that follow; every value
+/// finite; box edges > 0; `id` (when present) a unique integer in 0 ..= 2^53; `type` an
+/// integer; `diameter`/`radius` > 0. At least one frame.
 pub fn parse_dump(text: &str, origin: &str) -> Result<Vec<DumpFrame>, DumpError> {
     let err = |line: usize, msg: String| DumpError {
         path: origin.to_string(),
@@ -167,9 +192,19 @@ pub fn parse_dump(text: &str, origin: &str) -> Result<Vec<DumpFrame>, DumpError>
             .split_whitespace()
             .map(|t| {
                 t.parse::<f64>()
-                    .map_err(|_| err(k + 1, format!("`{t}` is not a number")))
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| err(k + 1, format!("`{t}`: allowed a finite number")))
             })
             .collect()
+    };
+    let integer = |k: usize, what: &str| -> Result<u64, DumpError> {
+        let l = lines
+            .get(k)
+            .ok_or_else(|| err(k + 1, format!("file ends where the {what} was expected")))?
+            .trim();
+        l.parse::<u64>()
+            .map_err(|_| err(k + 1, format!("{what} `{l}`: allowed an integer >= 0")))
     };
     while k < lines.len() {
         if lines[k].trim().is_empty() {
@@ -177,34 +212,61 @@ pub fn parse_dump(text: &str, origin: &str) -> Result<Vec<DumpFrame>, DumpError>
             continue;
         }
         expect(k, "ITEM: TIMESTEP")?;
-        let ts = nums(k + 1)?;
-        let timestep = *ts
-            .first()
-            .ok_or_else(|| err(k + 2, "missing timestep".into()))? as u64;
+        let timestep = integer(k + 1, "timestep")?;
         expect(k + 2, "ITEM: NUMBER OF ATOMS")?;
-        let n = *nums(k + 3)?
-            .first()
-            .ok_or_else(|| err(k + 4, "missing atom count".into()))? as usize;
+        let n = integer(k + 3, "atom count")?;
+        // The count must be backed by lines before it sizes anything.
+        let left = lines.len().saturating_sub(k + 9);
+        if n > left as u64 {
+            return Err(err(
+                k + 4,
+                format!("atom count {n}: allowed 0 ..= {left}, the lines left after ITEM: ATOMS (truncated file?)"),
+            ));
+        }
+        let n = n as usize;
         expect(k + 4, "ITEM: BOX BOUNDS")?;
-        let triclinic = lines[k + 4].contains("xy");
+        let head: Vec<&str> = lines[k + 4].split_whitespace().skip(3).collect();
+        let triclinic = head.first() == Some(&"xy");
+        let boundary: Vec<String> = head
+            .iter()
+            .skip(if triclinic { 3 } else { 0 })
+            .map(|s| s.to_string())
+            .collect();
+        let want = if triclinic { 3 } else { 2 };
         let b: Vec<Vec<f64>> = (0..3).map(|a| nums(k + 5 + a)).collect::<Result<_, _>>()?;
         for (a, row) in b.iter().enumerate() {
-            if row.len() < 2 || (triclinic && row.len() < 3) {
-                return Err(err(k + 6 + a, "box bounds line needs lo hi [tilt]".into()));
+            if row.len() != want {
+                return Err(err(
+                    k + 6 + a,
+                    format!(
+                        "box bounds line has {} numbers: allowed {want} (lo hi{})",
+                        row.len(),
+                        if triclinic { " tilt" } else { "" }
+                    ),
+                ));
             }
         }
-        let (mut lo, mut hi, mut xy) = (
-            [b[0][0], b[1][0], b[2][0]],
-            [b[0][1], b[1][1], b[2][1]],
-            0.0,
-        );
+        let (mut lo, mut hi) = ([b[0][0], b[1][0], b[2][0]], [b[0][1], b[1][1], b[2][1]]);
+        let (mut xy, mut xz, mut yz) = (0.0, 0.0, 0.0);
         if triclinic {
-            xy = b[0][2];
-            let (xz, yz) = (b[1][2], b[2][2]);
+            (xy, xz, yz) = (b[0][2], b[1][2], b[2][2]);
+            // LAMMPS writes the bounding box of a triclinic cell.
             lo[0] -= 0.0f64.min(xy).min(xz).min(xy + xz);
             hi[0] -= 0.0f64.max(xy).max(xz).max(xy + xz);
             lo[1] -= 0.0f64.min(yz);
             hi[1] -= 0.0f64.max(yz);
+        }
+        for a in 0..3 {
+            let len = hi[a] - lo[a];
+            if !(len.is_finite() && len > 0.0) {
+                return Err(err(
+                    k + 6 + a,
+                    format!(
+                        "box edge {} = {len}: allowed a finite number > 0",
+                        ["lx", "ly", "lz"][a]
+                    ),
+                ));
+            }
         }
         expect(k + 8, "ITEM: ATOMS")?;
         let columns: Vec<String> = lines[k + 8]
@@ -212,30 +274,64 @@ pub fn parse_dump(text: &str, origin: &str) -> Result<Vec<DumpFrame>, DumpError>
             .skip(2)
             .map(String::from)
             .collect();
-        let id_col = columns.iter().position(|c| c == "id");
+        let col = |name: &str| columns.iter().position(|c| c == name);
+        let (id_col, type_col) = (col("id"), col("type"));
+        let size_col = col("diameter").or(col("radius"));
         let mut rows = Vec::with_capacity(n);
+        let mut ids = std::collections::HashSet::new();
         for a in 0..n {
+            let ln = k + 10 + a;
             let r = nums(k + 9 + a)?;
             if r.len() != columns.len() {
                 return Err(err(
-                    k + 10 + a,
+                    ln,
                     format!("{} values for {} columns", r.len(), columns.len()),
                 ));
+            }
+            if let Some(c) = id_col {
+                let id = r[c];
+                if !(id >= 0.0 && id.fract() == 0.0 && id <= 9_007_199_254_740_992.0) {
+                    return Err(err(
+                        ln,
+                        format!("id {id}: allowed an integer in 0 ..= 2^53"),
+                    ));
+                }
+                if !ids.insert(id as u64) {
+                    return Err(err(ln, format!("atom id {id} appears twice in the frame")));
+                }
+            }
+            if let Some(c) = type_col {
+                if r[c].fract() != 0.0 {
+                    return Err(err(ln, format!("type {}: allowed an integer", r[c])));
+                }
+            }
+            if let Some(c) = size_col {
+                if r[c] <= 0.0 {
+                    return Err(err(ln, format!("{} {}: allowed > 0", columns[c], r[c])));
+                }
             }
             rows.push(r);
         }
         if let Some(c) = id_col {
-            rows.sort_by(|a, b| a[c].partial_cmp(&b[c]).unwrap_or(std::cmp::Ordering::Equal));
+            rows.sort_by(|a, b| a[c].total_cmp(&b[c]));
         }
         frames.push(DumpFrame {
             timestep,
             lo,
             hi,
             xy,
+            xz,
+            yz,
+            triclinic,
+            boundary,
             columns,
+            atoms_line: k + 9,
             rows,
         });
         k += 9 + n;
+    }
+    if frames.is_empty() {
+        return Err(err(1, "no frames (expected `ITEM: TIMESTEP`)".into()));
     }
     Ok(frames)
 }

@@ -8,9 +8,9 @@ use crate::shear::observables::Stress;
 use std::io::Write;
 use std::path::Path;
 
-use crate::md::integrate::StepObs;
 use crate::io::atomic::AtomicFile;
 use crate::io::data::fmt17;
+use crate::md::integrate::StepObs;
 use crate::shear::cycles::CycleResult;
 
 pub const UNITS_NOTE: &str = "# units: reduced, m = k = d0 = 1, tau = sqrt(m d0^(1-Delta)/k); stress in k*d0^(Delta-2), energy in k*d0^(1+Delta)\n\
@@ -157,6 +157,12 @@ impl Table {
 
 pub fn read_table(path: &Path) -> Result<Table, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    parse_table(&text, &path.display().to_string())
+}
+
+/// Parse a table's text; `origin` names it in errors.
+pub fn parse_table(text: &str, origin: &str) -> Result<Table, String> {
+    let path = std::path::Path::new(origin);
     let mut lines = text
         .lines()
         .enumerate()

@@ -4,11 +4,11 @@
 //! report. Z without rattlers needs the contact network: with dump frames (`id type
 //! diameter x y z`), it is computed from positions for each frame and averaged per cycle.
 
-use crate::md::forces::rattlers_and_z;
 use crate::io::dump::DumpFrame;
+use crate::md::forces::rattlers_and_z;
+use crate::md::space::LeBox;
 use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
 use crate::shear::protocol::{Schedule, StageSpec, Waveform};
-use crate::md::space::LeBox;
 
 use super::trace::LammpsTrace;
 
@@ -37,12 +37,32 @@ pub fn analyze(
     trace: &LammpsTrace,
     frames: Option<&[DumpFrame]>,
 ) -> Result<LammpsAnalysis, AnalyzeError> {
-    let f = |k: &'static str| trace.param_f64(k).ok_or(AnalyzeError::Missing(k));
-    let gamma0 = f("gamma0")?;
-    let omega = f("omega")?;
-    let dt = f("dt")?;
-    let natoms = f("natoms")? as usize;
-    let steps = f("steps")? as u64;
+    // Every parameter is checked before it sizes a loop or a schedule.
+    let f = |k: &'static str, allowed: &str, ok: &dyn Fn(f64) -> bool| {
+        let v = trace.param(k).ok_or(AnalyzeError::Missing(k))?;
+        match v.parse::<f64>() {
+            Ok(x) if x.is_finite() && ok(x) => Ok(x),
+            _ => Err(AnalyzeError::Bad(format!(
+                "parameter `{k}` = {v}: allowed {allowed}"
+            ))),
+        }
+    };
+    let integer = |x: f64| x.fract() == 0.0;
+    let gamma0 = f("gamma0", "a strain amplitude in (0, 10]", &|x| {
+        x > 0.0 && x <= 10.0
+    })?;
+    let dt = f("dt", "a time step > 0", &|x| x > 0.0)?;
+    let omega = f(
+        "omega",
+        "a frequency > 0 with 2 ..= 1e12 steps per cycle (2π/(ω dt))",
+        &|x| x > 0.0 && (2.0..=1e12).contains(&(std::f64::consts::TAU / (x * dt))),
+    )?;
+    let natoms = f("natoms", "an integer in 1 ..= 1e12", &|x| {
+        integer(x) && (1.0..=1e12).contains(&x)
+    })? as usize;
+    let steps = f("steps", "an integer in 0 ..= 1e15", &|x| {
+        integer(x) && (0.0..=1e15).contains(&x)
+    })? as u64;
     let waveform = match trace.param("protocol") {
         Some("cosine") => Waveform::Cosine,
         Some("sine") => Waveform::Sine,

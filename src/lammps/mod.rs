@@ -7,4 +7,4 @@ pub mod deck;
 pub mod trace;
 
 pub use deck::{coeffs_include, find_lmp, run_lmp, DeckParams, LammpsError};
-pub use trace::{read_lammps_trace, LammpsTrace};
+pub use trace::{parse_lammps_trace, read_lammps_trace, LammpsTrace};

@@ -44,14 +44,23 @@ impl LammpsTrace {
 const COLUMNS: &str = "step t gamma gammadot xy S P KE contacts Pxx Pyy Pzz";
 
 pub fn read_lammps_trace(path: &Path) -> Result<LammpsTrace, LammpsError> {
-    let err = |msg: String| LammpsError::Trace {
+    let text = std::fs::read_to_string(path).map_err(|e| LammpsError::Trace {
         path: path.display().to_string(),
+        msg: e.to_string(),
+    })?;
+    parse_lammps_trace(&text, &path.display().to_string())
+}
+
+/// Parse the text of a trace; `origin` names it in errors. Every value must be finite and
+/// `step` a non-negative integer that increases from row to row.
+pub fn parse_lammps_trace(text: &str, origin: &str) -> Result<LammpsTrace, LammpsError> {
+    let err = |msg: String| LammpsError::Trace {
+        path: origin.to_string(),
         msg,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
     let mut params = HashMap::new();
     let mut have_columns = false;
-    let mut rows = Vec::new();
+    let mut rows: Vec<LammpsRow> = Vec::new();
     for (ln, line) in text.lines().enumerate() {
         let l = line.trim();
         if l.is_empty() {
@@ -90,8 +99,34 @@ pub fn read_lammps_trace(path: &Path) -> Result<LammpsTrace, LammpsError> {
                 v.len()
             )));
         }
+        let names: Vec<&str> = COLUMNS.split(' ').collect();
+        if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+            return Err(err(format!(
+                "line {}, column `{}`: value {}: allowed a finite number",
+                ln + 1,
+                names[k],
+                v[k]
+            )));
+        }
+        if !(v[0] >= 0.0 && v[0].fract() == 0.0 && v[0] < 9.0e15) {
+            return Err(err(format!(
+                "line {}, column `step`: value {}: allowed an integer in 0 ..= 9e15",
+                ln + 1,
+                v[0]
+            )));
+        }
+        let step = v[0] as u64;
+        if let Some(prev) = rows.last() {
+            if step <= prev.step {
+                return Err(err(format!(
+                    "line {}, column `step`: value {step}: allowed > {} (the previous row's step; steps increase)",
+                    ln + 1,
+                    prev.step
+                )));
+            }
+        }
         rows.push(LammpsRow {
-            step: v[0] as u64,
+            step,
             t: v[1],
             gamma: v[2],
             gamma_dot: v[3],

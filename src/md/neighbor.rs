@@ -227,7 +227,9 @@ impl NeighborList {
             return Err(NeighborError::BoxTooSmall { l, cut });
         }
         let off = space.reduced_offset();
-        let ncell = (l / cut).floor() as usize;
+        // Cells no smaller than the cut-off, and no more of them than 8 per grain: a dilute
+        // box (a hostile data file: L = 1e6) must not size a huge cell array.
+        let ncell = ((l / cut).floor() as usize).min(((8 * n) as f64).cbrt() as usize);
         let brute = ncell < 3;
         if !brute {
             self.bin(sys, ncell);

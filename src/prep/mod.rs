@@ -20,12 +20,12 @@ use serde::Serialize;
 use crate::md::engine::Engine;
 use crate::md::forces::{contact_pairs, rattlers_and_z};
 use crate::md::integrate::{AtRest, SllodLeapfrog};
-use crate::shear::observables::{kinetic_tensor, Stress};
-use crate::prep::fire::{fire, FireParams};
 use crate::md::neighbor::NeighborError;
-use crate::run::scene::{PrepMethod, Preparation};
 use crate::md::space::{box_edge, LeBox};
 use crate::md::system::System;
+use crate::prep::fire::{fire, FireParams};
+use crate::run::scene::Preparation;
+use crate::shear::observables::{kinetic_tensor, Stress};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PrepError {
@@ -98,16 +98,25 @@ pub fn species_of(n: usize, ns: usize) -> Vec<u32> {
     (0..n).map(|i| (i / per).min(ns - 1) as u32).collect()
 }
 
-/// Relax `eng` in place by the scene's method (FIRE or damped MD).
+/// How a random packing is relaxed: the scene's `method` without `file`, which is no
+/// relaxation at all (a start read from a file is used as it is), so it cannot be passed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Relaxer {
+    Fire,
+    Damped,
+}
+
+/// Relax `eng` in place by `method`; `prep` gives the tolerances and the step cap.
 pub fn relax(
     eng: &mut Engine,
+    method: Relaxer,
     prep: &Preparation,
     dt: f64,
     mut progress: impl FnMut(u64, f64),
 ) -> Result<PrepReport, PrepError> {
     let t0 = Instant::now();
-    let (method, steps, ke_end) = match prep.method {
-        PrepMethod::Fire | PrepMethod::File => {
+    let (method, steps, ke_end) = match method {
+        Relaxer::Fire => {
             let out = fire(
                 eng,
                 &FireParams::for_dt(dt),
@@ -128,7 +137,7 @@ pub fn relax(
             }
             ("fire", out.steps, out.max_grain_ke)
         }
-        PrepMethod::Damped => {
+        Relaxer::Damped => {
             let sched = AtRest { dt };
             let mut integ = SllodLeapfrog::new();
             let mut step = 0u64;

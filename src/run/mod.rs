@@ -16,23 +16,23 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::analysis::table::{write_run_table, RunRow};
-use crate::md::engine::Engine;
-use crate::md::forces::{rattlers_and_z, ForceField};
-use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use crate::io::atomic::{write_string_atomic, AtomicFile};
 use crate::io::data::{read_data, write_data, DataError};
 use crate::io::dump::write_frame;
 use crate::io::trace::{write_cycles, TraceWriter};
+use crate::md::engine::Engine;
+use crate::md::forces::{rattlers_and_z, ForceField};
+use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use crate::md::neighbor::NeighborError;
-use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
 use crate::md::order::Reorder;
 use crate::md::par::on_pool;
+use crate::md::system::System;
 use crate::plot::{write_figure, Panel, PlotError, Series};
 use crate::prep::{random_system, relax, static_report, PrepError, PrepReport};
+use crate::run::scene::{IntegratorKind, Scene, SceneError, Start, ValidScene};
+use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
 use crate::shear::observables::Stress;
 use crate::shear::protocol::Schedule;
-use crate::run::scene::{IntegratorKind, PrepMethod, Scene, SceneError};
-use crate::md::system::System;
 
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
@@ -74,15 +74,14 @@ pub enum Progress {
 
 /// Build the engine of a scene: a random packing (not yet relaxed) or the data file.
 /// Returns the engine and whether it still needs relaxing.
-pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
+pub fn initial_engine(scene: &ValidScene) -> Result<(Engine, bool), RunError> {
     let ff = ForceField {
         law: scene.law(),
         k: scene.k,
         eta: scene.eta,
     };
-    match scene.preparation.method {
-        PrepMethod::File => {
-            let path = scene.preparation.file.as_ref().expect("validated");
+    match scene.start() {
+        Start::File(path) => {
             let data = read_data(path)?;
             let mut sys = data.system;
             if let Some(v) = data.velocities {
@@ -101,13 +100,8 @@ pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
             }
             Ok((Engine::new(sys, ff, scene.neighbor.skin), false))
         }
-        PrepMethod::Fire | PrepMethod::Damped => {
-            let sys = random_system(
-                scene.n.expect("validated") as usize,
-                scene.phi.expect("validated"),
-                &scene.species.diameters,
-                scene.seed,
-            );
+        &Start::Random { n, phi, .. } => {
+            let sys = random_system(n, phi, &scene.species.diameters, scene.seed);
             Ok((Engine::new(sys, ff, scene.neighbor.skin), true))
         }
     }
@@ -115,7 +109,7 @@ pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
 
 /// Prepare the packing of a scene (relaxed, at rest) and report on it.
 pub fn prepare(
-    scene: &Scene,
+    scene: &ValidScene,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<(Engine, PrepReport), RunError> {
     let start = initial_engine(scene)?;
@@ -124,14 +118,18 @@ pub fn prepare(
 
 /// Relax the engine of `initial_engine` if it needs it.
 pub fn relax_start(
-    scene: &Scene,
+    scene: &ValidScene,
     (mut eng, needs): (Engine, bool),
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<(Engine, PrepReport), RunError> {
-    let report = if needs {
-        relax(&mut eng, &scene.preparation, scene.dt, |step, residual| {
-            progress(Progress::Prepare { step, residual })
-        })?
+    let report = if let (true, Start::Random { relax: how, .. }) = (needs, scene.start()) {
+        relax(
+            &mut eng,
+            *how,
+            &scene.preparation,
+            scene.dt,
+            |step, residual| progress(Progress::Prepare { step, residual }),
+        )?
     } else {
         let mut r = static_report(&mut eng)?;
         r.method = "file";
@@ -167,6 +165,9 @@ pub struct RunSummary {
     pub stages: Vec<StageResult>,
     pub timing: Timing,
     pub out_dir: PathBuf,
+    /// What went wrong without costing data (a plot that could not be drawn).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 pub const UNITS: &str = "reduced: m = k = d0 = 1, tau = sqrt(m d0^(1-Delta)/k); stress and moduli in k d0^(Delta-2); energy in k d0^(1+Delta)";
@@ -174,7 +175,7 @@ pub const CONVENTIONS: &str = "P_ab = V^-1 [sum_{i<j} r_ij,a f_ij,b + sum_i p_i,
 
 /// Run a scene into `out_dir` (created if needed).
 pub fn run(
-    scene: &Scene,
+    scene: &ValidScene,
     out_dir: &Path,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunSummary, RunError> {
@@ -186,7 +187,7 @@ pub fn run(
 }
 
 fn shear_run(
-    scene: &Scene,
+    scene: &ValidScene,
     out_dir: &Path,
     start: (Engine, bool),
     progress: &mut (dyn FnMut(Progress) + Send),
@@ -291,15 +292,12 @@ fn shear_run(
         &format!("{title}; final configuration after {total} shear steps (lab velocities at the last half step)"),
     )
     .map_err(io_err(&fin))?;
-    if scene.output.plots && !plot_pts.is_empty() {
-        draw_trace(&out_dir.join("trace.png"), &plot_pts, sched.stages.len())?;
-    }
-    let summary = RunSummary {
+    let mut summary = RunSummary {
         engine: "granshear",
         engine_version: ENGINE_VERSION,
         units: UNITS,
         conventions: CONVENTIONS,
-        scene: scene.clone(),
+        scene: scene.scene().clone(),
         n: eng.sys.n(),
         phi: eng.sys.phi(),
         box_l: eng.sys.space.l,
@@ -320,6 +318,7 @@ fn shear_run(
             threads: rayon::current_num_threads(),
         },
         out_dir: out_dir.to_path_buf(),
+        warnings: Vec::new(),
     };
     // One row per stage in the run-table schema of the analysis (`granshear fit ...`).
     let rows: Vec<RunRow> = summary
@@ -354,6 +353,18 @@ fn shear_run(
     let js = out_dir.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
     write_string_atomic(&js, &(text + "\n")).map_err(io_err(&js))?;
+    // Pictures second: a plot that fails is a warning in the summary, never a lost run.
+    if scene.output.plots && !plot_pts.is_empty() {
+        if let Err(e) = draw_trace(
+            &out_dir.join("trace.png"),
+            &plot_pts,
+            summary.schedule.stages.len(),
+        ) {
+            summary.warnings.push(format!("trace.png not drawn: {e}"));
+            let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
+            write_string_atomic(&js, &(text + "\n")).map_err(io_err(&js))?;
+        }
+    }
     Ok(summary)
 }
 

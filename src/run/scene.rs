@@ -27,7 +27,131 @@ pub enum SceneError {
         value: String,
         allowed: String,
     },
+    /// [`SceneError::Invalid`] located in its file (the line of the key, or "default" when
+    /// the value was not written).
+    #[error("scene file {path}, {at}: field `{field}` = {value}: allowed {allowed}")]
+    InvalidIn {
+        path: String,
+        at: String,
+        field: String,
+        value: String,
+        allowed: String,
+    },
 }
+
+impl SceneError {
+    /// Name the file and the line of the key in a validation error.
+    fn located(self, text: &str, origin: &Path) -> Self {
+        match self {
+            SceneError::Invalid {
+                field,
+                value,
+                allowed,
+            } => SceneError::InvalidIn {
+                path: origin.display().to_string(),
+                at: key_line(text, &field)
+                    .map_or_else(|| "default value".to_string(), |l| format!("line {l}")),
+                field,
+                value,
+                allowed,
+            },
+            e => e,
+        }
+    }
+}
+
+/// Line (1-based) of the key that sets `field` (`phi`, `preparation.file`,
+/// `stage[2].omega`) in a scene's TOML text, if it is written there.
+fn key_line(text: &str, field: &str) -> Option<usize> {
+    let (table, key) = match field.rsplit_once('.') {
+        Some((t, k)) => (Some(t), k),
+        None => (None, field),
+    };
+    let key = key.split('[').next().unwrap_or(key).split('/').next()?;
+    // The header line that opens the table, then the key before the next header.
+    let (header, nth) = match table {
+        None => (None, 0),
+        Some(t) => match t.split_once('[') {
+            Some((name, idx)) => (
+                Some(format!("[[{name}]]")),
+                idx.trim_end_matches(']').parse().ok()?,
+            ),
+            None => (Some(format!("[{t}]")), 0),
+        },
+    };
+    let mut inside = header.is_none();
+    let mut seen = 0usize;
+    for (i, raw) in text.lines().enumerate() {
+        let l = raw.trim();
+        if l.starts_with('[') {
+            if inside {
+                // The table (or the top level) ended without the key.
+                return None;
+            }
+            if Some(l.split('#').next().unwrap_or("").trim()) == header.as_deref() {
+                if seen == nth {
+                    inside = true;
+                }
+                seen += 1;
+            }
+            continue;
+        }
+        if inside {
+            if let Some(rest) = l.strip_prefix(key) {
+                if rest.trim_start().starts_with('=') {
+                    return Some(i + 1);
+                }
+            }
+        }
+    }
+    None
+}
+
+/// Where the packing of a validated scene comes from: the only two starts there are.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Start {
+    /// A LAMMPS data file, used as it is (no relaxation).
+    File(PathBuf),
+    /// N grains at random at volume fraction φ, then relaxed.
+    Random {
+        n: usize,
+        phi: f64,
+        relax: crate::prep::Relaxer,
+    },
+}
+
+/// A scene that passed [`Scene::validate`], the only way to make one: what `run`,
+/// `prepare` and the LAMMPS export take, so no unchecked scene reaches the engine. It reads
+/// as the [`Scene`] it holds (`Deref`) and adds what validation established.
+#[derive(Debug, Clone)]
+pub struct ValidScene {
+    scene: Scene,
+    law: ContactLaw,
+    start: Start,
+}
+
+impl std::ops::Deref for ValidScene {
+    type Target = Scene;
+    fn deref(&self) -> &Scene {
+        &self.scene
+    }
+}
+
+impl ValidScene {
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+    pub fn law(&self) -> ContactLaw {
+        self.law
+    }
+    pub fn start(&self) -> &Start {
+        &self.start
+    }
+}
+
+/// Upper bound of the total shear steps of a scene: far beyond any run that finishes, and
+/// small enough that step counters cannot overflow.
+pub const MAX_TOTAL_STEPS: f64 = 1e15;
 
 fn invalid(
     field: impl Into<String>,
@@ -266,7 +390,7 @@ pub const BUILTIN_QUICK: &str = include_str!("../../scenes/quick.toml");
 impl Scene {
     /// Parse TOML text; `origin` names the source in error messages and is the directory
     /// that relative data-file paths are resolved against.
-    pub fn from_toml(text: &str, origin: &Path) -> Result<Self, SceneError> {
+    pub fn from_toml(text: &str, origin: &Path) -> Result<ValidScene, SceneError> {
         let mut s: Scene = toml::from_str(text).map_err(|e| SceneError::Parse {
             path: origin.display().to_string(),
             msg: e.message().to_string()
@@ -280,11 +404,10 @@ impl Scene {
                 s.preparation.file = Some(base.join(f));
             }
         }
-        s.validate()?;
-        Ok(s)
+        s.validate().map_err(|e| e.located(text, origin))
     }
 
-    pub fn load(path: &Path) -> Result<Self, SceneError> {
+    pub fn load(path: &Path) -> Result<ValidScene, SceneError> {
         let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read {
             path: path.display().to_string(),
             source,
@@ -292,13 +415,9 @@ impl Scene {
         Self::from_toml(&text, path)
     }
 
-    pub fn builtin() -> Self {
+    pub fn builtin() -> ValidScene {
         Self::from_toml(BUILTIN_QUICK, Path::new("<built-in quick scene>"))
             .expect("built-in scene is valid")
-    }
-
-    pub fn law(&self) -> ContactLaw {
-        ContactLaw::from_delta(self.delta).expect("validated")
     }
 
     pub fn stage_specs(&self) -> Vec<StageSpec> {
@@ -314,8 +433,10 @@ impl Scene {
             .collect()
     }
 
-    /// Check every value; the error names the field and the allowed range.
-    pub fn validate(&self) -> Result<(), SceneError> {
+    /// Check every value; the error names the field and the allowed range. A scene without
+    /// a `[[stage]]` is refused: it cannot run, and `prepare` of a scene is the first half of
+    /// its run, so one rule serves both verbs.
+    pub fn validate(&self) -> Result<ValidScene, SceneError> {
         let pos = |field: &str, v: f64| -> Result<(), SceneError> {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -335,13 +456,13 @@ impl Scene {
                 "a non-empty name of letters, digits, '_', '-', '.'",
             ));
         }
-        if ContactLaw::from_delta(self.delta).is_none() {
+        let Some(law) = ContactLaw::from_delta(self.delta) else {
             return Err(invalid(
                 "delta",
                 self.delta,
                 "1 (linear spring) or 1.5 (Hertz)",
             ));
-        }
+        };
         pos("k", self.k)?;
         if !(self.eta.is_finite() && self.eta >= 0.0) {
             return Err(invalid("eta", self.eta, "a finite number >= 0"));
@@ -365,15 +486,15 @@ impl Scene {
             }
         }
         let p = &self.preparation;
-        match p.method {
+        let start = match p.method {
             PrepMethod::File => {
-                if p.file.is_none() {
+                let Some(file) = &p.file else {
                     return Err(invalid(
                         "preparation.file",
                         "missing",
                         "a LAMMPS data file path when method = \"file\"",
                     ));
-                }
+                };
                 if self.n.is_some() || self.phi.is_some() {
                     return Err(invalid(
                         "n/phi",
@@ -381,6 +502,7 @@ impl Scene {
                         "absent when method = \"file\" (N and phi come from the data file)",
                     ));
                 }
+                Start::File(file.clone())
             }
             PrepMethod::Fire | PrepMethod::Damped => {
                 if p.file.is_some() {
@@ -409,8 +531,17 @@ impl Scene {
                 if !(phi > 0.0 && phi < 1.0) {
                     return Err(invalid("phi", phi, "a volume fraction in (0, 1)"));
                 }
+                let relax = match p.method {
+                    PrepMethod::Damped => crate::prep::Relaxer::Damped,
+                    _ => crate::prep::Relaxer::Fire,
+                };
+                Start::Random {
+                    n: n as usize,
+                    phi,
+                    relax,
+                }
             }
-        }
+        };
         pos("preparation.ke_threshold", p.ke_threshold)?;
         pos("preparation.force_tolerance", p.force_tolerance)?;
         if p.max_steps == 0 {
@@ -423,6 +554,14 @@ impl Scene {
                 "a finite number >= 0 (1/tau)",
             ));
         }
+        if self.stages.is_empty() {
+            return Err(invalid(
+                "stage",
+                "none",
+                "at least one [[stage]] table (protocol, gamma0, omega, cycles)",
+            ));
+        }
+        let mut total_steps = 0.0;
         for (i, s) in self.stages.iter().enumerate() {
             let f = |name: &str| format!("stage[{i}].{name}");
             if !(s.gamma0.is_finite() && s.gamma0 > 0.0 && s.gamma0 <= 10.0) {
@@ -450,6 +589,14 @@ impl Scene {
             if s.cycles == 0 {
                 return Err(invalid(f("cycles"), 0, "an integer >= 1"));
             }
+            total_steps += steps.round().max(2.0) * s.cycles as f64;
+            if total_steps > MAX_TOTAL_STEPS {
+                return Err(invalid(
+                    f("cycles"),
+                    s.cycles,
+                    format!("a total of at most {MAX_TOTAL_STEPS:e} shear steps over all stages"),
+                ));
+            }
             if s.warmup >= s.cycles {
                 return Err(invalid(
                     f("warmup"),
@@ -471,14 +618,18 @@ impl Scene {
                 "a skin in (0, 2] d0",
             ));
         }
-        Ok(())
+        Ok(ValidScene {
+            scene: self.clone(),
+            law,
+            start,
+        })
     }
 }
 
 fn line_of(text: &str, byte: usize) -> usize {
-    text[..byte.min(text.len())]
-        .bytes()
-        .filter(|&b| b == b'\n')
+    text.as_bytes()[..byte.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
         .count()
         + 1
 }

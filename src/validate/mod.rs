@@ -18,7 +18,6 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::md::contact::ContactLaw;
 use crate::io::data::write_data;
 use crate::io::trace::read_table;
 use crate::lammps::analyze::analyze;
@@ -26,11 +25,12 @@ use crate::lammps::deck::{lammps_version, write_deck};
 use crate::lammps::{
     coeffs_include, find_lmp, read_lammps_trace, run_lmp, DeckParams, LammpsError,
 };
-use crate::shear::protocol::{Schedule, StageSpec, Waveform};
-use crate::run::{self, RunError};
+use crate::md::contact::ContactLaw;
 use crate::run::scene::{
     IntegratorKind, NeighborCfg, OutputCfg, PrepMethod, Preparation, Scene, Species, StageCfg,
 };
+use crate::run::{self, RunError};
+use crate::shear::protocol::{Schedule, StageSpec, Waveform};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ValidateError {
@@ -270,7 +270,13 @@ fn base_scene(case: &Case, seed: u64) -> Scene {
         lammps_body_force: true,
         species: Species::default(),
         preparation: Preparation::default(),
-        stages: vec![],
+        stages: vec![StageCfg {
+            protocol: case.protocol,
+            gamma0: case.gamma0,
+            omega: OMEGA,
+            cycles: 1,
+            warmup: 0,
+        }],
         output: OutputCfg {
             sample_every: 1,
             snapshot_every: 0,
@@ -304,14 +310,8 @@ fn granshear_run(
         file: Some(data.to_path_buf()),
         ..Preparation::default()
     };
-    s.stages = vec![StageCfg {
-        protocol: case.protocol,
-        gamma0: case.gamma0,
-        omega: OMEGA,
-        cycles: 1,
-        warmup: 0,
-    }];
-    s.validate()
+    let s = s
+        .validate()
         .map_err(|e| ValidateError::Other(e.to_string()))?;
     let sum = run::run(&s, dir, &mut |_| {})?;
     let tab = read_table(&dir.join("trace.csv")).map_err(ValidateError::Other)?;
@@ -444,7 +444,9 @@ pub fn run_all(
             let dir = opts.work.join(&case.name).join(format!("seed{seed}"));
             std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
             // One packing, relaxed by granshear (FIRE), shared by every run of the seed.
-            let scene = base_scene(&case, seed);
+            let scene = base_scene(&case, seed)
+                .validate()
+                .map_err(|e| ValidateError::Other(e.to_string()))?;
             let (eng, _rep) = run::prepare(&scene, &mut |_| {})?;
             let data = dir.join("packing.data");
             write_data(

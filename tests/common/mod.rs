@@ -5,11 +5,11 @@ use granshear::md::contact::ContactLaw;
 use granshear::md::engine::Engine;
 use granshear::md::forces::ForceField;
 use granshear::md::integrate::SllodLeapfrog;
-use granshear::prep::{random_system, relax};
-use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
-use granshear::run::scene::Preparation;
 use granshear::md::space::LeBox;
 use granshear::md::system::System;
+use granshear::prep::{random_system, relax};
+use granshear::run::scene::Preparation;
+use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
 
 pub const MIX: [f64; 4] = [0.7, 0.8, 0.9, 1.0];
 
@@ -22,7 +22,16 @@ pub fn relaxed_packing(n: usize, phi: f64, law: ContactLaw, seed: u64) -> Engine
     let sys = random_system(n, phi, &MIX, seed);
     let mut eng = Engine::new(sys, ff(law, 1.0), 0.2);
     let prep = Preparation::default();
-    granshear::md::par::on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {}).expect("packing relaxes"));
+    granshear::md::par::on_pool(|| {
+        relax(
+            &mut eng,
+            granshear::prep::Relaxer::Fire,
+            &prep,
+            0.2,
+            |_, _| {},
+        )
+        .expect("packing relaxes")
+    });
     eng
 }
 
