@@ -366,7 +366,13 @@ pub fn write_figure(
         msg,
     };
     register_font().map_err(err)?;
-    let drawn = draw_into(&tmp, panels, cols, rows, panel_size).map_err(err);
+    // plotters can panic on degenerate input (ranges from a blown-up run): that too is a
+    // failed figure, not a failed run.
+    let drawn = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        draw_into(&tmp, panels, cols, rows, panel_size)
+    }))
+    .unwrap_or_else(|_| Err("the plotting library panicked".into()))
+    .map_err(err);
     if let Err(e) = drawn {
         // No partial picture left behind.
         let _ = std::fs::remove_file(&tmp);

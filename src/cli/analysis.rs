@@ -272,7 +272,7 @@ pub fn fit(c: FitCmd) -> Result<()> {
             let dir = a.out.unwrap_or_else(|| default_out(&a.table, "scaling"));
             prepare(&dir)?;
             r.write_csv(&dir)?;
-            r.figure(&dir.join("scaling.png"))?;
+            super::figure_or_warn(r.figure(&dir.join("scaling.png")));
             finish(
                 &dir,
                 &r.summary(),
@@ -289,7 +289,7 @@ pub fn fit(c: FitCmd) -> Result<()> {
             prepare(&dir)?;
             jamming::write_cells(&dir.join("jammed_fraction.csv"), &fit)?;
             jamming::write_scan(&dir.join("pth_scan.csv"), &scan)?;
-            jamming::figure(&dir.join("jamming.png"), &fit, &scan)?;
+            super::figure_or_warn(jamming::figure(&dir.join("jamming.png"), &fit, &scan));
             let mut s = format!(
                 "jamming point by finite-size scaling (Appendix A, Eqs. f_scale, F:eq)\n  {} cells (N, phi), {} samples; P_th = {:e} k d0^(Delta-2); binomial maximum likelihood\n{}",
                 fit.cells.len(),
@@ -337,7 +337,7 @@ pub fn avalanches(a: AvalanchesArgs) -> Result<()> {
     prepare(&dir)?;
     r.write_events(&dir.join("events.csv"))?;
     r.write_histogram(&dir.join("rho.csv"))?;
-    r.figure(&dir.join("avalanches.png"))?;
+    super::figure_or_warn(r.figure(&dir.join("avalanches.png")));
     finish(
         &dir,
         &r.summary(),
@@ -360,7 +360,7 @@ pub fn model(c: ModelCmd) -> Result<()> {
             let r = elastoplastic::report(m, gmin, a.gamma_max, a.points_per_decade, a.slope_tol)?;
             prepare(&a.out)?;
             r.write_csv(&a.out)?;
-            r.figure(&a.out.join("elastoplastic.png"))?;
+            super::figure_or_warn(r.figure(&a.out.join("elastoplastic.png")));
             finish(
                 &a.out,
                 &r.summary(),
@@ -397,7 +397,7 @@ pub fn model(c: ModelCmd) -> Result<()> {
             }
             prepare(&a.out)?;
             meanfield::write_csv(&a.out.join("meanfield.csv"), &results)?;
-            meanfield::figure(&a.out.join("meanfield.png"), &results)?;
+            super::figure_or_warn(meanfield::figure(&a.out.join("meanfield.png"), &results));
             let mut s = String::from("mean-field slip model (Appendix B)\n");
             for r in &results {
                 s.push_str(&r.summary());
@@ -414,7 +414,7 @@ pub fn contacts(a: ContactsArgs) -> Result<()> {
         .reference
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-    prepare(&a.out)?;
+    // Read and compute everything before the output folder exists: bad input leaves nothing.
     let rows = if is_csv {
         if !a.later.is_empty() {
             bail!("a contact CSV carries all snapshots; give no later files");
@@ -434,6 +434,7 @@ pub fn contacts(a: ContactsArgs) -> Result<()> {
         }
         let rows = contacts::analyse_frames(&refs[0], &later)?;
         let last = later.last().expect("later");
+        prepare(&a.out)?;
         contacts::write_flag_dump(
             &a.out.join("lost_contacts.dump"),
             last,
@@ -441,8 +442,9 @@ pub fn contacts(a: ContactsArgs) -> Result<()> {
         )?;
         rows
     };
+    prepare(&a.out)?;
     contacts::write_breakdown_csv(&a.out.join("broken.csv"), &rows)?;
-    contacts::figure(&a.out.join("contacts.png"), &rows)?;
+    super::figure_or_warn(contacts::figure(&a.out.join("contacts.png"), &rows));
     let mut s = String::from("contact-network breakdown (Fig. conf)\n");
     for b in &rows {
         s.push_str(&format!(

@@ -150,7 +150,8 @@ pub fn analyze_cmd(a: AnalyzeArgs) -> Result<()> {
         Some(p) => Some(read_dump(p)?),
         None => None,
     };
-    let res = analyze(&trace, frames.as_deref())?;
+    let res = analyze(&trace, frames.as_deref())
+        .with_context(|| format!("analysing LAMMPS trace {}", a.trace.display()))?;
     let out = a.out.unwrap_or_else(|| {
         let mut p = a.trace.clone().into_os_string();
         p.push(".analysis");
@@ -181,7 +182,7 @@ pub fn analyze_cmd(a: AnalyzeArgs) -> Result<()> {
         .collect();
     let stride = pts.len().div_ceil(20000).max(1);
     let sel: Vec<&(f64, f64, f64, f64)> = pts.iter().step_by(stride).collect();
-    write_figure(
+    super::figure_or_warn(write_figure(
         &out.join("trace.png"),
         &[
             Panel::new("S against strain (LAMMPS)", "gamma", "S [k d0^(Delta-2)]")
@@ -193,7 +194,7 @@ pub fn analyze_cmd(a: AnalyzeArgs) -> Result<()> {
         ],
         3,
         (520, 420),
-    )?;
+    ));
     if res.omega_mismatch > 1e-12 {
         eprintln!(
             "warning: omega = {} does not make a cycle a whole number of steps (relative mismatch {:.2e}); granshear lammps export avoids this",

@@ -9,6 +9,18 @@ mod modulus;
 mod sim;
 mod validate;
 
+/// Pictures second: a figure that cannot be drawn is a warning on stderr, never a failed
+/// verb (its data files are already written). Returns whether the figure exists.
+pub(crate) fn figure_or_warn<E: std::fmt::Display>(r: Result<(), E>) -> bool {
+    match r {
+        Ok(()) => true,
+        Err(e) => {
+            eprintln!("warning: figure not drawn: {e}");
+            false
+        }
+    }
+}
+
 #[derive(Parser)]
 #[command(
     name = "granshear",

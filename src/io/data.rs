@@ -279,7 +279,7 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
     }
     if tilt[0].abs() > 100.0 * l {
         return Err(content(format!(
-            "tilt xy = {}: allowed |xy| <= 100 L = {}",
+            "tilt xy = {:e}: allowed |xy| <= 100 L = {}",
             tilt[0],
             100.0 * l
         )));

@@ -281,13 +281,30 @@ pub fn parse_dump(text: &str, origin: &str) -> Result<Vec<DumpFrame>, DumpError>
         let mut ids = std::collections::HashSet::new();
         for a in 0..n {
             let ln = k + 10 + a;
-            let r = nums(k + 9 + a)?;
-            if r.len() != columns.len() {
+            let toks: Vec<&str> = lines[k + 9 + a].split_whitespace().collect();
+            if toks.len() != columns.len() {
                 return Err(err(
                     ln,
-                    format!("{} values for {} columns", r.len(), columns.len()),
+                    format!(
+                        "{} values for the {} columns of ITEM: ATOMS (line {})",
+                        toks.len(),
+                        columns.len(),
+                        k + 9
+                    ),
                 ));
             }
+            let r = toks
+                .iter()
+                .zip(&columns)
+                .map(|(t, c)| {
+                    t.parse::<f64>()
+                        .ok()
+                        .filter(|v| v.is_finite())
+                        .ok_or_else(|| {
+                            err(ln, format!("column `{c}` = `{t}`: allowed a finite number"))
+                        })
+                })
+                .collect::<Result<Vec<f64>, _>>()?;
             if let Some(c) = id_col {
                 let id = r[c];
                 if !(id >= 0.0 && id.fract() == 0.0 && id <= 9_007_199_254_740_992.0) {

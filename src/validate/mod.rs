@@ -535,13 +535,15 @@ pub fn run_all(
                 None
             };
             if seed == case.seeds[0] {
-                report::overlay(
+                // Pictures second: a figure that fails is logged, the numbers stand.
+                if let Err(e) = report::overlay(
                     &opts.out.join("figures").join(format!("{}.png", case.name)),
                     &case,
                     &mode.0,
                     &lam.0,
-                )
-                .map_err(|e| ValidateError::Other(e.to_string()))?;
+                ) {
+                    log(&format!("warning: figure not drawn: {e}"));
+                }
             }
             log(&format!(
                 "{} seed {seed}: LAMMPS-order |dS|/max|S| {:.2e}, |dP|/P {:.2e}, |dG'|/G' {:.2e}; SLLOD dt=0.2 |dG'|/G' {:.2e}",

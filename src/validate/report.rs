@@ -157,8 +157,12 @@ pub fn write(
         &(serde_json::to_string_pretty(&js).expect("json") + "\n"),
     )
     .map_err(io(&opts.out))?;
-    let conv = convergence_figure(&opts.out.join("figures").join("convergence.png"), results)
-        .map_err(|e| super::ValidateError::Other(e.to_string()))?;
+    // Pictures second: a convergence figure that fails is noted in the report.
+    let (conv, conv_err) =
+        match convergence_figure(&opts.out.join("figures").join("convergence.png"), results) {
+            Ok(c) => (c, None),
+            Err(e) => (false, Some(e.to_string())),
+        };
 
     let mut r = String::new();
     let set = if opts.full { "--full" } else { "--quick" };
@@ -271,6 +275,9 @@ pub fn write(
     }
     if conv {
         let _ = writeln!(r, "\n![convergence](figures/convergence.png)\n");
+    }
+    if let Some(e) = conv_err {
+        let _ = writeln!(r, "\n(convergence figure not drawn: {e})\n");
     }
     let _ = writeln!(r, "For the cases without a convergence study (N = 1000, large amplitude) the SLLOD mode at Δt = 0.2 gives:\n");
     let _ = writeln!(
