@@ -46,7 +46,7 @@ fn refused(args: &[&str], path: &Path, expect: &str) {
     let what = format!("{} {}", args.join(" "), path.display());
     assert!(!o.status.success(), "{what}: succeeded");
     assert!(
-        matches!(o.status.code(), Some(c) if c != 101 && c != 134),
+        o.status.code() == Some(2),
         "{what}: exit {:?} (panic or abort): {err}",
         o.status.code()
     );

@@ -642,9 +642,23 @@ mod tests {
     fn builtin_parses_and_integers_are_accepted_as_reals() {
         let s = Scene::builtin();
         assert_eq!(s.law(), ContactLaw::Hooke);
-        let t =
-            Scene::from_toml("n = 8\nphi = 0.5\nk = 2\ndelta = 1\n", Path::new("x.toml")).unwrap();
+        let t = Scene::from_toml(
+            "n = 8\nphi = 0.5\nk = 2\ndelta = 1\n[[stage]]\ngamma0 = 1e-3\nomega = 0.01\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
         assert_eq!(t.k, 2.0);
+    }
+
+    #[test]
+    fn key_lines_are_found_in_their_table() {
+        let t = "n = 8\n[preparation]\nmethod = \"fire\"\n[[stage]]\nomega = 1\n[[stage]]\ngamma0 = 2\nomega = 3\n";
+        assert_eq!(key_line(t, "n"), Some(1));
+        assert_eq!(key_line(t, "preparation.method"), Some(3));
+        assert_eq!(key_line(t, "stage[0].omega"), Some(5));
+        assert_eq!(key_line(t, "stage[1].omega"), Some(8));
+        assert_eq!(key_line(t, "stage[1].cycles"), None);
+        assert_eq!(key_line(t, "phi"), None);
     }
 
     #[test]
