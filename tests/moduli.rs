@@ -2,11 +2,11 @@
 //! a compressed FCC crystal against its analytic value.
 mod common;
 
+use granshear::shear::observables::Stress;
 use common::*;
 use granshear::md::contact::ContactLaw;
 use granshear::md::integrate::SllodLeapfrog;
 use granshear::shear::cycles::CycleAccumulator;
-use granshear::shear::observables::Stress;
 use granshear::shear::protocol::Waveform;
 
 #[test]

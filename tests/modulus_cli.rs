@@ -6,11 +6,11 @@ use std::path::Path;
 use std::process::Command;
 
 use common::*;
-use granshear::io::data::{to_tilted_cell, write_data};
 use granshear::md::contact::ContactLaw;
 use granshear::md::engine::Engine;
-use granshear::md::system::System;
+use granshear::io::data::{to_tilted_cell, write_data};
 use granshear::modulus::{self as lr, output, ModulusParams};
+use granshear::md::system::System;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_granshear"))

@@ -5,11 +5,11 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 
-use granshear::io::data::{read_data, write_data};
 use granshear::md::contact::ContactLaw;
-use granshear::md::par::on_pool;
-use granshear::modulus::{self as lr, output, ModulusParams};
+use granshear::io::data::{read_data, write_data};
 use granshear::prep::fire::{fire, FireParams};
+use granshear::modulus::{self as lr, output, ModulusParams};
+use granshear::md::par::on_pool;
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum LawArg {

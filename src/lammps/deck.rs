@@ -3,8 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::io::data::fmt17;
 use crate::md::contact::ContactLaw;
+use crate::io::data::fmt17;
 use crate::shear::protocol::Waveform;
 
 /// The deck, embedded so that `granshear lammps export` and `validate` can write it next to

@@ -2,13 +2,13 @@
 //! difference (affine strain, FIRE relaxation, stress difference) and the MD storage
 //! modulus G′ of one oscillation cycle (paper Eq. G:def).
 
+use crate::shear::observables::Stress;
 use crate::md::engine::Engine;
 use crate::md::integrate::SllodLeapfrog;
-use crate::md::neighbor::NeighborError;
-use crate::md::par::on_pool;
 use crate::prep::fire::{fire, FireParams};
+use crate::md::neighbor::NeighborError;
 use crate::shear::cycles::{CycleAccumulator, CycleResult};
-use crate::shear::observables::Stress;
+use crate::md::par::on_pool;
 use crate::shear::protocol::{Schedule, StageSpec, Waveform};
 
 #[derive(Debug, thiserror::Error)]

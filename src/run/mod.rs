@@ -16,23 +16,23 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::analysis::table::{write_run_table, RunRow};
+use crate::md::engine::Engine;
+use crate::md::forces::{rattlers_and_z, ForceField};
+use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use crate::io::atomic::{write_string_atomic, AtomicFile};
 use crate::io::data::{read_data, write_data, DataError};
 use crate::io::dump::write_frame;
 use crate::io::trace::{write_cycles, TraceWriter};
-use crate::md::engine::Engine;
-use crate::md::forces::{rattlers_and_z, ForceField};
-use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use crate::md::neighbor::NeighborError;
+use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
 use crate::md::order::Reorder;
 use crate::md::par::on_pool;
-use crate::md::system::System;
 use crate::plot::{write_figure, Panel, PlotError, Series};
 use crate::prep::{random_system, relax, static_report, PrepError, PrepReport};
-use crate::run::scene::{IntegratorKind, Scene, SceneError, Start, ValidScene};
-use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
 use crate::shear::observables::Stress;
 use crate::shear::protocol::Schedule;
+use crate::run::scene::{IntegratorKind, Scene, SceneError, Start, ValidScene};
+use crate::md::system::System;
 
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
