@@ -215,7 +215,17 @@ fn finish(dir: &Path, summary: &str, files: &[&str]) -> Result<()> {
     let p = dir.join("summary.txt");
     write_string_atomic(&p, summary).with_context(|| format!("writing {}", p.display()))?;
     print!("{summary}");
-    println!("wrote {}: {}, summary.txt", dir.display(), files.join(", "));
+    // A figure that was not drawn (a warning already said why) is not listed.
+    let written: Vec<&str> = files
+        .iter()
+        .copied()
+        .filter(|f| dir.join(f).exists())
+        .collect();
+    println!(
+        "wrote {}: {}, summary.txt",
+        dir.display(),
+        written.join(", ")
+    );
     Ok(())
 }
 
