@@ -10,8 +10,8 @@ use granshear::md::forces::ForceField;
 use granshear::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use granshear::md::order::Reorder;
 use granshear::md::par::on_pool;
-use granshear::prep::{random_system, relax};
-use granshear::run::scene::{PrepMethod, Preparation};
+use granshear::prep::{random_system, relax, Relaxer};
+use granshear::run::scene::Preparation;
 use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
 
 fn packing(n: usize) -> Engine {
@@ -26,11 +26,10 @@ fn packing(n: usize) -> Engine {
         0.2,
     );
     let prep = Preparation {
-        method: PrepMethod::Damped,
         drag: 0.01,
         ..Preparation::default()
     };
-    on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {})).expect("packing relaxes");
+    on_pool(|| relax(&mut eng, Relaxer::Damped, &prep, 0.2, |_, _| {})).expect("packing relaxes");
     // As a run does before shearing: grains renumbered in spatial order (src/order.rs).
     let sorted = Reorder::spatial(&eng.sys).system_to_internal(&eng.sys);
     Engine::new(sorted, eng.ff, 0.2)

@@ -280,7 +280,17 @@ fn finish(dir: &Path, summary: &str, files: &[&str]) -> Result<()> {
     let p = dir.join("summary.txt");
     write_string_atomic(&p, summary).with_context(|| format!("writing {}", p.display()))?;
     print!("{summary}");
-    println!("wrote {}: {}, summary.txt", dir.display(), files.join(", "));
+    // A figure that was not drawn (a warning already said why) is not listed.
+    let written: Vec<&str> = files
+        .iter()
+        .copied()
+        .filter(|f| dir.join(f).exists())
+        .collect();
+    println!(
+        "wrote {}: {}, summary.txt",
+        dir.display(),
+        written.join(", ")
+    );
     Ok(())
 }
 
@@ -369,7 +379,7 @@ pub fn fit(c: FitCmd) -> Result<()> {
                 .unwrap_or_else(|| default_out(&a.tables[0], "scaling"));
             prepare(&dir)?;
             r.write_csv(&dir)?;
-            r.figure(&dir.join("scaling.png"))?;
+            super::figure_or_warn(r.figure(&dir.join("scaling.png")));
             let mut summary = format!(
                 "input: {} table(s), {} rows, N = {:?}{}\n",
                 a.tables.len(),
@@ -402,7 +412,7 @@ pub fn fit(c: FitCmd) -> Result<()> {
             prepare(&dir)?;
             jamming::write_cells(&dir.join("jammed_fraction.csv"), &fit)?;
             jamming::write_scan(&dir.join("pth_scan.csv"), &scan)?;
-            jamming::figure(&dir.join("jamming.png"), &fit, &scan)?;
+            super::figure_or_warn(jamming::figure(&dir.join("jamming.png"), &fit, &scan));
             let mut s = format!(
                 "jamming point by finite-size scaling (Appendix A, Eqs. f_scale, F:eq)\n  {} cells (N, nominal phi), {} samples; P_th = {:e} k d0^(Delta-2); binomial maximum likelihood\n{}",
                 fit.cells.len(),
@@ -464,7 +474,7 @@ pub fn avalanches(a: AvalanchesArgs) -> Result<()> {
     prepare(&dir)?;
     r.write_events(&dir.join("events.csv"))?;
     r.write_histograms(&dir)?;
-    r.figure(&dir.join("avalanches.png"))?;
+    super::figure_or_warn(r.figure(&dir.join("avalanches.png")));
     finish(
         &dir,
         &r.summary(),
@@ -488,7 +498,7 @@ pub fn model(c: ModelCmd) -> Result<()> {
             let r = elastoplastic::report(m, gmin, a.gamma_max, a.points_per_decade, a.slope_tol)?;
             prepare(&a.out)?;
             r.write_csv(&a.out)?;
-            r.figure(&a.out.join("elastoplastic.png"))?;
+            super::figure_or_warn(r.figure(&a.out.join("elastoplastic.png")));
             finish(
                 &a.out,
                 &r.summary(),
@@ -525,7 +535,7 @@ pub fn model(c: ModelCmd) -> Result<()> {
             }
             prepare(&a.out)?;
             meanfield::write_csv(&a.out.join("meanfield.csv"), &results)?;
-            meanfield::figure(&a.out.join("meanfield.png"), &results)?;
+            super::figure_or_warn(meanfield::figure(&a.out.join("meanfield.png"), &results));
             let mut s = String::from("mean-field slip model (Appendix B)\n");
             for r in &results {
                 s.push_str(&r.summary());
@@ -542,6 +552,7 @@ pub fn contacts(a: ContactsArgs) -> Result<()> {
         .reference
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    // Read and compute everything before the output folder exists: bad input leaves nothing.
     let out = a
         .out
         .clone()
@@ -575,7 +586,7 @@ pub fn contacts(a: ContactsArgs) -> Result<()> {
     };
     prepare(&out)?;
     contacts::write_breakdown_csv(&out.join("broken.csv"), &rows)?;
-    contacts::figure(&out.join("contacts.png"), &rows)?;
+    super::figure_or_warn(contacts::figure(&out.join("contacts.png"), &rows));
     let mut s = String::from("contact-network breakdown (Fig. conf)\n");
     for b in &rows {
         s.push_str(&format!(

@@ -169,6 +169,12 @@ impl Table {
 
 pub fn read_table(path: &Path) -> Result<Table, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    parse_table(&text, &path.display().to_string())
+}
+
+/// Parse a table's text; `origin` names it in errors.
+pub fn parse_table(text: &str, origin: &str) -> Result<Table, String> {
+    let path = std::path::Path::new(origin);
     let mut lines = text
         .lines()
         .enumerate()

@@ -34,7 +34,7 @@ use crate::shear::cycles::StageResult;
 use crate::shear::protocol::Schedule;
 use checkpoint::Checkpoint;
 use pipeline::{Control, Measurements, Shear};
-use scene::{IntegratorKind, PrepMethod, Scene, SceneError};
+use scene::{IntegratorKind, Scene, SceneError, Start, ValidScene};
 
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
@@ -138,15 +138,14 @@ pub enum Progress {
 
 /// Build the engine of a scene: a random packing (not yet relaxed) or the data file.
 /// Returns the engine and whether it still needs relaxing.
-pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
+pub fn initial_engine(scene: &ValidScene) -> Result<(Engine, bool), RunError> {
     let ff = ForceField {
         law: scene.law(),
         k: scene.k,
         eta: scene.eta,
     };
-    match scene.preparation.method {
-        PrepMethod::File => {
-            let path = scene.preparation.file.as_ref().expect("validated");
+    match scene.start() {
+        Start::File(path) => {
             let data = read_data(path)?;
             let mut sys = data.system;
             if let Some(v) = data.velocities {
@@ -165,13 +164,8 @@ pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
             }
             Ok((Engine::new(sys, ff, scene.neighbor.skin), false))
         }
-        PrepMethod::Fire | PrepMethod::Damped => {
-            let sys = random_system(
-                scene.n.expect("validated") as usize,
-                scene.phi.expect("validated"),
-                &scene.species.diameters,
-                scene.seed,
-            );
+        &Start::Random { n, phi, .. } => {
+            let sys = random_system(n, phi, &scene.species.diameters, scene.seed);
             Ok((Engine::new(sys, ff, scene.neighbor.skin), true))
         }
     }
@@ -179,7 +173,7 @@ pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
 
 /// Prepare the packing of a scene (relaxed, at rest) and report on it.
 pub fn prepare(
-    scene: &Scene,
+    scene: &ValidScene,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<(Engine, PrepReport), RunError> {
     let start = initial_engine(scene)?;
@@ -188,14 +182,18 @@ pub fn prepare(
 
 /// Relax the engine of `initial_engine` if it needs it.
 pub fn relax_start(
-    scene: &Scene,
+    scene: &ValidScene,
     (mut eng, needs): (Engine, bool),
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<(Engine, PrepReport), RunError> {
-    let report = if needs {
-        relax(&mut eng, &scene.preparation, scene.dt, |step, residual| {
-            progress(Progress::Prepare { step, residual })
-        })?
+    let report = if let (true, Start::Random { relax: how, .. }) = (needs, scene.start()) {
+        relax(
+            &mut eng,
+            *how,
+            &scene.preparation,
+            scene.dt,
+            |step, residual| progress(Progress::Prepare { step, residual }),
+        )?
     } else {
         let mut r = static_report(&mut eng)?;
         r.method = "file".into();
@@ -247,7 +245,7 @@ pub const CONVENTIONS: &str = "P_ab = V^-1 [sum_{i<j} r_ij,a f_ij,b + sum_i p_i,
 
 /// Run a scene into `out_dir` (created if needed).
 pub fn run(
-    scene: &Scene,
+    scene: &ValidScene,
     out_dir: &Path,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<RunSummary, RunError> {
@@ -256,7 +254,7 @@ pub fn run(
 
 /// [`run`] with options.
 pub fn run_with(
-    scene: &Scene,
+    scene: &ValidScene,
     out_dir: &Path,
     opts: &RunOptions,
     progress: &mut (dyn FnMut(Progress) + Send),
@@ -264,7 +262,7 @@ pub fn run_with(
     // Read any input file before anything is created, so bad input leaves no trace.
     let start = initial_engine(scene)?;
     std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
-    let text = toml::to_string(scene).map_err(|e| RunError::Checkpoint(e.to_string()))?;
+    let text = toml::to_string(scene.scene()).map_err(|e| RunError::Checkpoint(e.to_string()))?;
     let sp = out_dir.join(checkpoint::SCENE_FILE);
     write_string_atomic(&sp, &text).map_err(io_err(&sp))?;
     // A run folder starts empty of an earlier run's checkpoint.
@@ -294,7 +292,6 @@ pub fn resume(
         })
     })?;
     let scene = Scene::from_toml(&text, &sp)?;
-    scene.validate()?;
     let hash = checkpoint::fnv1a(text.as_bytes());
     let Some(cp) = Checkpoint::read(dir)? else {
         let start = initial_engine(&scene)?;
@@ -351,7 +348,7 @@ pub fn resume(
     })
 }
 
-fn force_field(scene: &Scene) -> ForceField {
+fn force_field(scene: &ValidScene) -> ForceField {
     ForceField {
         law: scene.law(),
         k: scene.k,
@@ -360,7 +357,7 @@ fn force_field(scene: &Scene) -> ForceField {
 }
 
 fn fresh(
-    scene: &Scene,
+    scene: &ValidScene,
     scene_hash: u64,
     out_dir: &Path,
     start: (Engine, bool),

@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 
 use super::checkpoint::Checkpoint;
 use super::outputs::{warning, Frame, Observer, Record, Sample};
-use super::scene::Scene;
+use super::scene::ValidScene;
 use super::{Progress, RunError, RunFailure, RunSummary, Timing};
 use crate::md::engine::Engine;
 use crate::md::forces::rattlers_and_z;
@@ -81,7 +81,7 @@ impl Measurements {
 
 /// Everything a shear run holds between two steps.
 pub struct Shear {
-    pub scene: Scene,
+    pub scene: ValidScene,
     pub scene_hash: u64,
     pub eng: Engine,
     pub integ: Stepper,
@@ -246,7 +246,9 @@ impl Shear {
         }
         for o in outputs.iter_mut().filter(|o| !o.essential()) {
             if let Err(e) = o.finish(&frame, &record) {
-                warnings.push(warning(o.name(), &e));
+                let w = warning(&format!("{} not drawn", o.name()), &e);
+                (ctl.progress)(Progress::Warning(w.clone()));
+                warnings.push(w);
             }
         }
         let ck = super::checkpoint::path(out_dir);
@@ -390,7 +392,7 @@ impl RunSummary {
             },
             failure,
             warnings: sh.warnings.clone(),
-            scene: sh.scene.clone(),
+            scene: sh.scene.scene().clone(),
             n,
             phi: sh.eng.sys.phi(),
             box_l: sh.eng.sys.space.l,

@@ -35,7 +35,7 @@ use crate::analysis::column_key;
 use crate::analysis::table::PROVENANCE_COLUMNS;
 use crate::io::atomic::write_string_atomic;
 use crate::md::contact::ContactLaw;
-use crate::run::scene::{Scene, SceneError};
+use crate::run::scene::{Scene, SceneError, ValidScene};
 use crate::run::{self, Progress};
 use crate::shear::protocol::Schedule;
 
@@ -137,7 +137,7 @@ pub struct RunSpec {
 
 impl RunSpec {
     /// The scene of this run (parsed from the stored text; the same bytes on every path).
-    pub fn scene(&self, origin: &Path) -> Result<Scene, SceneError> {
+    pub fn scene(&self, origin: &Path) -> Result<ValidScene, SceneError> {
         Scene::from_toml(&self.scene, origin)
     }
 }
@@ -495,7 +495,10 @@ pub fn parse_sweep(text: &str, origin: &Path) -> Result<Manifest, SweepError> {
         }
     }
     let text = toml::to_string(&table).expect("a TOML table serialises");
-    let template = Scene::from_toml(&text, &scene_origin).map_err(template_err)?;
+    let template = Scene::from_toml(&text, &scene_origin)
+        .map_err(template_err)?
+        .scene()
+        .clone();
     let nstages = template.stages.len();
     if raw.sequence {
         match &axes.gamma0 {

@@ -270,7 +270,13 @@ fn base_scene(case: &Case, seed: u64) -> Scene {
         lammps_body_force: true,
         species: Species::default(),
         preparation: Preparation::default(),
-        stages: vec![],
+        stages: vec![StageCfg {
+            protocol: case.protocol,
+            gamma0: case.gamma0,
+            omega: OMEGA,
+            cycles: 1,
+            warmup: 0,
+        }],
         output: OutputCfg {
             sample_every: 1,
             plots: false,
@@ -305,14 +311,8 @@ fn granshear_run(
         file: Some(data.to_path_buf()),
         ..Preparation::default()
     };
-    s.stages = vec![StageCfg {
-        protocol: case.protocol,
-        gamma0: case.gamma0,
-        omega: OMEGA,
-        cycles: 1,
-        warmup: 0,
-    }];
-    s.validate()
+    let s = s
+        .validate()
         .map_err(|e| ValidateError::Other(e.to_string()))?;
     let sum = run::run(&s, dir, &mut |_| {})?;
     let tab = read_table(&dir.join("trace.csv")).map_err(ValidateError::Other)?;
@@ -445,7 +445,9 @@ pub fn run_all(
             let dir = opts.work.join(&case.name).join(format!("seed{seed}"));
             std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
             // One packing, relaxed by granshear (FIRE), shared by every run of the seed.
-            let scene = base_scene(&case, seed);
+            let scene = base_scene(&case, seed)
+                .validate()
+                .map_err(|e| ValidateError::Other(e.to_string()))?;
             let (eng, _rep) = run::prepare(&scene, &mut |_| {})?;
             let data = dir.join("packing.data");
             write_data(
@@ -534,13 +536,15 @@ pub fn run_all(
                 None
             };
             if seed == case.seeds[0] {
-                report::overlay(
+                // Pictures second: a figure that fails is logged, the numbers stand.
+                if let Err(e) = report::overlay(
                     &opts.out.join("figures").join(format!("{}.png", case.name)),
                     &case,
                     &mode.0,
                     &lam.0,
-                )
-                .map_err(|e| ValidateError::Other(e.to_string()))?;
+                ) {
+                    log(&format!("warning: figure not drawn: {e}"));
+                }
             }
             log(&format!(
                 "{} seed {seed}: LAMMPS-order |dS|/max|S| {:.2e}, |dP|/P {:.2e}, |dG'|/G' {:.2e}; SLLOD dt=0.2 |dG'|/G' {:.2e}",

@@ -23,7 +23,14 @@ pub fn relaxed_packing(n: usize, phi: f64, law: ContactLaw, seed: u64) -> Engine
     let mut eng = Engine::new(sys, ff(law, 1.0), 0.2);
     let prep = Preparation::default();
     granshear::md::par::on_pool(|| {
-        relax(&mut eng, &prep, 0.2, |_, _| {}).expect("packing relaxes")
+        relax(
+            &mut eng,
+            granshear::prep::Relaxer::Fire,
+            &prep,
+            0.2,
+            |_, _| {},
+        )
+        .expect("packing relaxes")
     });
     eng
 }
