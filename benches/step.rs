@@ -4,27 +4,19 @@
 //! `-- --quick` for a short run; RAYON_NUM_THREADS=1 for one core).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::md::engine::Engine;
 use granshear::md::forces::ForceField;
 use granshear::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use granshear::md::order::Reorder;
 use granshear::md::par::on_pool;
 use granshear::prep::{random_system, relax};
-use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
 use granshear::run::scene::{PrepMethod, Preparation};
+use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
 
 fn packing(n: usize) -> Engine {
     let sys = random_system(n, 0.66, &[0.7, 0.8, 0.9, 1.0], 1);
-    let mut eng = Engine::new(
-        sys,
-        ForceField {
-            law: ContactLaw::Hooke,
-            k: 1.0,
-            eta: 1.0,
-        },
-        0.2,
-    );
+    let mut eng = Engine::new(sys, ForceField::paper(Normal::Hooke, 1.0, 1.0), 0.2);
     let prep = Preparation {
         method: PrepMethod::Damped,
         drag: 0.01,
@@ -33,7 +25,7 @@ fn packing(n: usize) -> Engine {
     on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {})).expect("packing relaxes");
     // As a run does before shearing: grains renumbered in spatial order (src/order.rs).
     let sorted = Reorder::spatial(&eng.sys).system_to_internal(&eng.sys);
-    Engine::new(sorted, eng.ff, 0.2)
+    Engine::new(sorted, eng.ff.clone(), 0.2)
 }
 
 fn bench(c: &mut Criterion) {

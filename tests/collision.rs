@@ -7,14 +7,14 @@
 mod common;
 
 use common::*;
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 
 /// (restitution coefficient, contact duration) of one collision at time step dt.
-fn collide(law: ContactLaw, eta: f64, v0: f64, dt: f64) -> (f64, f64) {
+fn collide(law: Normal, eta: f64, v0: f64, dt: f64) -> (f64, f64) {
     collide_gap(law, eta, v0, dt, 0.01)
 }
 
-fn collide_gap(law: ContactLaw, eta: f64, v0: f64, dt: f64, gap: f64) -> (f64, f64) {
+fn collide_gap(law: Normal, eta: f64, v0: f64, dt: f64, gap: f64) -> (f64, f64) {
     let mut eng = two_grains(law, eta, gap, v0);
     let mut first: Option<u64> = None;
     let mut last = 0u64;
@@ -44,7 +44,7 @@ fn collide_gap(law: ContactLaw, eta: f64, v0: f64, dt: f64, gap: f64) -> (f64, f
 #[test]
 fn linear_spring_restitution_is_exp_minus_pi_first_order_in_dt() {
     let exact = (-std::f64::consts::PI).exp();
-    let (e, tc) = collide(ContactLaw::Hooke, 1.0, 0.1, 1e-4);
+    let (e, tc) = collide(Normal::Hooke, 1.0, 0.1, 1e-4);
     let rel = (e - exact).abs() / exact;
     assert!(rel < 1e-3, "e = {e}, exact {exact}, rel err {rel:e}");
     assert!(
@@ -58,7 +58,7 @@ fn linear_spring_restitution_is_exp_minus_pi_first_order_in_dt() {
     let pts: Vec<(f64, f64)> = (0..16)
         .map(|k| {
             let dt = 1e-2 * 0.5f64.powf(k as f64 / 2.0);
-            let err = (collide(ContactLaw::Hooke, 1.0, 0.1, dt).0 - exact).abs();
+            let err = (collide(Normal::Hooke, 1.0, 0.1, dt).0 - exact).abs();
             (dt.ln(), err.ln())
         })
         .collect();
@@ -83,7 +83,7 @@ fn restitution_at_production_dt() {
     let es: Vec<f64> = (0..20)
         .map(|k| {
             let gap = 0.01 + 0.02 * k as f64 / 20.0;
-            collide_gap(ContactLaw::Hooke, 1.0, 0.1, 0.2, gap).0
+            collide_gap(Normal::Hooke, 1.0, 0.1, 0.2, gap).0
         })
         .collect();
     let (lo, hi) = es
@@ -98,15 +98,15 @@ fn restitution_at_production_dt() {
 
 #[test]
 fn restitution_does_not_depend_on_approach_speed_for_the_linear_spring() {
-    let a = collide(ContactLaw::Hooke, 1.0, 0.01, 1e-3).0;
-    let b = collide(ContactLaw::Hooke, 1.0, 0.3, 1e-3).0;
+    let a = collide(Normal::Hooke, 1.0, 0.01, 1e-3).0;
+    let b = collide(Normal::Hooke, 1.0, 0.3, 1e-3).0;
     assert!((a - b).abs() < 1e-6 * a.max(b) + 1e-6, "{a} vs {b}");
 }
 
 #[test]
 fn hertz_elastic_collision_conserves_kinetic_energy() {
     let v0 = 0.1;
-    let mut eng = two_grains(ContactLaw::Hertz, 0.0, 0.01, v0);
+    let mut eng = two_grains(Normal::Hertz, 0.0, 0.01, v0);
     let ke0 = 0.25 * v0 * v0; // two grains, m = 1, ±v0/2
     let mut touched = false;
     run_until(&mut eng, 0.01, 100_000, |o| {

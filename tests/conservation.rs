@@ -3,7 +3,7 @@
 mod common;
 
 use common::*;
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::md::engine::Engine;
 use granshear::md::integrate::SllodLeapfrog;
 use granshear::shear::protocol::Waveform;
@@ -64,7 +64,7 @@ fn energy_run(base: &Engine, dt: f64, steps: u64) -> (f64, f64, f64) {
     (hi - lo, last - first, mean)
 }
 
-fn check_energy(law: ContactLaw, seed: u64) {
+fn check_energy(law: Normal, seed: u64) {
     let mut base = relaxed_packing(256, 0.70, law, seed);
     thermalise(&mut base, 1e-6, seed + 100);
     let (a1, d1, e1) = energy_run(&base, 0.05, 10_000);
@@ -85,17 +85,17 @@ fn check_energy(law: ContactLaw, seed: u64) {
 
 #[test]
 fn energy_is_second_order_without_drift_hooke() {
-    check_energy(ContactLaw::Hooke, 3);
+    check_energy(Normal::Hooke, 3);
 }
 
 #[test]
 fn energy_is_second_order_without_drift_hertz() {
-    check_energy(ContactLaw::Hertz, 4);
+    check_energy(Normal::Hertz, 4);
 }
 
 #[test]
 fn peculiar_momentum_is_conserved_with_damping_and_shear() {
-    let mut eng = relaxed_packing(256, 0.66, ContactLaw::Hooke, 5);
+    let mut eng = relaxed_packing(256, 0.66, Normal::Hooke, 5);
     thermalise(&mut eng, 1e-6, 7);
     let p0 = eng.sys.total_momentum();
     let scale: f64 = eng

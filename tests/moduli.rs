@@ -2,11 +2,11 @@
 //! a compressed FCC crystal against its analytic value.
 mod common;
 
-use granshear::shear::observables::Stress;
 use common::*;
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::md::integrate::SllodLeapfrog;
 use granshear::shear::cycles::CycleAccumulator;
+use granshear::shear::observables::Stress;
 use granshear::shear::protocol::Waveform;
 
 #[test]
@@ -45,7 +45,7 @@ fn moduli_recovered_from_synthetic_stress() {
 
 #[test]
 fn fcc_affine_modulus_and_pressure_match_analytic() {
-    for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+    for law in [Normal::Hooke, Normal::Hertz] {
         let mut eng = fcc(4, 1e-2, law, 1.0);
         let (g_exact, p_exact, _) = fcc_analytic(law, 1e-2);
         let sched = one_stage(0.2, Waveform::Cosine, 1e-7, 1e-3, 1);

@@ -6,13 +6,13 @@
 mod common;
 
 use common::*;
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::md::engine::Engine;
 use granshear::modulus::{self as lr, check, ModulusError, ModulusParams};
 
 #[test]
 fn fcc_crystal_is_affine_and_matches_the_analytic_moduli() {
-    for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+    for law in [Normal::Hooke, Normal::Hertz] {
         let mut eng = fcc(4, 1e-2, law, 0.0);
         let (g_exact, p_exact, k_exact) = fcc_analytic(law, 1e-2);
         let (m, f) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
@@ -41,34 +41,34 @@ fn fcc_crystal_is_affine_and_matches_the_analytic_moduli() {
 
 /// A relaxed packing, sheared affinely by γ = 0.05 without relaxing (so the Lees–Edwards
 /// offset is nonzero, contacts cross the sheared boundary, and forces are unbalanced).
-fn sheared_packing(law: ContactLaw) -> Engine {
+fn sheared_packing(law: Normal) -> Engine {
     let mut eng = relaxed_packing(128, 0.70, law, 3);
     let g = 0.05;
     for r in &mut eng.sys.pos {
         r[0] += g * r[1];
     }
     eng.sys.space.offset += g * eng.sys.space.l;
-    let mut e = Engine::new(eng.sys.clone(), eng.ff, 0.2);
+    let mut e = Engine::new(eng.sys.clone(), eng.ff.clone(), 0.2);
     e.refresh_neighbors().unwrap();
     e
 }
 
 fn forces_of(sys: &granshear::md::system::System, eng: &Engine) -> Vec<[f64; 3]> {
-    let mut e = Engine::new(sys.clone(), eng.ff, 0.2);
+    let mut e = Engine::new(sys.clone(), eng.ff.clone(), 0.2);
     e.refresh_neighbors().unwrap();
     e.compute_forces(0.0, 0.0, 0.0);
     e.force.clone()
 }
 
 fn virial_of(sys: &granshear::md::system::System, eng: &Engine) -> [f64; 6] {
-    let mut e = Engine::new(sys.clone(), eng.ff, 0.2);
+    let mut e = Engine::new(sys.clone(), eng.ff.clone(), 0.2);
     e.refresh_neighbors().unwrap();
     e.compute_forces(0.0, 0.0, 0.0).virial
 }
 
 #[test]
 fn hessian_and_mixed_derivatives_match_force_differences() {
-    for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+    for law in [Normal::Hooke, Normal::Hertz] {
         let eng = sheared_packing(law);
         let asm = lr::assemble_with(&eng, false);
         let n = eng.sys.n();
@@ -182,7 +182,7 @@ fn hessian_and_mixed_derivatives_match_force_differences() {
 
 #[test]
 fn cg_pseudo_inverse_matches_dense_eigendecomposition() {
-    for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+    for law in [Normal::Hooke, Normal::Hertz] {
         let mut eng = relaxed_packing(128, 0.70, law, 5);
         let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
         let asm = lr::assemble(&eng);
@@ -225,7 +225,7 @@ fn cg_pseudo_inverse_matches_dense_eigendecomposition() {
 #[test]
 fn unbalanced_packing_is_refused_with_its_residual() {
     let sys = granshear::prep::random_system(128, 0.70, &MIX, 9);
-    let mut eng = lr::static_engine(sys, ContactLaw::Hooke, 1.0);
+    let mut eng = lr::static_engine(sys, Normal::Hooke, 1.0);
     match lr::linear_response(&mut eng, &ModulusParams::default()) {
         Err(ModulusError::NotBalanced { max_force, id, tol }) => {
             assert!(max_force > 1e-3 && tol == 1e-12 && (1..=128).contains(&id));
@@ -240,7 +240,7 @@ fn unbalanced_packing_is_refused_with_its_residual() {
 /// version of the N = 256 checks in tests/modulus_md.rs).
 #[test]
 fn finite_difference_matches_on_a_small_packing() {
-    let mut eng = relaxed_packing(128, 0.70, ContactLaw::Hooke, 5);
+    let mut eng = relaxed_packing(128, 0.70, Normal::Hooke, 5);
     let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
     let g = check::quasistatic_shear(&eng, 1e-6, 1e-13).unwrap();
     let k = check::quasistatic_bulk(&eng, 1e-6, 1e-13).unwrap();

@@ -6,11 +6,11 @@ use std::path::Path;
 use std::process::Command;
 
 use common::*;
-use granshear::md::contact::ContactLaw;
-use granshear::md::engine::Engine;
 use granshear::io::data::{to_tilted_cell, write_data};
-use granshear::modulus::{self as lr, output, ModulusParams};
+use granshear::md::contact::Normal;
+use granshear::md::engine::Engine;
 use granshear::md::system::System;
+use granshear::modulus::{self as lr, output, ModulusParams};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_granshear"))
@@ -77,7 +77,7 @@ fn lammps_style(sys: &System) -> String {
 #[test]
 fn modulus_writes_csv_and_field_dump_for_granshear_and_lammps_files() {
     let dir = tempfile::tempdir().unwrap();
-    let mut eng = relaxed_packing(128, 0.70, ContactLaw::Hertz, 2);
+    let mut eng = relaxed_packing(128, 0.70, Normal::Hertz, 2);
     let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
     let a = dir.path().join("packing.data");
     write_data(&a, &eng.sys, None, "test packing").unwrap();
@@ -121,7 +121,7 @@ fn modulus_writes_csv_and_field_dump_for_granshear_and_lammps_files() {
     // last bits of those coordinates and, near jamming, G_lr at 1e-14; tests/lammps_roundtrip.rs
     // checks the file against the configuration.)
     let back = granshear::io::data::read_data(&a).unwrap();
-    let mut eng_back = Engine::new(back.system, eng.ff, eng.nl.skin);
+    let mut eng_back = Engine::new(back.system, eng.ff.clone(), eng.nl.skin);
     let (m_back, _) = lr::linear_response(&mut eng_back, &ModulusParams::default()).unwrap();
     assert_eq!(col(&header, &rows[0], "G_lr"), m_back.g_lr);
     for name in ["packing", "lammps_packing"] {
@@ -151,7 +151,7 @@ fn modulus_writes_csv_and_field_dump_for_granshear_and_lammps_files() {
 #[test]
 fn modulus_reports_an_unconverged_solve_and_still_writes_its_row() {
     let dir = tempfile::tempdir().unwrap();
-    let eng = relaxed_packing(128, 0.70, ContactLaw::Hooke, 2);
+    let eng = relaxed_packing(128, 0.70, Normal::Hooke, 2);
     let p = dir.path().join("packing.data");
     write_data(&p, &eng.sys, None, "test packing").unwrap();
     let out = dir.path().join("out");
@@ -211,7 +211,7 @@ fn modulus_bad_inputs_give_clear_errors_and_no_output() {
         (vec!["tests/fixtures/bad/garbage.data"], "data file"),
         (vec!["tests/fixtures/bad/unequal_mass.data"], "same mass"),
         (vec![&raw], "not force balanced"),
-        (vec![&raw, "--delta", "2"], "only 1 (Hooke) and 1.5 (Hertz)"),
+        (vec![&raw, "--delta", "2"], "1 (hooke) or 1.5 (hertz)"),
         (vec![&raw, "--k", "-1"], "--k -1"),
         (vec![&raw, "--cg-tol", "0"], "--cg-tol"),
         (

@@ -28,15 +28,15 @@ mod common;
 use std::time::Instant;
 
 use common::*;
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::modulus::{self as lr, check, ModulusParams};
 
-fn study(law: ContactLaw) {
+fn study(law: Normal) {
     study_at(law, 1e-6, &[1e-3, 1e-4, 1e-5]);
 }
 
 /// The ω study at amplitude `gamma0` over `omegas` (ωτ).
-fn study_at(law: ContactLaw, gamma0: f64, omegas: &[f64]) {
+fn study_at(law: Normal, gamma0: f64, omegas: &[f64]) {
     let mut eng = relaxed_packing(256, 0.66, law, 1);
     let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
     let fd = check::quasistatic_shear(&eng, 1e-6, 1e-13).unwrap();
@@ -80,13 +80,13 @@ fn study_at(law: ContactLaw, gamma0: f64, omegas: &[f64]) {
 #[test]
 #[ignore]
 fn convergence_hooke_phi_066() {
-    study(ContactLaw::Hooke);
+    study(Normal::Hooke);
 }
 
 #[test]
 #[ignore]
 fn convergence_hertz_phi_066() {
-    study(ContactLaw::Hertz);
+    study(Normal::Hertz);
 }
 
 /// The Hertz study again at γ₀ = 1e-7: the cycle (γ from 0 to 2γ₀) then stays below the
@@ -94,7 +94,7 @@ fn convergence_hertz_phi_066() {
 #[test]
 #[ignore]
 fn convergence_hertz_phi_066_gamma0_1e7() {
-    study_at(ContactLaw::Hertz, 1e-7, &[1e-3, 1e-4, 1e-5]);
+    study_at(Normal::Hertz, 1e-7, &[1e-3, 1e-4, 1e-5]);
 }
 
 /// The "backbone statistics nearer jamming" table of docs/modulus.md: seed 1, FIRE to
@@ -103,7 +103,7 @@ fn convergence_hertz_phi_066_gamma0_1e7() {
 #[ignore]
 fn backbone_statistics_nearer_jamming() {
     println!("| N | phi | law | P | Z | rattlers | G_lr | K_lr | CG its | Ritz lambda_min | restarts | residual | FIRE s | LR s |");
-    for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+    for law in [Normal::Hooke, Normal::Hertz] {
         for (n, phi) in [
             (256, 0.66),
             (256, 0.65),
@@ -137,7 +137,7 @@ fn backbone_statistics_nearer_jamming() {
 /// The φ = 0.70, N = 256, seed 1 packing of tests/modulus_md.rs, one cosine cycle at
 /// ωτ = 1e-4 with γ₀ = 1e-7: how much of the MD − G_lr gap at γ₀ = 1e-6 is the strain
 /// curvature (it scales with γ₀) and how much the finite frequency (it does not).
-fn small_amplitude(law: ContactLaw) {
+fn small_amplitude(law: Normal) {
     let mut eng = relaxed_packing(256, 0.70, law, 1);
     let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
     let mut at_mean = check::sheared_relaxed(&eng, 1e-7, 1e-13).unwrap();
@@ -160,19 +160,19 @@ fn small_amplitude(law: ContactLaw) {
 #[test]
 #[ignore]
 fn small_amplitude_hooke_phi_070() {
-    small_amplitude(ContactLaw::Hooke);
+    small_amplitude(Normal::Hooke);
 }
 
 #[test]
 #[ignore]
 fn small_amplitude_hertz_phi_070() {
-    small_amplitude(ContactLaw::Hertz);
+    small_amplitude(Normal::Hertz);
 }
 
 /// The packing of `study` sheared quasistatically to γ (FIRE to 1e-13 at each γ): S,
 /// G_lr and the contact network there, with the contacts and rattlers that differ
 /// from γ = 0.
-fn strain_scan(law: ContactLaw) {
+fn strain_scan(law: Normal) {
     let eng = relaxed_packing(256, 0.66, law, 1);
     let pairs = |e: &granshear::md::engine::Engine| {
         let a = lr::assemble_with(e, false);
@@ -234,11 +234,11 @@ fn strain_scan(law: ContactLaw) {
 #[test]
 #[ignore]
 fn strain_scan_hooke_phi_066() {
-    strain_scan(ContactLaw::Hooke);
+    strain_scan(Normal::Hooke);
 }
 
 #[test]
 #[ignore]
 fn strain_scan_hertz_phi_066() {
-    strain_scan(ContactLaw::Hertz);
+    strain_scan(Normal::Hertz);
 }

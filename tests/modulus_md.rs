@@ -9,10 +9,10 @@ mod common;
 use std::time::Instant;
 
 use common::*;
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::modulus::{self as lr, check, ModulusParams};
 
-fn oracle(law: ContactLaw) {
+fn oracle(law: Normal) {
     let t0 = Instant::now();
     let mut eng = relaxed_packing(256, 0.70, law, 1);
     let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
@@ -92,10 +92,10 @@ fn oracle(law: ContactLaw) {
 
 #[test]
 fn hooke_g_lr_matches_md_and_finite_difference() {
-    oracle(ContactLaw::Hooke);
+    oracle(Normal::Hooke);
 }
 
 #[test]
 fn hertz_g_lr_matches_md_and_finite_difference() {
-    oracle(ContactLaw::Hertz);
+    oracle(Normal::Hertz);
 }

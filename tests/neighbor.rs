@@ -3,7 +3,7 @@
 mod common;
 
 use common::*;
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::md::integrate::SllodLeapfrog;
 use granshear::md::neighbor::code_of;
 use granshear::shear::protocol::Waveform;
@@ -11,7 +11,7 @@ use std::collections::HashMap;
 
 #[test]
 fn every_overlapping_pair_is_listed_up_to_strain_two() {
-    let mut eng = relaxed_packing(256, 0.66, ContactLaw::Hooke, 11);
+    let mut eng = relaxed_packing(256, 0.66, Normal::Hooke, 11);
     // Cosine, γ0 = 1: γ sweeps 0 → 2 → 0 over one cycle of 1571 steps.
     let sched = one_stage(0.2, Waveform::Cosine, 1.0, 0.02, 1);
     let mut integ = SllodLeapfrog::new();

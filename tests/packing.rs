@@ -1,7 +1,7 @@
 //! Relaxed random packings above and below jamming.
 mod common;
 
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::md::engine::Engine;
 use granshear::md::forces::ForceField;
 use granshear::prep::{random_system, relax};
@@ -14,15 +14,7 @@ fn packing(
     seed: u64,
 ) -> (Engine, granshear::prep::PrepReport) {
     let sys = random_system(256, phi, &common::MIX, seed);
-    let mut eng = Engine::new(
-        sys,
-        ForceField {
-            law: ContactLaw::Hooke,
-            k: 1.0,
-            eta: 1.0,
-        },
-        0.2,
-    );
+    let mut eng = Engine::new(sys, ForceField::paper(Normal::Hooke, 1.0, 1.0), 0.2);
     let prep = Preparation {
         method,
         drag,

@@ -140,6 +140,20 @@ pub const RUN_COLUMNS: &[ColumnSpec] = &[
         allowed: "any text without commas, or empty",
         doc: "who produced the row: granshear, lammps, synthetic …",
     },
+    ColumnSpec {
+        name: "contact_model",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "NORMAL/DAMPING (md::contact registry names) or empty",
+        doc: "contact model, e.g. hooke/velocity (docs/models.md)",
+    },
+    ColumnSpec {
+        name: "contact_coeffs",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "any text without commas, or empty",
+        doc: "its coefficients, e.g. k = 1; eta = 1",
+    },
 ];
 
 /// One run. Public and plain so that the engine can fill and serialise it.
@@ -164,6 +178,8 @@ pub struct RunRow {
     pub g_storage_err: Option<f64>,
     pub cycles: Option<u64>,
     pub source: Option<String>,
+    pub contact_model: Option<String>,
+    pub contact_coeffs: Option<String>,
 }
 
 impl RunRow {
@@ -192,6 +208,8 @@ impl RunRow {
             g_storage_err: None,
             cycles: None,
             source: None,
+            contact_model: None,
+            contact_coeffs: None,
         }
     }
 
@@ -266,6 +284,16 @@ impl RunRow {
             "source",
             format!("{:?}", self.source),
         )?;
+        for (col, v) in [
+            ("contact_model", &self.contact_model),
+            ("contact_coeffs", &self.contact_coeffs),
+        ] {
+            chk(
+                v.as_ref().is_none_or(|s| !s.contains([',', '\n', '"'])),
+                col,
+                format!("{v:?}"),
+            )?;
+        }
         Ok(())
     }
 }
@@ -314,7 +342,7 @@ pub fn write_run_table(path: &Path, rows: &[RunRow]) -> Result<(), AnalysisError
         for r in rows {
             writeln!(
                 w,
-                "{},{},{},{},{},{:e},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{:e},{},{},{},{},{},{},{},{},{},{}",
                 r.phi,
                 r.gamma0,
                 r.delta,
@@ -328,7 +356,9 @@ pub fn write_run_table(path: &Path, rows: &[RunRow]) -> Result<(), AnalysisError
                 r.z.map_or(String::new(), |z| z.to_string()),
                 opt(r.g_storage_err),
                 r.cycles.map_or(String::new(), |c| c.to_string()),
-                r.source.clone().unwrap_or_default()
+                r.source.clone().unwrap_or_default(),
+                r.contact_model.clone().unwrap_or_default(),
+                r.contact_coeffs.clone().unwrap_or_default()
             )?;
         }
         Ok(())
@@ -468,6 +498,12 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
             g_storage_err: num("g_storage_err")?,
             cycles: int("cycles")?,
             source,
+            contact_model: cell("contact_model")
+                .filter(|s| !s.is_empty())
+                .map(str::to_string),
+            contact_coeffs: cell("contact_coeffs")
+                .filter(|s| !s.is_empty())
+                .map(str::to_string),
         };
         row.validate().map_err(|(col, msg)| field_err(col, msg))?;
         rows.push(row);

@@ -13,9 +13,9 @@ use granshear::lammps::analyze::analyze;
 use granshear::lammps::deck::{command_line, write_deck};
 use granshear::lammps::{coeffs_include, read_lammps_trace, DeckParams};
 use granshear::plot::{write_figure, Panel, Series};
-use granshear::shear::protocol::Schedule;
-use granshear::run::{self, ENGINE_VERSION};
 use granshear::run::scene::Scene;
+use granshear::run::{self, ENGINE_VERSION};
+use granshear::shear::protocol::Schedule;
 
 #[derive(Subcommand)]
 pub enum LammpsCmd {
@@ -79,7 +79,7 @@ fn export(a: ExportArgs) -> Result<()> {
     let coeffs = out.join("coeffs.in");
     write_string_atomic(
         &coeffs,
-        &coeffs_include(scene.law(), scene.k, scene.eta, &eng.sys.species_diameters),
+        &coeffs_include(&eng.ff.spec, &eng.sys.species_diameters)?,
     )?;
     let (deck, hook) = write_deck(&out)?;
     let sched = Schedule::new(scene.dt, &scene.stage_specs());
@@ -92,7 +92,7 @@ fn export(a: ExportArgs) -> Result<()> {
     let rel = |p: &std::path::Path| PathBuf::from(p.file_name().expect("file name"));
     let params = DeckParams {
         data: rel(&data),
-        law: scene.law(),
+        model: eng.ff.model,
         coeffs: rel(&coeffs),
         gamma0: st.gamma0,
         omega: st.omega,

@@ -3,20 +3,28 @@ use std::collections::HashSet;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
+use clap::Args;
 
-use granshear::md::contact::ContactLaw;
 use granshear::io::data::{read_data, write_data};
-use granshear::prep::fire::{fire, FireParams};
-use granshear::modulus::{self as lr, output, ModulusParams};
+use granshear::md::contact::{ContactSpec, Normal};
 use granshear::md::par::on_pool;
+use granshear::modulus::{self as lr, output, ModulusParams};
+use granshear::prep::fire::{fire, FireParams};
 
-#[derive(Clone, Copy, ValueEnum)]
-pub enum LawArg {
-    /// Δ = 1, linear spring.
-    Hooke,
-    /// Δ = 3/2.
-    Hertz,
+/// A normal sub-model by its registry name.
+fn parse_normal(s: &str) -> Result<Normal, String> {
+    Normal::from_name(s).map_err(|e| e.to_string())
+}
+
+/// `NAME=VALUE` of a normal-model coefficient.
+fn parse_coeff(s: &str) -> Result<(String, f64), String> {
+    let (n, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?}: expected NAME=VALUE, e.g. nu=0.3"))?;
+    let v: f64 = v
+        .parse()
+        .map_err(|_| format!("{s:?}: {v:?} is not a number"))?;
+    Ok((n.to_string(), v))
 }
 
 #[derive(Args)]
@@ -25,15 +33,20 @@ pub struct ModulusArgs {
     /// packing.data / final.data or LAMMPS' write_data. One CSV row per file.
     #[arg(required = true)]
     pub configs: Vec<PathBuf>,
-    /// Contact law [default: hooke].
-    #[arg(long, value_enum)]
-    pub law: Option<LawArg>,
+    /// Normal contact sub-model by registry name (hooke, hertz, hertz/material, …)
+    /// [default: hooke]; only its elastic part enters a static modulus.
+    #[arg(long, value_parser = parse_normal)]
+    pub law: Option<Normal>,
     /// Contact exponent Δ (1 or 1.5), instead of --law.
     #[arg(long, conflicts_with = "law")]
     pub delta: Option<f64>,
-    /// Contact stiffness k.
+    /// Contact stiffness k (the first coefficient of the normal model).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub k: f64,
+    /// Any other coefficient of the normal model, NAME=VALUE (e.g. --coeff nu=0.3 for
+    /// hertz/material, whose first coefficient --k is then E); repeatable.
+    #[arg(long, value_parser = parse_coeff)]
+    pub coeff: Vec<(String, f64)>,
     /// Output folder (moduli.csv, nonaffine_<name>.lammpstrj).
     #[arg(long, default_value = "out/modulus")]
     pub out: PathBuf,
@@ -51,15 +64,49 @@ pub struct ModulusArgs {
     pub cg_max_iter: Option<usize>,
 }
 
-fn law_of(a: &ModulusArgs) -> Result<ContactLaw> {
+fn law_of(a: &ModulusArgs) -> Result<Normal> {
     match (a.law, a.delta) {
-        (Some(LawArg::Hooke), _) => Ok(ContactLaw::Hooke),
-        (Some(LawArg::Hertz), _) => Ok(ContactLaw::Hertz),
-        (None, Some(d)) => ContactLaw::from_delta(d).with_context(|| {
-            format!("--delta {d}: only 1 (Hooke) and 1.5 (Hertz) are contact laws")
+        (Some(l), _) => Ok(l),
+        (None, Some(d)) => Normal::from_delta(d).with_context(|| {
+            format!(
+                "--delta {d}: the registered exponents are {}",
+                Normal::deltas_in_words()
+            )
         }),
-        (None, None) => Ok(ContactLaw::Hooke),
+        (None, None) => Ok(Normal::Hooke),
     }
+}
+
+/// The normal model's coefficients: --k first, then --coeff by name, registry defaults
+/// for the rest (no damping: a static modulus does not see it).
+fn spec_of(a: &ModulusArgs, law: Normal) -> Result<ContactSpec> {
+    let info = law.info();
+    let mut spec = ContactSpec::with_defaults(granshear::md::contact::ContactModel::new(
+        law,
+        granshear::md::contact::Damping::None,
+    ));
+    spec.normal_coeffs[0] = a.k;
+    for (name, v) in &a.coeff {
+        let i = info
+            .coeffs
+            .iter()
+            .skip(1)
+            .position(|c| c.name == name)
+            .with_context(|| {
+                format!(
+                    "--coeff {name}={v}: {} has the coefficients {} (the first one is --k)",
+                    law.name(),
+                    info.coeffs
+                        .iter()
+                        .map(|c| c.name)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            })?;
+        spec.normal_coeffs[i + 1] = *v;
+    }
+    spec.validate("").map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(spec)
 }
 
 pub fn run(a: ModulusArgs) -> Result<()> {
@@ -67,6 +114,7 @@ pub fn run(a: ModulusArgs) -> Result<()> {
     if !(a.k.is_finite() && a.k > 0.0) {
         bail!("--k {}: the stiffness must be a finite number > 0", a.k);
     }
+    let spec = spec_of(&a, law)?;
     if !(a.force_tol.is_finite() && a.force_tol > 0.0) {
         bail!("--force-tol {}: must be a finite number > 0", a.force_tol);
     }
@@ -87,7 +135,9 @@ pub fn run(a: ModulusArgs) -> Result<()> {
     for (idx, path) in a.configs.iter().enumerate() {
         let ctx = || format!("configuration {}", path.display());
         let data = read_data(path).with_context(ctx)?;
-        let mut eng = lr::static_engine(data.system, law, a.k);
+        let nsp = data.system.species_diameters.len();
+        let ff = granshear::md::forces::ForceField::from_spec(&spec, nsp)?;
+        let mut eng = granshear::md::engine::Engine::new(data.system, ff, 0.2);
         let relaxed = if a.relax {
             let out = on_pool(|| {
                 fire(

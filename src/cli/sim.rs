@@ -6,10 +6,10 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use granshear::io::data::write_data;
-use granshear::shear::protocol::Schedule;
-use granshear::run::{self, Progress};
-use granshear::run::scene::{PrepMethod, Scene};
 use granshear::md::space::box_edge;
+use granshear::run::scene::{PrepMethod, Scene};
+use granshear::run::{self, Progress};
+use granshear::shear::protocol::Schedule;
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -170,8 +170,12 @@ pub fn info(a: SceneArg) -> Result<()> {
     };
     let sched = Schedule::new(scene.dt, &scene.stage_specs());
     println!(
-        "scene \"{}\": N = {n}, phi = {phi:.6}, Delta = {}, k = {}, eta = {}, dt = {}",
-        scene.name, scene.delta, scene.k, scene.eta, scene.dt
+        "scene \"{}\": N = {n}, phi = {phi:.6}, Delta = {}, contact = {} ({}), dt = {}",
+        scene.name,
+        scene.delta(),
+        scene.contact_spec().model,
+        scene.contact_spec().coeffs_in_words(),
+        scene.dt
     );
     println!("box: cubic, L = {l:.9} d0, V = {:.6} d0^3", l * l * l);
     for (i, s) in sched.stages.iter().enumerate() {

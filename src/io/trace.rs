@@ -8,9 +8,9 @@ use crate::shear::observables::Stress;
 use std::io::Write;
 use std::path::Path;
 
-use crate::md::integrate::StepObs;
 use crate::io::atomic::AtomicFile;
 use crate::io::data::fmt17;
+use crate::md::integrate::StepObs;
 use crate::shear::cycles::CycleResult;
 
 pub const UNITS_NOTE: &str = "# units: reduced, m = k = d0 = 1, tau = sqrt(m d0^(1-Delta)/k); stress in k*d0^(Delta-2), energy in k*d0^(1+Delta)\n\

@@ -4,11 +4,11 @@
 //! report. Z without rattlers needs the contact network: with dump frames (`id type
 //! diameter x y z`), it is computed from positions for each frame and averaged per cycle.
 
-use crate::md::forces::rattlers_and_z;
 use crate::io::dump::DumpFrame;
+use crate::md::forces::rattlers_and_z;
+use crate::md::space::LeBox;
 use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
 use crate::shear::protocol::{Schedule, StageSpec, Waveform};
-use crate::md::space::LeBox;
 
 use super::trace::LammpsTrace;
 

@@ -3,8 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::md::contact::ContactLaw;
 use crate::io::data::fmt17;
+use crate::md::contact::{ContactModel, ContactSpec, Damping};
 use crate::shear::protocol::Waveform;
 
 /// The deck, embedded so that `granshear lammps export` and `validate` can write it next to
@@ -31,6 +31,8 @@ pub enum LammpsError {
         code: Option<i32>,
         tail: String,
     },
+    #[error("contact model {model} has no LAMMPS equivalent (its registry entry says so)")]
+    NoEquivalent { model: String },
     #[error("reading LAMMPS trace {path}: {msg}")]
     Trace { path: String, msg: String },
     #[error("writing {path}")]
@@ -44,21 +46,34 @@ pub enum LammpsError {
 /// The species/contact include file for LAMMPS types 1..=S with the given diameters:
 /// `set type I diameter`, then `set type I density 1/(π/6 d³)` (mass 1; diameter first,
 /// since `set density` uses the current volume), and one `pair_coeff` per type pair with
-/// `hooke k η` or `hertz k/√R_IJ η` (R_IJ = r_I r_J/(r_I + r_J), so that LAMMPS' hertz
-/// force k_n √(R δ) δ is exactly k δ^{3/2}), `damping velocity` (LAMMPS' default is
-/// viscoelastic) and `tangential linear_nohistory 0 0` (frictionless); every number at
-/// 17 significant digits. Same expressions, same order as docs/lammps.md §4.
-pub fn coeffs_include(law: ContactLaw, k: f64, eta: f64, diameters: &[f64]) -> String {
-    let name = match law {
-        ContactLaw::Hooke => "hooke",
-        ContactLaw::Hertz => "hertz",
+/// the normal and damping styles and arguments of the model's registry entries (for the
+/// paper's laws `hooke k η` or `hertz k/√R_IJ η`, R_IJ = r_I r_J/(r_I + r_J), so that
+/// LAMMPS' hertz force k_n √(R δ) δ is exactly k δ^{3/2}; docs/models.md lists every
+/// mapping), `damping STYLE` (LAMMPS' default is viscoelastic, so it is always written) and
+/// `tangential linear_nohistory 0 0` (frictionless); every number at 17 significant
+/// digits. Same expressions, same order as docs/lammps.md §4. A model with no LAMMPS
+/// equivalent is an error.
+pub fn coeffs_include(spec: &ContactSpec, diameters: &[f64]) -> Result<String, LammpsError> {
+    let model = spec.model;
+    let (ln, ld) = match (model.normal.info().lammps, model.damping.info().lammps) {
+        (Some(n), Some(d)) => (n, d),
+        _ => {
+            return Err(LammpsError::NoEquivalent {
+                model: model.to_string(),
+            })
+        }
     };
     let mut s = String::new();
     s.push_str("# granshear species and contact coefficients for LAMMPS (include file)\n");
+    // The paper's laws keep the header they always had (the shipped include files).
+    let head = if model.damping == Damping::Velocity && spec.pairs.is_empty() {
+        format!("law = {}", model.normal.name())
+    } else {
+        format!("model = {model}")
+    };
     s.push_str(&format!(
-        "# law = {name}, k = {}, eta = {}, types 1..{} = diameters {}\n",
-        fmt17(k),
-        fmt17(eta),
+        "# {head}, {}, types 1..{} = diameters {}\n",
+        spec.coeffs_in_words_17(),
         diameters.len(),
         diameters
             .iter()
@@ -66,7 +81,11 @@ pub fn coeffs_include(law: ContactLaw, k: f64, eta: f64, diameters: &[f64]) -> S
             .collect::<Vec<_>>()
             .join(" ")
     ));
-    s.push_str("# Eq. Fel: f_el = k delta^Delta; Eq. Fdis: f_dis = -eta v_n; frictionless (no tangential force)\n");
+    s.push_str(&format!(
+        "# normal: {}; damping: {}; frictionless (no tangential force)\n",
+        model.normal.info().doc,
+        model.damping.info().doc
+    ));
     s.push_str("pair_style granular\n");
     for (i, &d) in diameters.iter().enumerate() {
         let rho = 1.0 / (std::f64::consts::PI / 6.0 * d * d * d);
@@ -76,27 +95,26 @@ pub fn coeffs_include(law: ContactLaw, k: f64, eta: f64, diameters: &[f64]) -> S
     for i in 0..diameters.len() {
         for j in i..diameters.len() {
             let (ri, rj) = (0.5 * diameters[i], 0.5 * diameters[j]);
-            let kn = match law {
-                ContactLaw::Hooke => k,
-                ContactLaw::Hertz => k / (ri * rj / (ri + rj)).sqrt(),
-            };
+            let (nc, dc) = spec.pair_coeffs(i as u32 + 1, j as u32 + 1);
+            let args = (ln.args)(nc, ri, rj, (ld.damp)(dc));
             s.push_str(&format!(
-                "pair_coeff {} {} {name} {} {} damping velocity tangential linear_nohistory 0 0\n",
+                "pair_coeff {} {} {} {} damping {} tangential linear_nohistory 0 0\n",
                 i + 1,
                 j + 1,
-                fmt17(kn),
-                fmt17(eta)
+                ln.style,
+                args.iter().map(|x| fmt17(*x)).collect::<Vec<_>>().join(" "),
+                ld.style
             ));
         }
     }
-    s
+    Ok(s)
 }
 
 /// Every `-var` of one deck run.
 #[derive(Debug, Clone)]
 pub struct DeckParams {
     pub data: PathBuf,
-    pub law: ContactLaw,
+    pub model: ContactModel,
     pub coeffs: PathBuf,
     pub gamma0: f64,
     pub omega: f64,
@@ -124,10 +142,12 @@ impl DeckParams {
             ("data", p(&self.data)),
             (
                 "law",
-                match self.law {
-                    ContactLaw::Hooke => "hooke".into(),
-                    ContactLaw::Hertz => "hertz".into(),
-                },
+                self.model
+                    .normal
+                    .info()
+                    .lammps
+                    .map_or("none", |l| l.deck_law)
+                    .into(),
             ),
             ("coeffs", p(&self.coeffs)),
             // Shortest strings that read back as the same doubles (Rust's Display).
@@ -295,15 +315,16 @@ mod tests {
         // reference tools/species_coeffs.py), line for line below the comments.
         for (law, file) in [
             (
-                ContactLaw::Hooke,
+                crate::md::contact::Normal::Hooke,
                 include_str!("../../lammps_inputs/coeffs/hooke_4species.in"),
             ),
             (
-                ContactLaw::Hertz,
+                crate::md::contact::Normal::Hertz,
                 include_str!("../../lammps_inputs/coeffs/hertz_4species.in"),
             ),
         ] {
-            let ours = coeffs_include(law, 1.0, 1.0, &[0.7, 0.8, 0.9, 1.0]);
+            let ours =
+                coeffs_include(&ContactSpec::paper(law, 1.0, 1.0), &[0.7, 0.8, 0.9, 1.0]).unwrap();
             let strip = |s: &str| {
                 s.lines()
                     .filter(|l| !l.starts_with('#'))

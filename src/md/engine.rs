@@ -50,17 +50,16 @@ impl Engine {
     }
 
     /// Evaluate forces with the dashpot seeing `self.sys.mom` plus the given rates (see
-    /// `forces::Dashpot`); `eta_scale = 0` switches the dashpot off (FIRE).
+    /// `forces::Dashpot`); `eta_scale` multiplies the damping prefactor: 0 switches damping off (FIRE).
     pub fn compute_forces(&mut self, stream_rate: f64, image_vx: f64, eta_scale: f64) -> PairSums {
-        let mut ff = self.ff;
-        ff.eta *= eta_scale;
         let dash = Dashpot {
             mom: &self.sys.mom,
             stream_rate,
             image_vx,
         };
         forces::compute(
-            &ff,
+            &self.ff,
+            eta_scale,
             &self.sys,
             dash,
             &self.nl,

@@ -19,18 +19,96 @@
 //! rows and the chunk partials are added in chunk order. Nothing depends on the number of
 //! threads, so 1 and 2 threads give bit-identical trajectories.
 
+use std::sync::Arc;
+
 use rayon::prelude::*;
 
-use crate::md::contact::{ContactLaw, Hertz, Hooke, Law};
+use crate::md::contact::{
+    ContactModel, ContactSpec, ContactState, DampingLaw, ModelVisitor, Normal, NormalLaw, SpecError,
+};
 use crate::md::neighbor::{code_of, NeighborList, CHUNK, MIN_TASK_CHUNKS};
 use crate::md::system::System;
 
-/// Parameters of the force field.
-#[derive(Debug, Clone, Copy)]
+/// The force field: a contact model with its kernel coefficients.
+///
+/// `k` and `eta` are the kernel coefficients `(kn, c)` of the global coefficients (for the
+/// paper's models exactly k and η); `table` holds them per species pair when the scene
+/// gives `pair_coeff`-style overrides, and is `None` otherwise, so that uniform
+/// coefficients take the fast path with no lookup per pair.
+#[derive(Debug, Clone)]
 pub struct ForceField {
-    pub law: ContactLaw,
+    pub model: ContactModel,
     pub k: f64,
     pub eta: f64,
+    pub table: Option<Arc<PairTable>>,
+    /// The coefficients as the user gave them (deck writer, outputs).
+    pub spec: Arc<ContactSpec>,
+}
+
+/// Kernel coefficients `(kn, c)` for every ordered species pair, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairTable {
+    pub species: usize,
+    pub coeffs: Vec<(f64, f64)>,
+}
+
+impl ForceField {
+    /// The paper's law: normal model with stiffness k, velocity damping η.
+    pub fn paper(normal: Normal, k: f64, eta: f64) -> Self {
+        Self::uniform(ContactSpec::paper(normal, k, eta))
+    }
+
+    /// A spec without pair overrides (their presence is ignored: use `from_spec`).
+    fn uniform(spec: ContactSpec) -> Self {
+        let (k, eta) = spec.kernel_coeffs(0, 0);
+        Self {
+            model: spec.model,
+            k,
+            eta,
+            table: None,
+            spec: Arc::new(spec),
+        }
+    }
+
+    /// The force field of a validated spec for a system of `species` species; a pair
+    /// override naming a type above `species` is an error.
+    pub fn from_spec(spec: &ContactSpec, species: usize) -> Result<Self, SpecError> {
+        spec.validate("contact")?;
+        for (i, p) in spec.pairs.iter().enumerate() {
+            if p.types.iter().any(|&t| t == 0 || t as usize > species) {
+                return Err(SpecError::Range {
+                    field: format!("contact.pair[{i}].types"),
+                    value: format!("{:?}", p.types),
+                    allowed: format!("two LAMMPS types in 1..={species}"),
+                });
+            }
+        }
+        let mut ff = Self::uniform(spec.clone());
+        if !spec.pairs.is_empty() {
+            let mut coeffs = Vec::with_capacity(species * species);
+            for si in 0..species as u32 {
+                for sj in 0..species as u32 {
+                    coeffs.push(spec.kernel_coeffs(si, sj));
+                }
+            }
+            ff.table = Some(Arc::new(PairTable { species, coeffs }));
+        }
+        Ok(ff)
+    }
+
+    /// Kernel coefficients `(kn, c)` of one species pair (0-based).
+    pub fn pair_coeffs(&self, si: u32, sj: u32) -> (f64, f64) {
+        match &self.table {
+            None => (self.k, self.eta),
+            Some(t) => t.coeffs[si as usize * t.species + sj as usize],
+        }
+    }
+
+    /// `R_eff = R_i R_j/(R_i + R_j)` of two diameters.
+    #[inline(always)]
+    pub fn r_eff(di: f64, dj: f64) -> f64 {
+        0.5 * di * dj / (di + dj)
+    }
 }
 
 /// The velocity field the dashpot sees (module docs).
@@ -47,7 +125,7 @@ pub struct PairSums {
     /// Contact virial `W_ab = Σ_{i<j} r_ij,a f_ij,b` (elastic + dissipative), ordered
     /// xx, yy, zz, xy, xz, yz (symmetric for central forces).
     pub virial: [f64; 6],
-    /// Elastic energy `Σ k δ^{1+Δ}/(1+Δ)`.
+    /// Elastic energy `Σ_contacts E_el(δ)` of the normal sub-model.
     pub energy: f64,
     /// Number of touching pairs (δ > 0).
     pub contacts: u64,
@@ -73,23 +151,111 @@ pub struct ForceWorkspace {
     partials: Vec<PairSums>,
 }
 
-/// Compute contact forces on every grain into `force` and return the pair sums.
+/// Compute contact forces on every grain into `force` and return the pair sums. The
+/// damping prefactor is multiplied by `damp_scale` (0 switches it off, as FIRE needs).
 pub fn compute(
     ff: &ForceField,
+    damp_scale: f64,
     sys: &System,
     dash: Dashpot<'_>,
     nl: &NeighborList,
     ws: &mut ForceWorkspace,
     force: &mut [[f64; 3]],
 ) -> PairSums {
-    match ff.law {
-        ContactLaw::Hooke => compute_law::<Hooke>(ff, sys, dash, nl, ws, force),
-        ContactLaw::Hertz => compute_law::<Hertz>(ff, sys, dash, nl, ws, force),
+    ff.model.visit(Kernel {
+        ff,
+        damp_scale,
+        sys,
+        dash,
+        nl,
+        ws,
+        force,
+    })
+}
+
+/// The arguments of one force evaluation, handed to the monomorphised kernel.
+struct Kernel<'a, 'b> {
+    ff: &'a ForceField,
+    damp_scale: f64,
+    sys: &'a System,
+    dash: Dashpot<'a>,
+    nl: &'a NeighborList,
+    ws: &'b mut ForceWorkspace,
+    force: &'b mut [[f64; 3]],
+}
+
+impl ModelVisitor for Kernel<'_, '_> {
+    type Output = PairSums;
+    fn visit<N: NormalLaw, D: DampingLaw>(self) -> PairSums {
+        let Kernel {
+            ff,
+            damp_scale,
+            sys,
+            dash,
+            nl,
+            ws,
+            force,
+        } = self;
+        match &ff.table {
+            None => compute_model::<N, D, _>(
+                Uniform(ff.k, ff.eta * damp_scale),
+                sys,
+                dash,
+                nl,
+                ws,
+                force,
+            ),
+            Some(t) => compute_model::<N, D, _>(
+                Table {
+                    species: t.species,
+                    coeffs: &t.coeffs,
+                    damp_scale,
+                },
+                sys,
+                dash,
+                nl,
+                ws,
+                force,
+            ),
+        }
     }
 }
 
-fn compute_law<L: Law>(
-    ff: &ForceField,
+/// Where the kernel takes a pair's coefficients from.
+trait Coeffs: Sync {
+    /// Whether the coefficients depend on the pair's species (else no species load).
+    const PER_PAIR: bool;
+    fn get(&self, si: u32, sj: u32) -> (f64, f64);
+}
+
+/// One `(kn, c)` for every pair: the fast path.
+struct Uniform(f64, f64);
+
+impl Coeffs for Uniform {
+    const PER_PAIR: bool = false;
+    #[inline(always)]
+    fn get(&self, _si: u32, _sj: u32) -> (f64, f64) {
+        (self.0, self.1)
+    }
+}
+
+struct Table<'a> {
+    species: usize,
+    coeffs: &'a [(f64, f64)],
+    damp_scale: f64,
+}
+
+impl Coeffs for Table<'_> {
+    const PER_PAIR: bool = true;
+    #[inline(always)]
+    fn get(&self, si: u32, sj: u32) -> (f64, f64) {
+        let (k, c) = self.coeffs[si as usize * self.species + sj as usize];
+        (k, c * self.damp_scale)
+    }
+}
+
+fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs>(
+    co: C,
     sys: &System,
     dash: Dashpot<'_>,
     nl: &NeighborList,
@@ -118,7 +284,10 @@ fn compute_law<L: Law>(
     let diam = &sys.diam;
     let mom = dash.mom;
     let inv_m = 1.0 / sys.mass;
-    let (k, eta, srate) = (ff.k, ff.eta, dash.stream_rate);
+    let m_eff = 0.5 * sys.mass;
+    let species = &sys.species;
+    let srate = dash.stream_rate;
+    let co = &co;
 
     // Pass 1: pair forces into slots, chunk partial sums.
     ws.pair_f
@@ -137,6 +306,7 @@ fn compute_law<L: Law>(
                 let ri = pos[i];
                 let pi = mom[i];
                 let di = diam[i];
+                let si = if C::PER_PAIR { species[i] } else { 0 };
                 let base = kk * w;
                 let m = m as usize;
                 for (&v, f) in sl[base..base + m].iter().zip(pf[base..base + m].iter_mut()) {
@@ -161,7 +331,25 @@ fn compute_law<L: Law>(
                     let vy = (pi[1] - pj[1]) * inv_m;
                     let vz = (pi[2] - pj[2]) * inv_m;
                     let vn = vx * nx + vy * nyv + vz * nz;
-                    let fmag = L::force(k, overlap) - eta * vn;
+                    let sj = if C::PER_PAIR { species[j] } else { 0 };
+                    let (k, eta) = co.get(si, sj);
+                    let r_eff = if N::USES_RADIUS || D::USES_RADIUS {
+                        ForceField::r_eff(di, diam[j])
+                    } else {
+                        0.0
+                    };
+                    let f_el = N::force(k, overlap, r_eff);
+                    let st = ContactState {
+                        overlap,
+                        radius: if D::USES_RADIUS {
+                            (r_eff * overlap).sqrt()
+                        } else {
+                            0.0
+                        },
+                        f_el,
+                        m_eff,
+                    };
+                    let fmag = f_el - D::prefactor(eta, &st) * vn;
                     let (fx, fy, fz) = (fmag * nx, fmag * nyv, fmag * nz);
                     *f = [fx, fy, fz];
                     wxx += dx * fx;
@@ -170,7 +358,7 @@ fn compute_law<L: Law>(
                     wxy += dx * fy;
                     wxz += dx * fz;
                     wyz += dy * fz;
-                    energy += L::energy(k, overlap);
+                    energy += N::energy(k, overlap, r_eff);
                     contacts += 1;
                     max_overlap = max_overlap.max(overlap);
                 }

@@ -2,13 +2,13 @@
 //! difference (affine strain, FIRE relaxation, stress difference) and the MD storage
 //! modulus G′ of one oscillation cycle (paper Eq. G:def).
 
-use crate::shear::observables::Stress;
 use crate::md::engine::Engine;
 use crate::md::integrate::SllodLeapfrog;
-use crate::prep::fire::{fire, FireParams};
 use crate::md::neighbor::NeighborError;
-use crate::shear::cycles::{CycleAccumulator, CycleResult};
 use crate::md::par::on_pool;
+use crate::prep::fire::{fire, FireParams};
+use crate::shear::cycles::{CycleAccumulator, CycleResult};
+use crate::shear::observables::Stress;
 use crate::shear::protocol::{Schedule, StageSpec, Waveform};
 
 #[derive(Debug, thiserror::Error)]
@@ -70,7 +70,7 @@ pub fn sheared_relaxed(eng: &Engine, gamma: f64, force_tol: f64) -> Result<Engin
     }
     sys.space.offset += gamma * sys.space.l;
     sys.zero_momenta();
-    let mut e = Engine::new(sys, eng.ff, eng.nl.skin);
+    let mut e = Engine::new(sys, eng.ff.clone(), eng.nl.skin);
     relax(&mut e, force_tol)?;
     Ok(e)
 }
@@ -90,7 +90,7 @@ pub fn quasistatic_shear(eng: &Engine, eps: f64, force_tol: f64) -> Result<FdRes
         }
         sys.space.offset += g * sys.space.l;
         sys.zero_momenta();
-        let mut e = Engine::new(sys, eng.ff, eng.nl.skin);
+        let mut e = Engine::new(sys, eng.ff.clone(), eng.nl.skin);
         (steps[t], fmax[t]) = relax(&mut e, force_tol)?;
         let pair = e.compute_forces(0.0, 0.0, 0.0);
         s[t] = Stress::contacts_only(pair.virial, e.sys.space.volume()).shear();
@@ -122,7 +122,7 @@ pub fn quasistatic_bulk(eng: &Engine, eps: f64, force_tol: f64) -> Result<FdResu
         sys.space.l *= s;
         sys.space.offset *= s;
         sys.zero_momenta();
-        let mut e = Engine::new(sys, eng.ff, eng.nl.skin);
+        let mut e = Engine::new(sys, eng.ff.clone(), eng.nl.skin);
         (steps[t], fmax[t]) = relax(&mut e, force_tol)?;
         let pair = e.compute_forces(0.0, 0.0, 0.0);
         vol[t] = e.sys.space.volume();
@@ -147,7 +147,7 @@ pub fn md_one_cycle(
     dt: f64,
 ) -> Result<CycleResult, NeighborError> {
     // A fresh engine, so that γ = 0 is the configuration's current image offset.
-    let mut e = Engine::new(eng.sys.clone(), eng.ff, eng.nl.skin);
+    let mut e = Engine::new(eng.sys.clone(), eng.ff.clone(), eng.nl.skin);
     e.sys.zero_momenta();
     let sched = Schedule::new(
         dt,

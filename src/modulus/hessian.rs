@@ -1,7 +1,8 @@
 //! The contact network of a packing, its Hessian and the mixed strain derivatives.
 //!
 //! With pair energy `φ(r) = k δ^{1+Δ}/(1+Δ)`, δ = d_ij − r, one has `φ′ = −f`, `f = k δ^Δ`
-//! (Eq. Fel, [`ContactLaw::force`]) and `φ″ = k Δ δ^{Δ−1}` ([`ContactLaw::stiffness`]). The
+//! (Eq. Fel, the normal sub-model's force) and `φ″ = k Δ δ^{Δ−1}` (its stiffness); the
+//! damping sub-model plays no part in a static Hessian. The
 //! 3×3 block of one contact is
 //!
 //! `K_ij = ∂(φ′ n_ij)/∂r_ij = φ″ n nᵀ + (φ′/r)(I − n nᵀ) = (φ″ + f/r) n nᵀ − (f/r) I`,
@@ -21,7 +22,7 @@
 //! (the last because `K r = φ″ r n`). Both sum to zero over the grains (each contact adds
 //! ± the same vector), i.e. they are orthogonal to global translations.
 
-use crate::md::contact::ContactLaw;
+use crate::md::forces::ForceField;
 use crate::md::neighbor::{code_of, NeighborList};
 use crate::md::system::System;
 
@@ -65,7 +66,8 @@ impl Contact {
 
 /// All touching pairs (δ > 0) of the stored neighbour list, in list order (ascending i,
 /// then j). The list must be current for the positions (`Engine::refresh_neighbors`).
-pub fn contacts(sys: &System, nl: &NeighborList, law: ContactLaw, k: f64) -> Vec<Contact> {
+pub fn contacts(sys: &System, nl: &NeighborList, ff: &ForceField) -> Vec<Contact> {
+    let law = ff.model.normal;
     let shift = nl.shift_table(&sys.space);
     let mut out = Vec::new();
     for (i, j, img) in nl.pairs() {
@@ -82,14 +84,16 @@ pub fn contacts(sys: &System, nl: &NeighborList, law: ContactLaw, k: f64) -> Vec
         }
         let r = rsq.sqrt();
         let overlap = dij - r;
+        let (k, _) = ff.pair_coeffs(sys.species[i], sys.species[j]);
+        let r_eff = ForceField::r_eff(sys.diam[i], sys.diam[j]);
         out.push(Contact {
             i,
             j,
             rij,
             r,
             overlap,
-            f: law.force(k, overlap),
-            stiffness: law.stiffness(k, overlap),
+            f: law.force(k, overlap, r_eff),
+            stiffness: law.stiffness(k, overlap, r_eff),
         });
     }
     out

@@ -49,7 +49,7 @@ pub mod output;
 
 use serde::Serialize;
 
-use crate::md::contact::ContactLaw;
+use crate::md::contact::Normal;
 use crate::md::engine::Engine;
 use crate::md::forces::{rattlers_and_z, ForceField};
 use crate::md::neighbor::NeighborError;
@@ -101,7 +101,7 @@ pub struct Moduli {
     pub n: usize,
     pub phi: f64,
     pub l: f64,
-    pub law: ContactLaw,
+    pub law: Normal,
     pub delta: f64,
     pub k: f64,
     /// Pressure of all contacts, P = tr P/3 (elastic; the packing is at rest).
@@ -149,8 +149,8 @@ pub struct Fields {
 
 /// An engine for a static configuration: no dashpot (it plays no part in a static
 /// modulus), the default skin.
-pub fn static_engine(sys: System, law: ContactLaw, k: f64) -> Engine {
-    Engine::new(sys, ForceField { law, k, eta: 0.0 }, 0.2)
+pub fn static_engine(sys: System, law: Normal, k: f64) -> Engine {
+    Engine::new(sys, ForceField::paper(law, k, 0.0), 0.2)
 }
 
 /// Check force balance: returns the largest net force and its grain, or the error.
@@ -206,7 +206,7 @@ pub fn assemble(eng: &Engine) -> Assembly {
 /// the derivatives against finite differences of the forces; rattler flags are still set).
 pub fn assemble_with(eng: &Engine, exclude_rattlers: bool) -> Assembly {
     let n = eng.sys.n();
-    let cs = contacts(&eng.sys, &eng.nl, eng.ff.law, eng.ff.k);
+    let cs = contacts(&eng.sys, &eng.nl, &eng.ff);
     let pairs: Vec<(usize, usize)> = cs.iter().map(|c| (c.i, c.j)).collect();
     let (rattler, z) = rattlers_and_z(n, &pairs);
     let mut index = vec![None; n];
@@ -307,7 +307,7 @@ pub fn linear_response(
     params: &ModulusParams,
 ) -> Result<(Moduli, Fields), ModulusError> {
     let max_force = check_balance(eng, params.force_tol)?;
-    let (law, k) = (eng.ff.law, eng.ff.k);
+    let (law, k) = (eng.ff.model.normal, eng.ff.k);
     let asm = assemble(eng);
     let sys = &eng.sys;
     let n = sys.n();

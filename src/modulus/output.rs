@@ -57,10 +57,7 @@ pub const CSV_NOTE: &str = "# linear-response moduli from the Hessian (granshear
 
 /// The CSV cells of one packing.
 pub fn csv_row(config: &str, m: &Moduli) -> Vec<String> {
-    let law = match m.law {
-        crate::md::contact::ContactLaw::Hooke => "hooke",
-        crate::md::contact::ContactLaw::Hertz => "hertz",
-    };
+    let law = m.law.name();
     let mut row = vec![
         config.replace([',', '\n'], "_"),
         m.n.to_string(),

@@ -20,12 +20,12 @@ use serde::Serialize;
 use crate::md::engine::Engine;
 use crate::md::forces::{contact_pairs, rattlers_and_z};
 use crate::md::integrate::{AtRest, SllodLeapfrog};
-use crate::shear::observables::{kinetic_tensor, Stress};
-use crate::prep::fire::{fire, FireParams};
 use crate::md::neighbor::NeighborError;
-use crate::run::scene::{PrepMethod, Preparation};
 use crate::md::space::{box_edge, LeBox};
 use crate::md::system::System;
+use crate::prep::fire::{fire, FireParams};
+use crate::run::scene::{PrepMethod, Preparation};
+use crate::shear::observables::{kinetic_tensor, Stress};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PrepError {

@@ -16,23 +16,23 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::analysis::table::{write_run_table, RunRow};
-use crate::md::engine::Engine;
-use crate::md::forces::{rattlers_and_z, ForceField};
-use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use crate::io::atomic::{write_string_atomic, AtomicFile};
 use crate::io::data::{read_data, write_data, DataError};
 use crate::io::dump::write_frame;
 use crate::io::trace::{write_cycles, TraceWriter};
+use crate::md::engine::Engine;
+use crate::md::forces::{rattlers_and_z, ForceField};
+use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use crate::md::neighbor::NeighborError;
-use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
 use crate::md::order::Reorder;
 use crate::md::par::on_pool;
+use crate::md::system::System;
 use crate::plot::{write_figure, Panel, PlotError, Series};
 use crate::prep::{random_system, relax, static_report, PrepError, PrepReport};
+use crate::run::scene::{IntegratorKind, PrepMethod, Scene, SceneError};
+use crate::shear::cycles::{stage_result, CycleAccumulator, CycleResult, StageResult};
 use crate::shear::observables::Stress;
 use crate::shear::protocol::Schedule;
-use crate::run::scene::{IntegratorKind, PrepMethod, Scene, SceneError};
-use crate::md::system::System;
 
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
@@ -54,6 +54,8 @@ pub enum RunError {
     },
     #[error(transparent)]
     Plot(#[from] PlotError),
+    #[error(transparent)]
+    Contact(#[from] crate::md::contact::SpecError),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -75,11 +77,7 @@ pub enum Progress {
 /// Build the engine of a scene: a random packing (not yet relaxed) or the data file.
 /// Returns the engine and whether it still needs relaxing.
 pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
-    let ff = ForceField {
-        law: scene.law(),
-        k: scene.k,
-        eta: scene.eta,
-    };
+    let spec = scene.contact_spec();
     match scene.preparation.method {
         PrepMethod::File => {
             let path = scene.preparation.file.as_ref().expect("validated");
@@ -99,6 +97,7 @@ pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
                     ];
                 }
             }
+            let ff = ForceField::from_spec(&spec, sys.species_diameters.len())?;
             Ok((Engine::new(sys, ff, scene.neighbor.skin), false))
         }
         PrepMethod::Fire | PrepMethod::Damped => {
@@ -108,6 +107,7 @@ pub fn initial_engine(scene: &Scene) -> Result<(Engine, bool), RunError> {
                 &scene.species.diameters,
                 scene.seed,
             );
+            let ff = ForceField::from_spec(&spec, sys.species_diameters.len())?;
             Ok((Engine::new(sys, ff, scene.neighbor.skin), true))
         }
     }
@@ -159,6 +159,8 @@ pub struct RunSummary {
     pub units: &'static str,
     pub conventions: &'static str,
     pub scene: Scene,
+    /// The contact model and its coefficients as the engine used them.
+    pub contact: crate::md::contact::ContactSpec,
     pub n: usize,
     pub phi: f64,
     pub box_l: f64,
@@ -195,13 +197,11 @@ fn shear_run(
     let (mut eng, prep) = relax_start(scene, start, progress)?;
     let prep_wall_s = prep.wall_s;
     let title = format!(
-        "granshear {ENGINE_VERSION}, scene \"{}\": N = {}, phi = {}, Delta = {}, k = {}, eta = {}, dt = {}",
+        "granshear {ENGINE_VERSION}, scene \"{}\": N = {}, phi = {}, {}, dt = {}",
         scene.name,
         eng.sys.n(),
         eng.sys.phi(),
-        scene.delta,
-        scene.k,
-        scene.eta,
+        contact_title(&scene.contact_spec()),
         scene.dt
     );
     let packing = out_dir.join("packing.data");
@@ -300,6 +300,7 @@ fn shear_run(
         units: UNITS,
         conventions: CONVENTIONS,
         scene: scene.clone(),
+        contact: (*eng.ff.spec).clone(),
         n: eng.sys.n(),
         phi: eng.sys.phi(),
         box_l: eng.sys.space.l,
@@ -329,7 +330,7 @@ fn shear_run(
             let mut r = RunRow::new(
                 summary.phi,
                 st.gamma0,
-                scene.delta,
+                scene.delta(),
                 summary.n as u64,
                 scene.seed,
                 st.omega,
@@ -343,6 +344,8 @@ fn shear_run(
             r.g_storage_err = fin(st.g_storage_se);
             r.cycles = Some(st.cycles - st.warmup);
             r.source = Some("granshear".into());
+            r.contact_model = Some(eng.ff.model.to_string());
+            r.contact_coeffs = Some(eng.ff.spec.coeffs_in_words().replace(',', ";"));
             r
         })
         .collect();
@@ -355,6 +358,31 @@ fn shear_run(
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
     write_string_atomic(&js, &(text + "\n")).map_err(io_err(&js))?;
     Ok(summary)
+}
+
+/// The contact model in output headers: the paper's laws as they always read
+/// (`Delta = 1, k = 1, eta = 1`), any other model by name and coefficients.
+fn contact_title(spec: &crate::md::contact::ContactSpec) -> String {
+    let delta = spec.model.normal.delta();
+    if spec
+        == &crate::md::contact::ContactSpec::paper(
+            spec.model.normal,
+            spec.normal_coeffs[0],
+            spec.damping_coeff,
+        )
+        && spec.model.normal.info().coeffs.len() == 1
+    {
+        format!(
+            "Delta = {delta}, k = {}, eta = {}",
+            spec.normal_coeffs[0], spec.damping_coeff
+        )
+    } else {
+        format!(
+            "Delta = {delta}, contact = {}, {}",
+            spec.model,
+            spec.coeffs_in_words()
+        )
+    }
 }
 
 /// The system and lab velocities `v` in the original id order, for output.

@@ -4,11 +4,12 @@
 //!
 //! Units are reduced: m = k = d0 = 1, τ = sqrt(m d0^(1−Δ)/k), η in sqrt(m k d0^(Δ−1)).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::md::contact::ContactLaw;
+use crate::md::contact::{ContactModel, ContactSpec, Damping, Normal, PairCoeffs};
 use crate::shear::protocol::{StageSpec, Waveform};
 
 #[derive(Debug, thiserror::Error)]
@@ -179,6 +180,32 @@ impl Default for NeighborCfg {
     }
 }
 
+/// `[contact]`: a normal and a damping sub-model by their registry names, their
+/// coefficients by name (`k`, `eta`, `E`, `nu`, `e`, …; missing ones take the registry
+/// default), and optional `[[contact.pair]]` tables `types = [I, J]` with coefficients for
+/// that LAMMPS type pair (like `pair_coeff I J`; unnamed ones fall back to the global ones).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ContactCfg {
+    pub normal: String,
+    #[serde(default = "d_damping")]
+    pub damping: String,
+    #[serde(default, rename = "pair", skip_serializing_if = "Vec::is_empty")]
+    pub pairs: Vec<PairCfg>,
+    #[serde(flatten)]
+    pub coeffs: BTreeMap<String, f64>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PairCfg {
+    pub types: [u32; 2],
+    #[serde(flatten)]
+    pub coeffs: BTreeMap<String, f64>,
+}
+
+fn d_damping() -> String {
+    Damping::Velocity.name().into()
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
@@ -190,13 +217,19 @@ pub struct Scene {
     /// Volume fraction (random preparation; taken from the file otherwise).
     #[serde(default)]
     pub phi: Option<f64>,
-    /// Contact-law exponent Δ: 1 (linear spring) or 1.5 (Hertz).
-    #[serde(default = "d_one")]
-    pub delta: f64,
-    #[serde(default = "d_one")]
-    pub k: f64,
-    #[serde(default = "d_one")]
-    pub eta: f64,
+    /// Legacy contact law by its exponent Δ: 1 (hooke) or 1.5 (hertz), with velocity
+    /// damping; default 1. Absent when `[contact]` is given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delta: Option<f64>,
+    /// Legacy spring constant k (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k: Option<f64>,
+    /// Legacy dashpot η (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta: Option<f64>,
+    /// The contact model by name with its coefficients (docs/models.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact: Option<ContactCfg>,
     #[serde(default = "d_dt")]
     pub dt: f64,
     #[serde(default = "d_seed")]
@@ -249,9 +282,6 @@ fn d_true() -> bool {
 fn d_skin() -> f64 {
     0.2
 }
-fn d_one() -> f64 {
-    1.0
-}
 fn d_dt() -> f64 {
     0.2
 }
@@ -297,8 +327,158 @@ impl Scene {
             .expect("built-in scene is valid")
     }
 
-    pub fn law(&self) -> ContactLaw {
-        ContactLaw::from_delta(self.delta).expect("validated")
+    /// The contact model with its coefficients (the scene is validated).
+    pub fn contact_spec(&self) -> ContactSpec {
+        self.resolve_contact().expect("validated")
+    }
+
+    /// Set the contact model: the paper's laws through the legacy fields (so that the
+    /// scene reads as it always did), any other model through `[contact]`.
+    pub fn set_contact(&mut self, spec: &ContactSpec) {
+        if spec.model.damping == Damping::Velocity
+            && spec.pairs.is_empty()
+            && spec.model.normal.info().coeffs.len() == 1
+            && Normal::from_delta(spec.model.normal.delta()) == Some(spec.model.normal)
+        {
+            self.delta = Some(spec.model.normal.delta());
+            self.k = Some(spec.normal_coeffs[0]);
+            self.eta = Some(spec.damping_coeff);
+            self.contact = None;
+            return;
+        }
+        let ni = spec.model.normal.info();
+        let di = spec.model.damping.info();
+        let map = |nc: &[f64], dc: f64| {
+            let mut m: BTreeMap<String, f64> = ni
+                .coeffs
+                .iter()
+                .zip(nc)
+                .map(|(c, &v)| (c.name.to_string(), v))
+                .collect();
+            if let Some(c) = &di.coeff {
+                m.insert(c.name.to_string(), dc);
+            }
+            m
+        };
+        self.delta = None;
+        self.k = None;
+        self.eta = None;
+        self.contact = Some(ContactCfg {
+            normal: ni.name.into(),
+            damping: di.name.into(),
+            pairs: spec
+                .pairs
+                .iter()
+                .map(|p| PairCfg {
+                    types: p.types,
+                    coeffs: map(&p.normal_coeffs, p.damping_coeff),
+                })
+                .collect(),
+            coeffs: map(&spec.normal_coeffs, spec.damping_coeff),
+        });
+    }
+
+    /// Exponent Δ of the normal sub-model (sets the unit system).
+    pub fn delta(&self) -> f64 {
+        self.contact_spec().model.normal.delta()
+    }
+
+    /// `[contact]` or the legacy top-level `delta`, `k`, `eta`, checked against the registry.
+    fn resolve_contact(&self) -> Result<ContactSpec, SceneError> {
+        let Some(c) = &self.contact else {
+            let delta = self.delta.unwrap_or(1.0);
+            let normal = Normal::from_delta(delta)
+                .ok_or_else(|| invalid("delta", delta, Normal::deltas_in_words()))?;
+            let spec = ContactSpec::paper(normal, self.k.unwrap_or(1.0), self.eta.unwrap_or(1.0));
+            spec.validate("").map_err(|e| spec_err(e))?;
+            return Ok(spec);
+        };
+        for (f, v) in [("delta", self.delta), ("k", self.k), ("eta", self.eta)] {
+            if v.is_some() {
+                return Err(invalid(
+                    f,
+                    "given",
+                    "absent when [contact] is given (name the coefficients there)",
+                ));
+            }
+        }
+        let normal = Normal::from_name(&c.normal).map_err(|e| {
+            invalid(
+                "contact.normal",
+                format!("{:?}", c.normal),
+                e.known.join(", "),
+            )
+        })?;
+        let damping = Damping::from_name(&c.damping).map_err(|e| {
+            invalid(
+                "contact.damping",
+                format!("{:?}", c.damping),
+                e.known.join(", "),
+            )
+        })?;
+        let model = ContactModel::new(normal, damping);
+        let mut spec = ContactSpec::with_defaults(model);
+        let ni = normal.info();
+        let di = damping.info();
+        let allowed: Vec<&str> = ni
+            .coeffs
+            .iter()
+            .chain(di.coeff.iter())
+            .map(|c| c.name)
+            .collect();
+        let fill = |field: &str,
+                    map: &BTreeMap<String, f64>,
+                    nc: &mut Vec<f64>,
+                    dc: &mut f64|
+         -> Result<(), SceneError> {
+            for (key, &v) in map {
+                if let Some(i) = ni.coeffs.iter().position(|c| c.name == key) {
+                    nc[i] = v;
+                } else if di.coeff.is_some_and(|c| c.name == key) {
+                    *dc = v;
+                } else {
+                    return Err(invalid(
+                        format!("{field}.{key}"),
+                        v,
+                        format!(
+                            "a coefficient of {model}: {}",
+                            if allowed.is_empty() {
+                                "none".to_string()
+                            } else {
+                                allowed.join(", ")
+                            }
+                        ),
+                    ));
+                }
+            }
+            Ok(())
+        };
+        let (mut nc, mut dc) = (spec.normal_coeffs.clone(), spec.damping_coeff);
+        fill("contact", &c.coeffs, &mut nc, &mut dc)?;
+        spec.normal_coeffs = nc;
+        spec.damping_coeff = dc;
+        let ns = self.species.diameters.len() as u32;
+        for (i, p) in c.pairs.iter().enumerate() {
+            let f = format!("contact.pair[{i}]");
+            let [a, b] = p.types;
+            let file = self.preparation.method == PrepMethod::File;
+            if a == 0 || b == 0 || (!file && (a > ns || b > ns)) {
+                return Err(invalid(
+                    format!("{f}.types"),
+                    format!("{:?}", p.types),
+                    format!("two LAMMPS types in 1..={ns} (species.diameters)"),
+                ));
+            }
+            let (mut pnc, mut pdc) = (spec.normal_coeffs.clone(), spec.damping_coeff);
+            fill(&f, &p.coeffs, &mut pnc, &mut pdc)?;
+            spec.pairs.push(PairCoeffs {
+                types: [a.min(b), a.max(b)],
+                normal_coeffs: pnc,
+                damping_coeff: pdc,
+            });
+        }
+        spec.validate("contact").map_err(|e| spec_err(e))?;
+        Ok(spec)
     }
 
     pub fn stage_specs(&self) -> Vec<StageSpec> {
@@ -335,17 +515,7 @@ impl Scene {
                 "a non-empty name of letters, digits, '_', '-', '.'",
             ));
         }
-        if ContactLaw::from_delta(self.delta).is_none() {
-            return Err(invalid(
-                "delta",
-                self.delta,
-                "1 (linear spring) or 1.5 (Hertz)",
-            ));
-        }
-        pos("k", self.k)?;
-        if !(self.eta.is_finite() && self.eta >= 0.0) {
-            return Err(invalid("eta", self.eta, "a finite number >= 0"));
-        }
+        self.resolve_contact()?;
         pos("dt", self.dt)?;
         let ns = self.species.diameters.len();
         if ns == 0 {
@@ -475,6 +645,26 @@ impl Scene {
     }
 }
 
+/// A coefficient out of range, as a scene error naming the field.
+fn spec_err(e: crate::md::contact::SpecError) -> SceneError {
+    match e {
+        crate::md::contact::SpecError::Range {
+            field,
+            value,
+            allowed,
+        } => SceneError::Invalid {
+            field: field.trim_start_matches('.').to_string(),
+            value,
+            allowed,
+        },
+        crate::md::contact::SpecError::Unknown(u) => SceneError::Invalid {
+            field: "contact".into(),
+            value: u.name.clone(),
+            allowed: u.to_string(),
+        },
+    }
+}
+
 fn line_of(text: &str, byte: usize) -> usize {
     text[..byte.min(text.len())]
         .bytes()
@@ -490,10 +680,10 @@ mod tests {
     #[test]
     fn builtin_parses_and_integers_are_accepted_as_reals() {
         let s = Scene::builtin();
-        assert_eq!(s.law(), ContactLaw::Hooke);
+        assert_eq!(s.contact_spec().model.normal, Normal::Hooke);
         let t =
             Scene::from_toml("n = 8\nphi = 0.5\nk = 2\ndelta = 1\n", Path::new("x.toml")).unwrap();
-        assert_eq!(t.k, 2.0);
+        assert_eq!(t.contact_spec().normal_coeffs, vec![2.0]);
     }
 
     #[test]

@@ -18,7 +18,6 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::md::contact::ContactLaw;
 use crate::io::data::write_data;
 use crate::io::trace::read_table;
 use crate::lammps::analyze::analyze;
@@ -26,11 +25,12 @@ use crate::lammps::deck::{lammps_version, write_deck};
 use crate::lammps::{
     coeffs_include, find_lmp, read_lammps_trace, run_lmp, DeckParams, LammpsError,
 };
-use crate::shear::protocol::{Schedule, StageSpec, Waveform};
-use crate::run::{self, RunError};
+use crate::md::contact::{ContactSpec, Normal};
 use crate::run::scene::{
     IntegratorKind, NeighborCfg, OutputCfg, PrepMethod, Preparation, Scene, Species, StageCfg,
 };
+use crate::run::{self, RunError};
+use crate::shear::protocol::{Schedule, StageSpec, Waveform};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ValidateError {
@@ -63,7 +63,8 @@ pub enum Amplitude {
 #[derive(Debug, Clone, Serialize)]
 pub struct Case {
     pub name: String,
-    pub law: ContactLaw,
+    /// The contact model and its coefficients, run identically by both codes.
+    pub contact: ContactSpec,
     pub protocol: Waveform,
     pub phi: f64,
     pub gamma0: f64,
@@ -74,11 +75,19 @@ pub struct Case {
     pub convergence: bool,
 }
 
-fn law_name(l: ContactLaw) -> &'static str {
-    match l {
-        ContactLaw::Hooke => "hooke",
-        ContactLaw::Hertz => "hertz",
+/// The prefix of a case name: the paper's laws by their normal name (`hooke_…`, as the
+/// report has always named them), any other model as `NORMAL-DAMPING` with '/' → '-'.
+pub fn model_label(spec: &ContactSpec) -> String {
+    if spec == &ContactSpec::paper(spec.model.normal, 1.0, 1.0) {
+        spec.model.normal.name().to_string()
+    } else {
+        spec.model.to_string().replace('/', "-")
     }
+}
+
+/// The paper's law of a normal model: k = 1, η = 1, velocity damping.
+fn paper(law: Normal) -> ContactSpec {
+    ContactSpec::paper(law, 1.0, 1.0)
 }
 
 /// The cases of `--quick` (the CI set) or `--full`.
@@ -87,16 +96,16 @@ pub fn cases(full: bool) -> Vec<Case> {
     let sizes: &[usize] = if full { &[256, 1000] } else { &[256] };
     let small = [(0.66, 1e-5), (0.70, 1e-4)];
     for &n in sizes {
-        for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+        for law in [Normal::Hooke, Normal::Hertz] {
             for protocol in [Waveform::Cosine, Waveform::Sine] {
                 for &(phi, g0) in &small {
                     v.push(Case {
                         name: format!(
                             "{}_{}_phi{phi}_g{g0:e}_n{n}",
-                            law_name(law),
+                            model_label(&paper(law)),
                             protocol.name()
                         ),
-                        law,
+                        contact: paper(law),
                         protocol,
                         phi,
                         gamma0: g0,
@@ -109,10 +118,10 @@ pub fn cases(full: bool) -> Vec<Case> {
             }
         }
     }
-    let large: Vec<(ContactLaw, Waveform, f64, usize)> = if full {
+    let large: Vec<(Normal, Waveform, f64, usize)> = if full {
         let mut l = Vec::new();
         for &n in sizes {
-            for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+            for law in [Normal::Hooke, Normal::Hertz] {
                 for protocol in [Waveform::Cosine, Waveform::Sine] {
                     for g0 in [1e-2, 1e-1] {
                         l.push((law, protocol, g0, n));
@@ -122,12 +131,16 @@ pub fn cases(full: bool) -> Vec<Case> {
         }
         l
     } else {
-        vec![(ContactLaw::Hooke, Waveform::Cosine, 1e-2, 256)]
+        vec![(Normal::Hooke, Waveform::Cosine, 1e-2, 256)]
     };
     for (law, protocol, g0, n) in large {
         v.push(Case {
-            name: format!("{}_{}_phi0.66_g{g0:e}_n{n}", law_name(law), protocol.name()),
-            law,
+            name: format!(
+                "{}_{}_phi0.66_g{g0:e}_n{n}",
+                model_label(&paper(law)),
+                protocol.name()
+            ),
+            contact: paper(law),
             protocol,
             phi: 0.66,
             gamma0: g0,
@@ -257,13 +270,14 @@ fn io_err(p: &Path) -> impl FnOnce(std::io::Error) -> ValidateError + '_ {
 }
 
 fn base_scene(case: &Case, seed: u64) -> Scene {
-    Scene {
+    let mut s = Scene {
         name: format!("{}_s{seed}", case.name),
         n: Some(case.n as u64),
         phi: Some(case.phi),
-        delta: case.law.delta(),
-        k: 1.0,
-        eta: 1.0,
+        delta: None,
+        k: None,
+        eta: None,
+        contact: None,
         dt: 0.2,
         seed,
         integrator: IntegratorKind::Sllod,
@@ -280,7 +294,9 @@ fn base_scene(case: &Case, seed: u64) -> Scene {
             skin: SKIN,
             sort: true,
         },
-    }
+    };
+    s.set_contact(&case.contact);
+    s
 }
 
 /// A granshear run of the case from `data` at time step `dt`.
@@ -353,7 +369,7 @@ fn lammps_run(
     let out = dir.join("trace.txt");
     let params = DeckParams {
         data: data.to_path_buf(),
-        law: case.law,
+        model: case.contact.model,
         coeffs: coeffs.to_path_buf(),
         gamma0: case.gamma0,
         omega: st.omega,
@@ -457,7 +473,7 @@ pub fn run_all(
             let coeffs = dir.join("coeffs.in");
             crate::io::atomic::write_string_atomic(
                 &coeffs,
-                &coeffs_include(case.law, 1.0, 1.0, &eng.sys.species_diameters),
+                &coeffs_include(&case.contact, &eng.sys.species_diameters)?,
             )
             .map_err(io_err(&coeffs))?;
             let lam = lammps_run(

@@ -1,33 +1,35 @@
 //! Shared builders for the integration tests.
 #![allow(dead_code)]
 
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::md::engine::Engine;
 use granshear::md::forces::ForceField;
 use granshear::md::integrate::SllodLeapfrog;
-use granshear::prep::{random_system, relax};
-use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
-use granshear::run::scene::Preparation;
 use granshear::md::space::LeBox;
 use granshear::md::system::System;
+use granshear::prep::{random_system, relax};
+use granshear::run::scene::Preparation;
+use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
 
 pub const MIX: [f64; 4] = [0.7, 0.8, 0.9, 1.0];
 
-pub fn ff(law: ContactLaw, eta: f64) -> ForceField {
-    ForceField { law, k: 1.0, eta }
+pub fn ff(law: Normal, eta: f64) -> ForceField {
+    ForceField::paper(law, 1.0, eta)
 }
 
 /// A FIRE-relaxed random packing of the default four-species mix.
-pub fn relaxed_packing(n: usize, phi: f64, law: ContactLaw, seed: u64) -> Engine {
+pub fn relaxed_packing(n: usize, phi: f64, law: Normal, seed: u64) -> Engine {
     let sys = random_system(n, phi, &MIX, seed);
     let mut eng = Engine::new(sys, ff(law, 1.0), 0.2);
     let prep = Preparation::default();
-    granshear::md::par::on_pool(|| relax(&mut eng, &prep, 0.2, |_, _| {}).expect("packing relaxes"));
+    granshear::md::par::on_pool(|| {
+        relax(&mut eng, &prep, 0.2, |_, _| {}).expect("packing relaxes")
+    });
     eng
 }
 
 /// Two grains of diameter 1 on the x axis of a large box, approaching with relative speed v0.
-pub fn two_grains(law: ContactLaw, eta: f64, gap: f64, v0: f64) -> Engine {
+pub fn two_grains(law: Normal, eta: f64, gap: f64, v0: f64) -> Engine {
     let l = 10.0;
     let sys = System {
         space: LeBox::new(l),
@@ -46,7 +48,7 @@ pub fn two_grains(law: ContactLaw, eta: f64, gap: f64, v0: f64) -> Engine {
 
 /// FCC crystal of equal spheres (d = 1), cube axes along x, y, z, `cells`³ unit cells,
 /// nearest neighbours overlapping by `overlap`.
-pub fn fcc(cells: usize, overlap: f64, law: ContactLaw, eta: f64) -> Engine {
+pub fn fcc(cells: usize, overlap: f64, law: Normal, eta: f64) -> Engine {
     let a = (1.0 - overlap) * 2f64.sqrt();
     let l = a * cells as f64;
     let basis = [
@@ -137,11 +139,14 @@ pub fn run_until(
 /// G = ρ [(k Δ δ^{Δ−1} + k δ^Δ / r) r²/2 − 2 k δ^Δ r], and P = (3V)⁻¹ Σ r k δ^Δ = 2 ρ r k δ^Δ.
 /// The affine bulk modulus: with 6 pairs per grain at distance r, (9V)⁻¹ Σ φ″ r² =
 /// (2/3) ρ φ″ r², so K = (2/3) ρ φ″ r² + (2/3) P. Returns (G, P, K).
-pub fn fcc_analytic(law: ContactLaw, overlap: f64) -> (f64, f64, f64) {
+pub fn fcc_analytic(law: Normal, overlap: f64) -> (f64, f64, f64) {
     let a = (1.0 - overlap) * 2f64.sqrt();
     let rho = 4.0 / (a * a * a);
     let r = 1.0 - overlap;
-    let (f, kk) = (law.force(1.0, overlap), law.stiffness(1.0, overlap));
+    let (f, kk) = (
+        law.force(1.0, overlap, 0.25),
+        law.stiffness(1.0, overlap, 0.25),
+    );
     let g = rho * ((kk + f / r) * r * r / 2.0 - 2.0 * f * r);
     let p = 2.0 * rho * r * f;
     let k = 2.0 / 3.0 * rho * kk * r * r + 2.0 / 3.0 * p;

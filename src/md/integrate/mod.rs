@@ -103,7 +103,12 @@ impl Stepper {
     }
 
     /// Lab-frame velocities of the engine's current state after `done` steps.
-    pub fn lab_velocities(&self, eng: &Engine, sched: &impl StrainPath, done: u64) -> Vec<[f64; 3]> {
+    pub fn lab_velocities(
+        &self,
+        eng: &Engine,
+        sched: &impl StrainPath,
+        done: u64,
+    ) -> Vec<[f64; 3]> {
         let inv_m = 1.0 / eng.sys.mass;
         match self {
             Self::Sllod(_) => {
