@@ -75,3 +75,43 @@ fn quick_validation_against_lammps_meets_its_targets() {
     assert!(md.contains("All LAMMPS-order targets met: **yes**"));
     assert!(opts.out.join("figures/convergence.png").is_file());
 }
+
+/// Every registered contact model with a LAMMPS equivalent, at its registry default
+/// coefficients, against the pinned LAMMPS: the small-amplitude case of `granshear
+/// validate --model` (N = 256, γ0 = 1e-5, LAMMPS-order mode) meets the round-off targets
+/// of the paper's laws. A model added to the registry is checked here with no new test.
+#[test]
+fn every_registered_model_matches_lammps_at_small_amplitude() {
+    use granshear::md::contact::ContactModel;
+    let dir = tempfile::tempdir().unwrap();
+    let mut checked = 0;
+    for model in ContactModel::all() {
+        if !model.in_lammps() {
+            println!("{model}: no LAMMPS equivalent (registry), not cross-checked");
+            continue;
+        }
+        let mut opts = Options::new(
+            false,
+            dir.path().join(format!("report{checked}")),
+            dir.path().join("work"),
+        )
+        .expect("LAMMPS is needed: run scripts/install-lammps");
+        opts.model = Some(model);
+        opts.filter = Some("g1e-5".into());
+        let results = granshear::md::par::on_pool(|| run_all(&opts, &mut |l| eprintln!("{l}")))
+            .expect("validation runs");
+        assert_eq!(results.len(), 1);
+        let d = &results[0].seeds[0].lammps_mode;
+        // Measured over the registry: max|dS|/max|S| ≤ 1.3e-11, |dP|/P ≤ 3.4e-14,
+        // |dG'|/G' ≤ 1.1e-12 (round-off).
+        assert!(d.ds_rel <= 1e-9, "{model}: max|dS|/max|S| = {:e}", d.ds_rel);
+        assert!(d.dp_rel <= 1e-12, "{model}: |dP|/P = {:e}", d.dp_rel);
+        assert!(
+            d.dg_storage_rel <= 1e-10,
+            "{model}: |dG'|/G' = {:e}",
+            d.dg_storage_rel
+        );
+        checked += 1;
+    }
+    assert!(checked >= 1);
+}

@@ -6,6 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 
+use granshear::md::contact::ContactModel;
 use granshear::validate::{self, report, Options};
 
 #[derive(Args)]
@@ -25,11 +26,20 @@ pub struct ValidateArgs {
     /// Only run cases whose name contains this.
     #[arg(long)]
     pub only: Option<String>,
+    /// Cross-check one registered contact model, NORMAL/DAMPING (e.g. hertz/tsuji), at
+    /// its registry default coefficients: a small and a large amplitude on N = 256.
+    #[arg(long, value_parser = parse_model)]
+    pub model: Option<ContactModel>,
+}
+
+fn parse_model(s: &str) -> Result<ContactModel, String> {
+    ContactModel::parse(s).map_err(|e| e.to_string())
 }
 
 pub fn run(a: ValidateArgs) -> Result<()> {
     let mut opts = Options::new(a.full, a.out, a.work)?;
     opts.filter = a.only;
+    opts.model = a.model;
     let t0 = Instant::now();
     let results =
         granshear::md::par::on_pool(|| validate::run_all(&opts, &mut |line| eprintln!("{line}")))

@@ -25,7 +25,7 @@ use crate::lammps::deck::{lammps_version, write_deck};
 use crate::lammps::{
     coeffs_include, find_lmp, read_lammps_trace, run_lmp, DeckParams, LammpsError,
 };
-use crate::md::contact::{ContactSpec, Normal};
+use crate::md::contact::{ContactModel, ContactSpec, Normal};
 use crate::run::scene::{
     IntegratorKind, NeighborCfg, OutputCfg, PrepMethod, Preparation, Scene, Species, StageCfg,
 };
@@ -153,6 +153,36 @@ pub fn cases(full: bool) -> Vec<Case> {
     v
 }
 
+/// The cases of `--model NORMAL/DAMPING` (registry default coefficients): a small
+/// amplitude (γ₀ = 1e-5, φ = 0.66, cosine, one seed) and a large one (γ₀ = 1e-2, 8
+/// seeds), N = 256, in the LAMMPS-order mode and the SLLOD mode at Δt = 0.2. A model with
+/// no LAMMPS equivalent is an error (its registry entry says so).
+pub fn model_cases(model: ContactModel) -> Result<Vec<Case>, ValidateError> {
+    if !model.in_lammps() {
+        return Err(LammpsError::NoEquivalent {
+            model: model.to_string(),
+        }
+        .into());
+    }
+    let contact = ContactSpec::with_defaults(model);
+    let label = model_label(&contact);
+    let mk = |g0: f64, kind: Amplitude, seeds: Vec<u64>| Case {
+        name: format!("{label}_cosine_phi0.66_g{g0:e}_n256"),
+        contact: contact.clone(),
+        protocol: Waveform::Cosine,
+        phi: 0.66,
+        gamma0: g0,
+        n: 256,
+        kind,
+        seeds,
+        convergence: false,
+    };
+    Ok(vec![
+        mk(1e-5, Amplitude::Small, vec![1]),
+        mk(1e-2, Amplitude::Large, (1..=8).collect()),
+    ])
+}
+
 /// Comparison of one granshear trace with one LAMMPS trace.
 #[derive(Debug, Clone, Serialize)]
 pub struct Diff {
@@ -235,6 +265,8 @@ pub struct Options {
     pub lmp: PathBuf,
     /// Only cases whose name contains this.
     pub filter: Option<String>,
+    /// Run the cases of this model (`model_cases`) instead of the paper's set.
+    pub model: Option<ContactModel>,
 }
 
 impl Options {
@@ -252,6 +284,7 @@ impl Options {
             work: abs(work)?,
             lmp,
             filter: None,
+            model: None,
         })
     }
 }
@@ -447,8 +480,12 @@ pub fn run_all(
 ) -> Result<Vec<CaseResult>, ValidateError> {
     std::fs::create_dir_all(&opts.work).map_err(io_err(&opts.work))?;
     let mut results = Vec::new();
-    let mut ablation_done = false;
-    for case in cases(opts.full) {
+    let mut ablation_done = opts.model.is_some();
+    let list = match opts.model {
+        Some(m) => model_cases(m)?,
+        None => cases(opts.full),
+    };
+    for case in list {
         if let Some(f) = &opts.filter {
             if !case.name.contains(f.as_str()) {
                 continue;

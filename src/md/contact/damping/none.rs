@@ -1,5 +1,6 @@
-//! No damping (elastic contacts): LAMMPS `damping none` (its damping argument is unused;
-//! the deck writes 0).
+//! No damping (elastic contacts). LAMMPS 22 Jul 2025 has no `damping none` (its main
+//! branch does; 22 Jul 2025 stops with "Must specify damping granular model"), so the
+//! deck writes the exact equivalent `damping velocity` with damp = 0.
 
 use crate::md::contact::{ContactState, DampingInfo, DampingLaw, LammpsDamping};
 
@@ -12,7 +13,7 @@ impl DampingLaw for NoDamping {
         coeff: None,
         kernel_coeff: |_, _| 0.0,
         lammps: Some(LammpsDamping {
-            style: "none",
+            style: "velocity",
             damp: |_| 0.0,
         }),
         doc: "no dissipation",

@@ -1,7 +1,10 @@
 //! Tsuji et al. (1992) damping `−α(e) √(m_eff F_el/δ) v_n`: LAMMPS `damping tsuji`, whose
 //! damping argument is the restitution coefficient e. α(e) is Marshall's (2009, Eq. 53)
-//! sixth-order fit, times √2 for LAMMPS' effective-mass convention (as in LAMMPS
-//! 22 Jul 2025). `√(F_el/δ)` is the secant stiffness: `√k` for Hooke, `√(k √δ)` for
+//! sixth-order fit, exactly as LAMMPS 22 Jul 2025 uses it (checked to round-off against
+//! the pinned LAMMPS by `granshear validate --model hooke/tsuji`). LAMMPS' main branch
+//! has since multiplied α by √2 ("effective mass convention, as in Tsuji 1992"); with the
+//! effective mass m_eff in the prefactor, the restitution of α(e) without that √2 is not
+//! e (tests/models.rs measures it): docs/models.md. `√(F_el/δ)` is the secant stiffness: `√k` for Hooke, `√(k √δ)` for
 //! Hertz, so that for Hertz contacts the restitution coefficient does not depend on the
 //! impact speed.
 
@@ -10,12 +13,12 @@ use crate::md::contact::{ContactState, DampingInfo, DampingLaw, LammpsDamping};
 #[derive(Debug, Clone, Copy)]
 pub struct Tsuji;
 
-/// Marshall's α(e) × √2.
+/// Marshall's α(e), as LAMMPS 22 Jul 2025 (no √2).
 pub fn alpha(e: f64) -> f64 {
     let a = 1.2728 - 4.2783 * e + 11.087 * e * e - 22.348 * e.powi(3) + 27.467 * e.powi(4)
         - 18.022 * e.powi(5)
         + 4.8218 * e.powi(6);
-    a * std::f64::consts::SQRT_2
+    a
 }
 
 /// `c √(m_eff F_el/δ)`, clamped at 0 as LAMMPS does against round-off.
