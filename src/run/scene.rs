@@ -390,7 +390,7 @@ impl Scene {
             let normal = Normal::from_delta(delta)
                 .ok_or_else(|| invalid("delta", delta, Normal::deltas_in_words()))?;
             let spec = ContactSpec::paper(normal, self.k.unwrap_or(1.0), self.eta.unwrap_or(1.0));
-            spec.validate("").map_err(|e| spec_err(e))?;
+            spec.validate("").map_err(spec_err)?;
             return Ok(spec);
         };
         for (f, v) in [("delta", self.delta), ("k", self.k), ("eta", self.eta)] {
@@ -477,7 +477,7 @@ impl Scene {
                 damping_coeff: pdc,
             });
         }
-        spec.validate("contact").map_err(|e| spec_err(e))?;
+        spec.validate("contact").map_err(spec_err)?;
         Ok(spec)
     }
 

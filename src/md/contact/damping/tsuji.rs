@@ -15,10 +15,9 @@ pub struct Tsuji;
 
 /// Marshall's α(e), as LAMMPS 22 Jul 2025 (no √2).
 pub fn alpha(e: f64) -> f64 {
-    let a = 1.2728 - 4.2783 * e + 11.087 * e * e - 22.348 * e.powi(3) + 27.467 * e.powi(4)
+    1.2728 - 4.2783 * e + 11.087 * e * e - 22.348 * e.powi(3) + 27.467 * e.powi(4)
         - 18.022 * e.powi(5)
-        + 4.8218 * e.powi(6);
-    a
+        + 4.8218 * e.powi(6)
 }
 
 /// `c √(m_eff F_el/δ)`, clamped at 0 as LAMMPS does against round-off.
