@@ -687,6 +687,61 @@ mod tests {
     }
 
     #[test]
+    fn contact_models_by_name_with_pair_overrides_and_errors() {
+        let base = "n = 8\nphi = 0.5\n[contact]\n";
+        let s = Scene::from_toml(
+            &format!("{base}normal = \"hertz/material\"\ndamping = \"tsuji\"\nE = 10\nnu = 0.3\ne = 0.8\n[[contact.pair]]\ntypes = [4, 1]\nE = 20\n"),
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        let c = s.contact_spec();
+        assert_eq!(c.model.to_string(), "hertz/material/tsuji");
+        assert_eq!(
+            (c.normal_coeffs.clone(), c.damping_coeff),
+            (vec![10.0, 0.3], 0.8)
+        );
+        assert_eq!(c.pairs[0].types, [1, 4]);
+        assert_eq!(c.pairs[0].normal_coeffs, vec![20.0, 0.3]);
+        // The legacy fields and the same model by name give the same spec.
+        let legacy = Scene::from_toml(
+            "n = 8\nphi = 0.5\ndelta = 1.5\nk = 2\neta = 0.5\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        let named = Scene::from_toml(
+            &format!("{base}normal = \"hertz\"\nk = 2\neta = 0.5\n"),
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        assert_eq!(legacy.contact_spec(), named.contact_spec());
+        for (text, expect) in [
+            ("normal = \"spring\"\n", "hooke, hertz, hertz/material"),
+            (
+                "normal = \"hooke\"\ndamping = \"foo\"\n",
+                "velocity, none, mass_velocity",
+            ),
+            ("normal = \"hooke\"\nE = 1\n", "k, eta"),
+            (
+                "normal = \"hooke\"\ndamping = \"tsuji\"\ne = 1.5\n",
+                "(0, 1]",
+            ),
+            (
+                "normal = \"hooke\"\n[[contact.pair]]\ntypes = [1, 5]\n",
+                "1..=4",
+            ),
+        ] {
+            let e = Scene::from_toml(&format!("{base}{text}"), Path::new("x.toml")).unwrap_err();
+            assert!(e.to_string().contains(expect), "{text}: {e}");
+        }
+        let e = Scene::from_toml(
+            &format!("n = 8\nphi = 0.5\nk = 2\n[contact]\nnormal = \"hooke\"\n"),
+            Path::new("x.toml"),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("absent when [contact]"), "{e}");
+    }
+
+    #[test]
     fn unknown_key_is_named() {
         let e = Scene::from_toml("n = 8\nphi = 0.5\nfoo = 1\n", Path::new("x.toml")).unwrap_err();
         assert!(e.to_string().contains("foo"), "{e}");
