@@ -328,8 +328,9 @@ fn tsuji_with_hertz_matches_a_converged_ode_solution() {
             "Tsuji e = {e}: ODE {e_ode:.10} (h 2e-5) {e_ode2:.10} (h 1e-5); MD {e_md:.8} ({:+.2e}); MD at 4 v0 {e_md_fast:.8}",
             e_md / e_ode2 - 1.0
         );
-        // Measured: ODE step halving 6.8e-9; MD (dt 1e-4) against the ODE ≤ 2.9e-6;
-        // 4× the impact speed changes e by ≤ 1.1e-7 relative.
+        // Measured: ODE step halving ≤ 1.9e-8; MD (dt 1e-4) against the ODE ≤ 8.4e-7;
+        // 4× the impact speed changes e by ≤ 5.2e-7 relative. (With LAMMPS 22 Jul
+        // 2025's α(e) the restitution is 0.61608 for e = 0.5: docs/models.md.)
         assert!((e_ode - e_ode2).abs() < 1e-7, "ODE not converged");
         assert!(
             (e_md / e_ode2 - 1.0).abs() < 3e-4,

@@ -734,7 +734,7 @@ mod tests {
             assert!(e.to_string().contains(expect), "{text}: {e}");
         }
         let e = Scene::from_toml(
-            &format!("n = 8\nphi = 0.5\nk = 2\n[contact]\nnormal = \"hooke\"\n"),
+            "n = 8\nphi = 0.5\nk = 2\n[contact]\nnormal = \"hooke\"\n",
             Path::new("x.toml"),
         )
         .unwrap_err();
