@@ -13,7 +13,7 @@ use crate::io::data::parse_data;
 use crate::io::dump::parse_dump;
 use crate::lammps::analyze::{analyze, frame_z};
 use crate::lammps::parse_lammps_trace;
-use crate::md::contact::ContactLaw;
+use crate::md::contact::Normal;
 use crate::modulus::static_engine;
 use crate::run::scene::Scene;
 use crate::shear::protocol::Schedule;
@@ -37,7 +37,7 @@ pub fn data(data: &[u8]) {
     let Some(t) = text(data) else { return };
     if let Ok(d) = parse_data(t, "fuzz.data") {
         let _ = d.system.phi();
-        let mut eng = static_engine(d.system, ContactLaw::Hooke, 1.0);
+        let mut eng = static_engine(d.system, Normal::Hooke, 1.0);
         if eng.refresh_neighbors().is_ok() {
             eng.compute_forces(0.0, 0.0, 0.0);
         }

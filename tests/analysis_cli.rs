@@ -380,9 +380,20 @@ fn fit_jamming_groups_by_nominal_phi_across_files() {
         + &std::fs::read_to_string(dir.path().join("b.csv")).unwrap();
     std::fs::write(dir.path().join("cat.csv"), &cat).unwrap();
     // An older table without the phi_nominal column falls back to the rounded measured phi.
+    let col = cat
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|h| h == "phi_nominal")
+        .expect("phi_nominal column");
     let old: String = cat
         .lines()
-        .map(|l| l.rsplit_once(',').unwrap().0.to_string() + "\n")
+        .map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f.remove(col);
+            f.join(",") + "\n"
+        })
         .collect();
     assert!(old.starts_with("phi,") && !old.contains("phi_nominal"));
     std::fs::write(dir.path().join("old.csv"), &old).unwrap();

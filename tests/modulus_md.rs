@@ -9,10 +9,10 @@ mod common;
 use std::time::Instant;
 
 use common::*;
-use granshear::md::contact::ContactLaw;
+use granshear::md::contact::Normal;
 use granshear::modulus::{self as lr, check, ModulusParams};
 
-fn oracle(law: ContactLaw) {
+fn oracle(law: Normal) {
     let t0 = Instant::now();
     let mut eng = relaxed_packing(256, 0.70, law, 1);
     let (m, _) = lr::linear_response(&mut eng, &ModulusParams::default()).unwrap();
@@ -66,9 +66,10 @@ fn oracle(law: ContactLaw) {
     // docs/tests.md): (MD vs G_lr, MD vs G_lr(γ₀), FD vs G_lr, FD vs K_lr).
     let tol = match law {
         // measured +8.8e-6, −1.4e-7, +2.5e-7, +3.5e-9
-        ContactLaw::Hooke => [1e-3, 2e-5, 3e-5, 4e-7],
+        Normal::Hooke => [1e-3, 2e-5, 3e-5, 4e-7],
         // measured +8.9e-5, +5.1e-5, +2.6e-6, +1.6e-8
-        ContactLaw::Hertz => [1e-2, 5e-3, 3e-4, 2e-6],
+        Normal::Hertz => [1e-2, 5e-3, 3e-4, 2e-6],
+        other => panic!("no measured tolerances for {other:?} (this test covers the paper's laws)"),
     };
     assert!(
         ((md.g_storage - m.g_lr) / m.g_lr).abs() < tol[0],
@@ -100,10 +101,10 @@ fn oracle(law: ContactLaw) {
 
 #[test]
 fn hooke_g_lr_matches_md_and_finite_difference() {
-    oracle(ContactLaw::Hooke);
+    oracle(Normal::Hooke);
 }
 
 #[test]
 fn hertz_g_lr_matches_md_and_finite_difference() {
-    oracle(ContactLaw::Hertz);
+    oracle(Normal::Hertz);
 }

@@ -253,15 +253,10 @@ fn table_does_not_depend_on_the_worker_count_and_names_its_provenance() {
     let tb = std::fs::read_to_string(b.join("table.csv")).unwrap();
     let header: Vec<&str> = ta.lines().next().unwrap().split(',').collect();
     assert_eq!(header[0], "run_id");
-    let tail = [
-        "sample",
-        "packing",
-        "contact_model",
-        "preparation",
-        "commit",
-        "threads",
-    ];
-    assert_eq!(&header[header.len() - 6..], tail);
+    // The contact model comes with each run's own runs.csv; the sweep adds the rest.
+    assert!(header.contains(&"contact_model") && header.contains(&"contact_coeffs"));
+    let tail = ["sample", "packing", "preparation", "commit", "threads"];
+    assert_eq!(&header[header.len() - 5..], tail);
     // Everything but the thread count (provenance, not a result) is byte-identical.
     let strip = |t: &str| -> Vec<String> {
         t.lines()

@@ -147,6 +147,20 @@ pub const RUN_COLUMNS: &[ColumnSpec] = &[
         allowed: "0 < phi_nominal < 1 or empty",
         doc: "the scene's requested φ, the key that groups samples (seeds) of one state point; `phi` is measured from the packing and carries float noise; empty for a packing read from a file",
     },
+    ColumnSpec {
+        name: "contact_model",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "NORMAL/DAMPING (md::contact registry names) or empty",
+        doc: "contact model, e.g. hooke/velocity (docs/models.md)",
+    },
+    ColumnSpec {
+        name: "contact_coeffs",
+        unit: "",
+        presence: Presence::Optional,
+        allowed: "any text without commas, or empty",
+        doc: "its coefficients, e.g. k = 1; eta = 1",
+    },
 ];
 
 /// Columns a sweep adds to the run table (`granshear sweep collect`): who made each row and
@@ -232,6 +246,8 @@ pub struct RunRow {
     pub source: Option<String>,
     /// The scene's nominal φ (None: not recorded, or a packing read from a file).
     pub phi_nominal: Option<f64>,
+    pub contact_model: Option<String>,
+    pub contact_coeffs: Option<String>,
 }
 
 impl RunRow {
@@ -261,6 +277,8 @@ impl RunRow {
             cycles: None,
             source: None,
             phi_nominal: None,
+            contact_model: None,
+            contact_coeffs: None,
         }
     }
 
@@ -349,6 +367,16 @@ impl RunRow {
             "source",
             format!("{:?}", self.source),
         )?;
+        for (col, v) in [
+            ("contact_model", &self.contact_model),
+            ("contact_coeffs", &self.contact_coeffs),
+        ] {
+            chk(
+                v.as_ref().is_none_or(|s| !s.contains([',', '\n', '"'])),
+                col,
+                format!("{v:?}"),
+            )?;
+        }
         Ok(())
     }
 }
@@ -397,7 +425,7 @@ pub fn write_run_table(path: &Path, rows: &[RunRow]) -> Result<(), AnalysisError
         for r in rows {
             writeln!(
                 w,
-                "{},{},{},{},{},{:e},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{:e},{},{},{},{},{},{},{},{},{},{},{}",
                 r.phi,
                 r.gamma0,
                 r.delta,
@@ -412,7 +440,9 @@ pub fn write_run_table(path: &Path, rows: &[RunRow]) -> Result<(), AnalysisError
                 opt(r.g_storage_err),
                 r.cycles.map_or(String::new(), |c| c.to_string()),
                 r.source.clone().unwrap_or_default(),
-                r.phi_nominal.map_or(String::new(), |p| p.to_string())
+                r.phi_nominal.map_or(String::new(), |p| p.to_string()),
+                r.contact_model.clone().unwrap_or_default(),
+                r.contact_coeffs.clone().unwrap_or_default()
             )?;
         }
         Ok(())
@@ -444,10 +474,10 @@ fn parse_header(
     let mut index: HashMap<&'static str, usize> = HashMap::new();
     for (i, name) in h.iter().enumerate() {
         let key = column_key(name);
-        if PROVENANCE_COLUMNS.iter().any(|c| c.name == key) {
-            continue;
-        }
         let Some(spec) = RUN_COLUMNS.iter().find(|c| c.name == key) else {
+            if PROVENANCE_COLUMNS.iter().any(|c| c.name == key) {
+                continue;
+            }
             return Err(fmt_err(format!(
                 "{where_}unknown column `{name}` (header field {}); allowed columns: {}",
                 i + 1,
@@ -599,6 +629,12 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
             cycles: int("cycles")?,
             source,
             phi_nominal: num("phi_nominal")?,
+            contact_model: cell("contact_model")
+                .filter(|s| !s.is_empty())
+                .map(str::to_string),
+            contact_coeffs: cell("contact_coeffs")
+                .filter(|s| !s.is_empty())
+                .map(str::to_string),
         };
         row.validate().map_err(|(col, msg)| field_err(col, msg))?;
         rows.push(row);

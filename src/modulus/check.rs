@@ -67,7 +67,7 @@ pub fn sheared_relaxed(eng: &Engine, gamma: f64, force_tol: f64) -> Result<Engin
     let mut sys = eng.sys.clone();
     sys.shear_affinely(gamma);
     sys.zero_momenta();
-    let mut e = Engine::new(sys, eng.ff, eng.nl.skin);
+    let mut e = Engine::new(sys, eng.ff.clone(), eng.nl.skin);
     relax(&mut e, force_tol)?;
     Ok(e)
 }
@@ -84,7 +84,7 @@ pub fn quasistatic_shear(eng: &Engine, eps: f64, force_tol: f64) -> Result<FdRes
         let mut sys = eng.sys.clone();
         sys.shear_affinely(g);
         sys.zero_momenta();
-        let mut e = Engine::new(sys, eng.ff, eng.nl.skin);
+        let mut e = Engine::new(sys, eng.ff.clone(), eng.nl.skin);
         (steps[t], fmax[t]) = relax(&mut e, force_tol)?;
         let pair = e.compute_forces(0.0, 0.0, 0.0);
         s[t] = Stress::contacts_only(pair.virial, e.sys.space.volume()).shear();
@@ -116,7 +116,7 @@ pub fn quasistatic_bulk(eng: &Engine, eps: f64, force_tol: f64) -> Result<FdResu
         sys.space.l *= s;
         sys.space.offset *= s;
         sys.zero_momenta();
-        let mut e = Engine::new(sys, eng.ff, eng.nl.skin);
+        let mut e = Engine::new(sys, eng.ff.clone(), eng.nl.skin);
         (steps[t], fmax[t]) = relax(&mut e, force_tol)?;
         let pair = e.compute_forces(0.0, 0.0, 0.0);
         vol[t] = e.sys.space.volume();
@@ -141,7 +141,7 @@ pub fn md_one_cycle(
     dt: f64,
 ) -> Result<CycleResult, NeighborError> {
     // A fresh engine, so that γ = 0 is the configuration's current image offset.
-    let mut e = Engine::new(eng.sys.clone(), eng.ff, eng.nl.skin);
+    let mut e = Engine::new(eng.sys.clone(), eng.ff.clone(), eng.nl.skin);
     e.sys.zero_momenta();
     let sched = Schedule::new(
         dt,

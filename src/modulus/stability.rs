@@ -10,6 +10,10 @@
 //!
 //! `Δt_s = min( 2/γ_max, (√(γ_max² + 4ω²_max) − γ_max)/ω²_max )`.
 //!
+//! The dashpot prefactor of each contact comes from the scene's damping sub-model
+//! (`md::contact`), evaluated on the contact's state, so the estimate holds for every
+//! registered model.
+//!
 //! Both maxima come from power iteration (Rayleigh quotients, which approach λ_max from
 //! below, so the estimate errs on the large side by the iteration's residual: 200
 //! iterations from a fixed start vector).
@@ -18,6 +22,7 @@ use crate::md::engine::Engine;
 use crate::md::neighbor::NeighborError;
 
 use super::hessian::contacts;
+use crate::md::contact::ContactState;
 
 const ITERATIONS: usize = 200;
 
@@ -40,20 +45,36 @@ pub fn dt_from_rates(w2: f64, g: f64) -> Option<f64> {
 pub fn extreme_rates(eng: &Engine) -> Result<(f64, f64), NeighborError> {
     let mut e = eng.clone();
     e.refresh_neighbors()?;
-    let cs = contacts(&e.sys, &e.nl, e.ff.law, e.ff.k);
+    let cs = contacts(&e.sys, &e.nl, &e.ff);
     if cs.is_empty() {
         return Ok((0.0, 0.0));
     }
     let n = e.sys.n();
     let blocks: Vec<[[f64; 3]; 3]> = cs.iter().map(|c| c.block()).collect();
+    // The dashpot prefactor of each contact from the damping sub-model, with the state it
+    // reads (overlap, contact radius √(R_eff δ), elastic force, m_eff = m/2).
+    let sys = &e.sys;
+    let damping = e.ff.model.damping;
+    let mut any_damping = false;
     let damp: Vec<[[f64; 3]; 3]> = cs
         .iter()
         .map(|c| {
+            let (ri, rj) = (0.5 * sys.diam[c.i], 0.5 * sys.diam[c.j]);
+            let r_eff = ri * rj / (ri + rj);
+            let (_, coeff) = e.ff.spec.kernel_coeffs(sys.species[c.i], sys.species[c.j]);
+            let st = ContactState {
+                overlap: c.overlap,
+                radius: (r_eff * c.overlap).sqrt(),
+                f_el: c.f,
+                m_eff: 0.5 * sys.mass,
+            };
+            let eta = damping.prefactor(coeff, &st);
+            any_damping |= eta > 0.0;
             let nv = [c.rij[0] / c.r, c.rij[1] / c.r, c.rij[2] / c.r];
             let mut b = [[0.0; 3]; 3];
             for p in 0..3 {
                 for q in 0..3 {
-                    b[p][q] = e.ff.eta * nv[p] * nv[q];
+                    b[p][q] = eta * nv[p] * nv[q];
                 }
             }
             b
@@ -61,7 +82,7 @@ pub fn extreme_rates(eng: &Engine) -> Result<(f64, f64), NeighborError> {
         .collect();
     let pairs: Vec<(usize, usize)> = cs.iter().map(|c| (c.i, c.j)).collect();
     let lam_h = power(n, &pairs, &blocks);
-    let lam_c = if e.ff.eta > 0.0 {
+    let lam_c = if any_damping {
         power(n, &pairs, &damp)
     } else {
         0.0

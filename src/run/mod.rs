@@ -68,6 +68,8 @@ pub enum RunError {
         "dt = {dt} is more than twice the estimated stable time step {dt_stable:.4} (largest contact frequency and damping rate of the packing, `docs/physics.md`); use a smaller dt, or --force to run anyway"
     )]
     Unstable { dt: f64, dt_stable: f64 },
+    #[error(transparent)]
+    Contact(#[from] crate::md::contact::SpecError),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -139,11 +141,7 @@ pub enum Progress {
 /// Build the engine of a scene: a random packing (not yet relaxed) or the data file.
 /// Returns the engine and whether it still needs relaxing.
 pub fn initial_engine(scene: &ValidScene) -> Result<(Engine, bool), RunError> {
-    let ff = ForceField {
-        law: scene.law(),
-        k: scene.k,
-        eta: scene.eta,
-    };
+    let spec = scene.contact();
     match scene.start() {
         Start::File(path) => {
             let data = read_data(path)?;
@@ -162,10 +160,12 @@ pub fn initial_engine(scene: &ValidScene) -> Result<(Engine, bool), RunError> {
                     ];
                 }
             }
+            let ff = ForceField::from_spec(spec, sys.species_diameters.len())?;
             Ok((Engine::new(sys, ff, scene.neighbor.skin), false))
         }
         &Start::Random { n, phi, .. } => {
             let sys = random_system(n, phi, &scene.species.diameters, scene.seed);
+            let ff = ForceField::from_spec(spec, sys.species_diameters.len())?;
             Ok((Engine::new(sys, ff, scene.neighbor.skin), true))
         }
     }
@@ -229,6 +229,8 @@ pub struct RunSummary {
     /// the stability estimate).
     pub warnings: Vec<String>,
     pub scene: Scene,
+    /// The contact model and its coefficients as the engine used them.
+    pub contact: crate::md::contact::ContactSpec,
     pub n: usize,
     pub phi: f64,
     pub box_l: f64,
@@ -303,7 +305,8 @@ pub fn resume(
             sp.display()
         )));
     }
-    let mut eng = Engine::new(cp.sys, force_field(&scene), scene.neighbor.skin);
+    let ff = ForceField::from_spec(scene.contact(), cp.sys.species_diameters.len())?;
+    let mut eng = Engine::new(cp.sys, ff, scene.neighbor.skin);
     eng.nl = cp.nl;
     eng.force = cp.force;
     eng.offset0 = cp.offset0;
@@ -348,14 +351,6 @@ pub fn resume(
     })
 }
 
-fn force_field(scene: &ValidScene) -> ForceField {
-    ForceField {
-        law: scene.law(),
-        k: scene.k,
-        eta: scene.eta,
-    }
-}
-
 fn fresh(
     scene: &ValidScene,
     scene_hash: u64,
@@ -366,13 +361,11 @@ fn fresh(
 ) -> Result<RunSummary, RunError> {
     let (mut eng, prep) = relax_start(scene, start, progress)?;
     let title = format!(
-        "granshear {ENGINE_VERSION}, scene \"{}\": N = {}, phi = {}, Delta = {}, k = {}, eta = {}, dt = {}",
+        "granshear {ENGINE_VERSION}, scene \"{}\": N = {}, phi = {}, {}, dt = {}",
         scene.name,
         eng.sys.n(),
         eng.sys.phi(),
-        scene.delta,
-        scene.k,
-        scene.eta,
+        contact_title(&scene.contact_spec()),
         scene.dt
     );
     let mut warnings = Vec::new();
@@ -445,4 +438,29 @@ fn fresh(
             progress,
         },
     )
+}
+
+/// The contact model in output headers: the paper's laws as they always read
+/// (`Delta = 1, k = 1, eta = 1`), any other model by name and coefficients.
+fn contact_title(spec: &crate::md::contact::ContactSpec) -> String {
+    let delta = spec.model.normal.delta();
+    if spec
+        == &crate::md::contact::ContactSpec::paper(
+            spec.model.normal,
+            spec.normal_coeffs[0],
+            spec.damping_coeff,
+        )
+        && spec.model.normal.info().coeffs.len() == 1
+    {
+        format!(
+            "Delta = {delta}, k = {}, eta = {}",
+            spec.normal_coeffs[0], spec.damping_coeff
+        )
+    } else {
+        format!(
+            "Delta = {delta}, contact = {}, {}",
+            spec.model,
+            spec.coeffs_in_words()
+        )
+    }
 }

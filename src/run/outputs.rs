@@ -322,7 +322,7 @@ impl Observer for RunTable {
                 let mut row = RunRow::new(
                     s.phi,
                     st.gamma0,
-                    f.scene.delta,
+                    f.scene.delta(),
                     s.n as u64,
                     f.scene.seed,
                     st.omega,
@@ -337,6 +337,8 @@ impl Observer for RunTable {
                 row.cycles = Some(st.cycles - st.warmup);
                 row.source = Some("granshear".into());
                 row.phi_nominal = f.scene.phi;
+                row.contact_model = Some(f.eng.ff.model.to_string());
+                row.contact_coeffs = Some(f.eng.ff.spec.coeffs_in_words().replace(',', ";"));
                 row
             })
             .collect();

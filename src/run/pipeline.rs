@@ -393,6 +393,7 @@ impl RunSummary {
             failure,
             warnings: sh.warnings.clone(),
             scene: sh.scene.scene().clone(),
+            contact: (*sh.eng.ff.spec).clone(),
             n,
             phi: sh.eng.sys.phi(),
             box_l: sh.eng.sys.space.l,

@@ -34,7 +34,7 @@ use serde::{Deserialize, Serialize};
 use crate::analysis::column_key;
 use crate::analysis::table::PROVENANCE_COLUMNS;
 use crate::io::atomic::write_string_atomic;
-use crate::md::contact::ContactLaw;
+use crate::md::contact::Normal;
 use crate::run::scene::{Scene, SceneError, ValidScene};
 use crate::run::{self, Progress};
 use crate::shear::protocol::Schedule;
@@ -544,7 +544,7 @@ pub fn parse_sweep(text: &str, origin: &Path) -> Result<Manifest, SweepError> {
         ));
     }
 
-    let deltas = axes.delta.clone().unwrap_or_else(|| vec![template.delta]);
+    let deltas = axes.delta.clone().unwrap_or_else(|| vec![template.delta()]);
     let ns: Vec<Option<u64>> = axes.n.as_ref().map_or_else(
         || vec![template.n],
         |v| v.iter().map(|&x| Some(x)).collect(),
@@ -574,7 +574,9 @@ pub fn parse_sweep(text: &str, origin: &Path) -> Result<Manifest, SweepError> {
                         for (j, &g) in gamma_points.iter().enumerate() {
                             let index = runs.len();
                             let mut sc = template.clone();
-                            sc.delta = delta;
+                            if axes.delta.is_some() {
+                                sc.delta = Some(delta);
+                            }
                             sc.n = n;
                             sc.phi = phi;
                             let seed = sample
@@ -1239,6 +1241,10 @@ fn contact_model(summary: &serde_json::Value) -> Option<String> {
     if let Some(s) = summary.get("contact_model").and_then(|v| v.as_str()) {
         return Some(s.to_string());
     }
+    // The run summary's contact spec (`md::contact` registry name).
+    if let Some(s) = summary.pointer("/contact/model").and_then(|v| v.as_str()) {
+        return Some(s.to_string());
+    }
     match summary.pointer("/scene/contact") {
         Some(serde_json::Value::String(s)) => return Some(s.clone()),
         Some(serde_json::Value::Object(o)) => {
@@ -1248,11 +1254,7 @@ fn contact_model(summary: &serde_json::Value) -> Option<String> {
         _ => {}
     }
     let delta = summary.pointer("/scene/delta")?.as_f64()?;
-    let law = match ContactLaw::from_delta(delta)? {
-        ContactLaw::Hooke => "hooke",
-        ContactLaw::Hertz => "hertz",
-    };
-    Some(format!("{law}/velocity"))
+    Some(format!("{}/velocity", Normal::from_delta(delta)?.name()))
 }
 
 /// A table cell: no commas, quotes or line breaks (provenance text is free-form).

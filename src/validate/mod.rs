@@ -25,7 +25,7 @@ use crate::lammps::deck::{lammps_version, write_deck};
 use crate::lammps::{
     coeffs_include, find_lmp, read_lammps_trace, run_lmp, DeckParams, LammpsError,
 };
-use crate::md::contact::ContactLaw;
+use crate::md::contact::{ContactModel, ContactSpec, Normal};
 use crate::run::scene::{
     IntegratorKind, NeighborCfg, OutputCfg, PrepMethod, Preparation, Scene, Species, StageCfg,
 };
@@ -63,7 +63,8 @@ pub enum Amplitude {
 #[derive(Debug, Clone, Serialize)]
 pub struct Case {
     pub name: String,
-    pub law: ContactLaw,
+    /// The contact model and its coefficients, run identically by both codes.
+    pub contact: ContactSpec,
     pub protocol: Waveform,
     pub phi: f64,
     pub gamma0: f64,
@@ -74,11 +75,19 @@ pub struct Case {
     pub convergence: bool,
 }
 
-fn law_name(l: ContactLaw) -> &'static str {
-    match l {
-        ContactLaw::Hooke => "hooke",
-        ContactLaw::Hertz => "hertz",
+/// The prefix of a case name: the paper's laws by their normal name (`hooke_…`, as the
+/// report has always named them), any other model as `NORMAL-DAMPING` with '/' → '-'.
+pub fn model_label(spec: &ContactSpec) -> String {
+    if spec == &ContactSpec::paper(spec.model.normal, 1.0, 1.0) {
+        spec.model.normal.name().to_string()
+    } else {
+        spec.model.to_string().replace('/', "-")
     }
+}
+
+/// The paper's law of a normal model: k = 1, η = 1, velocity damping.
+fn paper(law: Normal) -> ContactSpec {
+    ContactSpec::paper(law, 1.0, 1.0)
 }
 
 /// The cases of `--quick` (the CI set) or `--full`.
@@ -87,16 +96,16 @@ pub fn cases(full: bool) -> Vec<Case> {
     let sizes: &[usize] = if full { &[256, 1000] } else { &[256] };
     let small = [(0.66, 1e-5), (0.70, 1e-4)];
     for &n in sizes {
-        for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+        for law in [Normal::Hooke, Normal::Hertz] {
             for protocol in [Waveform::Cosine, Waveform::Sine] {
                 for &(phi, g0) in &small {
                     v.push(Case {
                         name: format!(
                             "{}_{}_phi{phi}_g{g0:e}_n{n}",
-                            law_name(law),
+                            model_label(&paper(law)),
                             protocol.name()
                         ),
-                        law,
+                        contact: paper(law),
                         protocol,
                         phi,
                         gamma0: g0,
@@ -109,10 +118,10 @@ pub fn cases(full: bool) -> Vec<Case> {
             }
         }
     }
-    let large: Vec<(ContactLaw, Waveform, f64, usize)> = if full {
+    let large: Vec<(Normal, Waveform, f64, usize)> = if full {
         let mut l = Vec::new();
         for &n in sizes {
-            for law in [ContactLaw::Hooke, ContactLaw::Hertz] {
+            for law in [Normal::Hooke, Normal::Hertz] {
                 for protocol in [Waveform::Cosine, Waveform::Sine] {
                     for g0 in [1e-2, 1e-1] {
                         l.push((law, protocol, g0, n));
@@ -122,12 +131,16 @@ pub fn cases(full: bool) -> Vec<Case> {
         }
         l
     } else {
-        vec![(ContactLaw::Hooke, Waveform::Cosine, 1e-2, 256)]
+        vec![(Normal::Hooke, Waveform::Cosine, 1e-2, 256)]
     };
     for (law, protocol, g0, n) in large {
         v.push(Case {
-            name: format!("{}_{}_phi0.66_g{g0:e}_n{n}", law_name(law), protocol.name()),
-            law,
+            name: format!(
+                "{}_{}_phi0.66_g{g0:e}_n{n}",
+                model_label(&paper(law)),
+                protocol.name()
+            ),
+            contact: paper(law),
             protocol,
             phi: 0.66,
             gamma0: g0,
@@ -138,6 +151,36 @@ pub fn cases(full: bool) -> Vec<Case> {
         });
     }
     v
+}
+
+/// The cases of `--model NORMAL/DAMPING` (registry default coefficients): a small
+/// amplitude (γ₀ = 1e-5, φ = 0.66, cosine, one seed) and a large one (γ₀ = 1e-2, 8
+/// seeds), N = 256, in the LAMMPS-order mode and the SLLOD mode at Δt = 0.2. A model with
+/// no LAMMPS equivalent is an error (its registry entry says so).
+pub fn model_cases(model: ContactModel) -> Result<Vec<Case>, ValidateError> {
+    if !model.in_lammps() {
+        return Err(LammpsError::NoEquivalent {
+            model: model.to_string(),
+        }
+        .into());
+    }
+    let contact = ContactSpec::with_defaults(model);
+    let label = model_label(&contact);
+    let mk = |g0: f64, kind: Amplitude, seeds: Vec<u64>| Case {
+        name: format!("{label}_cosine_phi0.66_g{g0:e}_n256"),
+        contact: contact.clone(),
+        protocol: Waveform::Cosine,
+        phi: 0.66,
+        gamma0: g0,
+        n: 256,
+        kind,
+        seeds,
+        convergence: false,
+    };
+    Ok(vec![
+        mk(1e-5, Amplitude::Small, vec![1]),
+        mk(1e-2, Amplitude::Large, (1..=8).collect()),
+    ])
 }
 
 /// Comparison of one granshear trace with one LAMMPS trace.
@@ -222,6 +265,8 @@ pub struct Options {
     pub lmp: PathBuf,
     /// Only cases whose name contains this.
     pub filter: Option<String>,
+    /// Run the cases of this model (`model_cases`) instead of the paper's set.
+    pub model: Option<ContactModel>,
 }
 
 impl Options {
@@ -239,6 +284,7 @@ impl Options {
             work: abs(work)?,
             lmp,
             filter: None,
+            model: None,
         })
     }
 }
@@ -257,13 +303,14 @@ fn io_err(p: &Path) -> impl FnOnce(std::io::Error) -> ValidateError + '_ {
 }
 
 fn base_scene(case: &Case, seed: u64) -> Scene {
-    Scene {
+    let mut s = Scene {
         name: format!("{}_s{seed}", case.name),
         n: Some(case.n as u64),
         phi: Some(case.phi),
-        delta: case.law.delta(),
-        k: 1.0,
-        eta: 1.0,
+        delta: None,
+        k: None,
+        eta: None,
+        contact: None,
         dt: 0.2,
         seed,
         integrator: IntegratorKind::Sllod,
@@ -287,7 +334,9 @@ fn base_scene(case: &Case, seed: u64) -> Scene {
             sort: true,
         },
         failure: Default::default(),
-    }
+    };
+    s.set_contact(&case.contact);
+    s
 }
 
 /// A granshear run of the case from `data` at time step `dt`.
@@ -354,7 +403,7 @@ fn lammps_run(
     let out = dir.join("trace.txt");
     let params = DeckParams {
         data: data.to_path_buf(),
-        law: case.law,
+        model: case.contact.model,
         coeffs: coeffs.to_path_buf(),
         gamma0: case.gamma0,
         omega: st.omega,
@@ -432,8 +481,12 @@ pub fn run_all(
 ) -> Result<Vec<CaseResult>, ValidateError> {
     std::fs::create_dir_all(&opts.work).map_err(io_err(&opts.work))?;
     let mut results = Vec::new();
-    let mut ablation_done = false;
-    for case in cases(opts.full) {
+    let mut ablation_done = opts.model.is_some();
+    let list = match opts.model {
+        Some(m) => model_cases(m)?,
+        None => cases(opts.full),
+    };
+    for case in list {
         if let Some(f) = &opts.filter {
             if !case.name.contains(f.as_str()) {
                 continue;
@@ -460,7 +513,7 @@ pub fn run_all(
             let coeffs = dir.join("coeffs.in");
             crate::io::atomic::write_string_atomic(
                 &coeffs,
-                &coeffs_include(case.law, 1.0, 1.0, &eng.sys.species_diameters),
+                &coeffs_include(&case.contact, &eng.sys.species_diameters)?,
             )
             .map_err(io_err(&coeffs))?;
             let lam = lammps_run(
