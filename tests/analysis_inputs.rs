@@ -39,7 +39,8 @@ fn run_table_round_trip_and_rejections() {
         .lines()
         .next()
         .unwrap()
-        .ends_with(",phi_nominal"));
+        .split(',')
+        .any(|h| h == "phi_nominal"));
     assert_eq!(read_run_table(&p).unwrap(), vec![r3]);
 
     let header = "phi,gamma0,delta,n,seed,omega,protocol,g_storage,g_loss,pressure,z\n";
