@@ -27,6 +27,17 @@ pub fn stable_dt(eng: &Engine) -> Result<Option<f64>, NeighborError> {
     Ok(dt_from_rates(w2, g))
 }
 
+/// `Δt_s` for an integrator: `centred` (the trapezoidal dashpot, `integrate::trapezoid`)
+/// is stable for `ω²Δt² < 4` whatever the damping, the lagged explicit ones as above.
+pub fn stable_dt_for(eng: &Engine, centred: bool) -> Result<Option<f64>, NeighborError> {
+    let (w2, g) = extreme_rates(eng)?;
+    Ok(if centred {
+        dt_from_rates(w2, 0.0)
+    } else {
+        dt_from_rates(w2, g)
+    })
+}
+
 /// `Δt_s` from ω²_max and γ_max.
 pub fn dt_from_rates(w2: f64, g: f64) -> Option<f64> {
     if w2 <= 0.0 {

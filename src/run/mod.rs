@@ -23,7 +23,7 @@ use crate::io::atomic::write_string_atomic;
 use crate::io::data::{read_data, DataError};
 use crate::md::engine::Engine;
 use crate::md::forces::ForceField;
-use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
+use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper, TrapezoidLeapfrog};
 use crate::md::neighbor::NeighborError;
 use crate::md::order::Reorder;
 use crate::md::par::on_pool;
@@ -378,7 +378,8 @@ fn fresh(
         scene.dt
     );
     let mut warnings = Vec::new();
-    let dt_stable = crate::modulus::stability::stable_dt(&eng)?;
+    let centred = scene.integrator == IntegratorKind::Trapezoid;
+    let dt_stable = crate::modulus::stability::stable_dt_for(&eng, centred)?;
     if let Some(s) = dt_stable {
         if scene.dt > 2.0 * s && !opts.force {
             return Err(RunError::Unstable {
@@ -401,6 +402,7 @@ fn fresh(
     let integ = match scene.integrator {
         IntegratorKind::Sllod => Stepper::Sllod(SllodLeapfrog::new()),
         IntegratorKind::Lammps => Stepper::Lammps(LammpsVerlet::new(scene.lammps_body_force)),
+        IntegratorKind::Trapezoid => Stepper::Trapezoid(TrapezoidLeapfrog::new()),
     };
     let mut outputs = outputs::standard(out_dir, scene);
     {

@@ -51,6 +51,9 @@ pub enum IntegratorKind {
     /// remap v`, the SLLOD body force of `fix addforce` (unless `lammps_body_force = false`),
     /// LAMMPS' re-neighbouring test. For step-by-step comparison with LAMMPS.
     Lammps,
+    /// The SLLOD leapfrog with a time-centred dashpot (`integrate::TrapezoidLeapfrog`):
+    /// one sparse solve per step; the paper's velocity damping −η v_n only.
+    Trapezoid,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -5,13 +5,18 @@
 //!   peculiar momenta, the default;
 //! - [`LammpsVerlet`] (`lammps.rs`): LAMMPS' velocity Verlet with `fix deform … remap v` and
 //!   the SLLOD body force of `fix addforce`, step for step in LAMMPS' own order, on lab-frame
-//!   momenta, so that a trajectory can be compared with LAMMPS to round-off.
+//!   momenta, so that a trajectory can be compared with LAMMPS to round-off;
+//! - [`TrapezoidLeapfrog`] (`trapezoid.rs`): the SLLOD leapfrog with a time-centred
+//!   dashpot, one sparse SPD solve per step (second order in the damping, stable for
+//!   `ωΔt < 2` whatever the damping rate).
 
 mod lammps;
 mod sllod;
+mod trapezoid;
 
 pub use lammps::LammpsVerlet;
 pub use sllod::SllodLeapfrog;
+pub use trapezoid::TrapezoidLeapfrog;
 
 use crate::md::engine::Engine;
 use crate::md::forces::PairSums;
@@ -77,6 +82,7 @@ impl StepObs {
 pub enum Stepper {
     Sllod(SllodLeapfrog),
     Lammps(LammpsVerlet),
+    Trapezoid(TrapezoidLeapfrog),
 }
 
 impl Stepper {
@@ -90,6 +96,7 @@ impl Stepper {
         match self {
             Self::Sllod(s) => s.step(eng, sched, n, 0.0),
             Self::Lammps(s) => s.step(eng, sched, n),
+            Self::Trapezoid(s) => s.step(eng, sched, n),
         }
     }
 
@@ -97,7 +104,7 @@ impl Stepper {
     /// drifted to n + 1, LAMMPS' Verlet ends at n.
     pub fn state_step(&self, n: u64) -> u64 {
         match self {
-            Self::Sllod(_) => n + 1,
+            Self::Sllod(_) | Self::Trapezoid(_) => n + 1,
             Self::Lammps(_) => n,
         }
     }
@@ -111,7 +118,7 @@ impl Stepper {
     ) -> Vec<[f64; 3]> {
         let inv_m = 1.0 / eng.sys.mass;
         match self {
-            Self::Sllod(_) => {
+            Self::Sllod(_) | Self::Trapezoid(_) => {
                 // Peculiar momenta at the half step after the last drift: add γ̇_{n+1/2} y.
                 let rate = if done > 0 {
                     (sched.strain(done as f64) - sched.strain(done as f64 - 1.0)) / sched.dt()

@@ -1,0 +1,439 @@
+//! SLLOD leapfrog with a time-centred (trapezoidal) dashpot.
+//!
+//! The explicit integrators hand the dashpot (Eq. Fdis) the half-step-old velocity
+//! `v_{n−1/2}`, which makes the dissipation first order in Δt (two-grain restitution
+//! 0.0105–0.0176 at Δt = 0.2 against the exact e^(−π) = 0.0432) and bounds the stable step
+//! by `γΔt < 2`, `ω²Δt² + 2γΔt < 4`. Here the dashpot sees the time-centred velocity
+//! `v_n = (v_{n−1/2} + v_{n+1/2})/2`, which is second order on a persistent contact and,
+//! for a mode `ẍ + γẋ + ω²x = 0`, stable iff `ω²Δt² < 4` whatever γ (the characteristic
+//! polynomial `(1 + γΔt/2) z² − (2 − ω²Δt²) z + (1 − γΔt/2)` has both roots inside the unit
+//! circle exactly then). Only the paper's velocity damping `−η v_n n` (Eq. Fdis) is
+//! supported: its force is linear in the velocities, so each step is one linear solve.
+//!
+//! One step from `r_n`, `p_{n−1/2}` (peculiar momenta, as in `sllod.rs`):
+//!
+//! 1. Elastic forces `F_n` from `r_n` (dashpot off), contacts `c = (i, j, n_c, r_ij)`.
+//! 2. Half the SLLOD rotation `p_x −= (Δγ_kick/2) p_y` (exact for `ṗ_x = −γ̇ p_y`, since
+//!    p_y does not change under it): `p*`.
+//! 3. Kick with the time-centred dashpot. With the dashpot matrix
+//!    `C = Σ_c η (e_i − e_j)(e_i − e_j)ᵀ ⊗ n_c n_cᵀ` and the streaming part of the relative
+//!    normal velocity at the centred rate `γ̇_c = (γ̇_{n−1/2} + γ̇_{n+1/2})/2`, the new
+//!    momenta `u` solve the sparse SPD system
+//!    `(I + Δt/(2m) C) u = p* + Δt F_n − Δt/(2m) C p* − Δt η Σ_c ±n_c (n_c,x y_ij γ̇_c)`,
+//!    i.e. `(M + Δt/2·C) v = r` in velocities, by conjugate gradients.
+//! 4. The other half of the SLLOD rotation with the new `p_y`: `p_{n+1/2}`. Steps 2–4
+//!    together apply the SLLOD term `−(Δγ/2)(p_y,old + p_y,new)` of `sllod.rs`; the
+//!    dashpot's midpoint differs from `(p_{n−1/2} + p_{n+1/2})/2` by `O(Δγ Δp)`.
+//! 5. Observables and drift exactly as in `sllod.rs` (so an affine configuration without
+//!    peculiar forces stays exactly affine); the virial includes the dashpot forces of the
+//!    solve.
+//!
+//! **Determinism.** Every parallel loop uses the chunking of `md::par`; each contact's
+//! scalar is computed independently, each grain gathers its contacts in contact order,
+//! and every dot product of CG is summed within fixed chunks whose partials are added in
+//! chunk order. The iterates, hence the stopping step, are bit-identical for any thread
+//! count.
+
+use rayon::prelude::*;
+
+use super::{StepObs, StrainPath};
+use crate::md::engine::Engine;
+use crate::md::neighbor::{code_of, NeighborError};
+use crate::md::par::{self, CHUNK, MIN_TASK_CHUNKS};
+
+/// CG stops when `|r| ≤ CG_TOL |b|` (b: right-hand side, of the size of the momenta).
+const CG_TOL: f64 = 1e-13;
+/// A cap far above what the system needs (its condition number is at most
+/// `1 + Δt λ_max(C)/(2m)`, a few tens at η = 10, Δt = 0.5).
+const CG_MAX_ITER: usize = 2000;
+
+/// One touching pair for the solve.
+#[derive(Debug, Clone, Copy, Default)]
+struct Pair {
+    i: u32,
+    j: u32,
+    n: [f64; 3],
+    rij: [f64; 3],
+}
+
+/// The trapezoidal-dashpot SLLOD leapfrog (module docs). Holds per-step scratch and the
+/// CG work counters (the cost the accuracy study charts).
+#[derive(Debug, Default, Clone, serde::Serialize, serde::Deserialize)]
+pub struct TrapezoidLeapfrog {
+    /// CG iterations summed over all steps taken.
+    pub cg_iterations: u64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Largest relative CG residual `|r|/|b|` at exit seen so far.
+    pub worst_residual: f64,
+    #[serde(skip)]
+    s: Scratch,
+}
+
+#[derive(Debug, Default, Clone)]
+struct Scratch {
+    pairs: Vec<Pair>,
+    /// Per contact scalar of the pair pass.
+    sc: Vec<f64>,
+    /// Incidence: grain i's contacts are `inc[inc_start[i]..inc_start[i+1]]`, each
+    /// `2·c + (1 if i is the pair's j)`, in contact order.
+    inc_start: Vec<u32>,
+    inc: Vec<u32>,
+    fill: Vec<u32>,
+    old: Vec<[f64; 3]>,
+    b: Vec<[f64; 3]>,
+    r: Vec<[f64; 3]>,
+    d: Vec<[f64; 3]>,
+    q: Vec<[f64; 3]>,
+    dots: Vec<f64>,
+    kin: Vec<[f64; 6]>,
+    vir: Vec<[f64; 6]>,
+}
+
+impl TrapezoidLeapfrog {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Mean CG iterations per step so far.
+    pub fn mean_cg_iterations(&self) -> f64 {
+        if self.steps == 0 {
+            0.0
+        } else {
+            self.cg_iterations as f64 / self.steps as f64
+        }
+    }
+
+    /// Advance the engine from step `n` to `n + 1` under `sched`. Returns the observables
+    /// at t_n.
+    pub fn step(
+        &mut self,
+        eng: &mut Engine,
+        sched: &impl StrainPath,
+        n: u64,
+    ) -> Result<StepObs, NeighborError> {
+        let dt = sched.dt();
+        let nf = n as f64;
+        let [g_n, rate_n, _] = sched.eval(nf);
+        eng.set_strain(g_n);
+        eng.refresh_neighbors()?;
+        let mut pair = eng.compute_forces(0.0, 0.0, 0.0);
+        let g_next = sched.strain(nf + 1.0);
+        let rate_old = if n == 0 {
+            rate_n
+        } else {
+            (g_n - sched.strain(nf - 1.0)) / dt
+        };
+        let rate_c = 0.5 * (rate_old + (g_next - g_n) / dt);
+        let dg_kick = sched.strain(nf + 0.5) - sched.strain(nf - 0.5);
+        let dg_drift = g_next - g_n;
+        let m = eng.sys.mass;
+        let inv_m = 1.0 / m;
+        let eta = eng.ff.eta;
+        let n_atoms = eng.sys.n();
+        let s = &mut self.s;
+        gather_contacts(eng, s);
+        let nc = s.pairs.len();
+
+        // Keep p_{n−1/2} in `old`; p* (half SLLOD rotation) in place.
+        s.old.clear();
+        s.old.extend_from_slice(&eng.sys.mom);
+        s.b.resize(n_atoms, [0.0; 3]);
+        s.r.resize(n_atoms, [0.0; 3]);
+        s.d.resize(n_atoms, [0.0; 3]);
+        s.q.resize(n_atoms, [0.0; 3]);
+        s.sc.resize(nc, 0.0);
+        let half = 0.5 * dg_kick;
+        for p in eng.sys.mom.iter_mut() {
+            p[0] -= half * p[1];
+        }
+        // Right-hand side: b = p* + Δt F − Δt η Σ ±n (n·(p*_i − p*_j)/(2m) + γ̇_c y n_x).
+        let kd = dt * eta * 0.5 * inv_m;
+        pair_pass(&s.pairs, &eng.sys.mom, kd, dt * eta * rate_c, &mut s.sc);
+        {
+            let (mom, force) = (&eng.sys.mom, &eng.force);
+            gather(&s.inc_start, &s.inc, &s.pairs, &s.sc, -1.0, &mut s.b, |i| {
+                let (p, f) = (mom[i], force[i]);
+                [p[0] + dt * f[0], p[1] + dt * f[1], p[2] + dt * f[2]]
+            });
+        }
+        // Solve (I + kd Σ ...) u = b, u in eng.sys.mom, starting from u = b.
+        eng.sys.mom.copy_from_slice(&s.b);
+        let (its, res) = cg(s, &mut eng.sys.mom, kd);
+        self.cg_iterations += its as u64;
+        self.steps += 1;
+        self.worst_residual = self.worst_residual.max(res);
+
+        // Dashpot forces of the solve: scalar η (n·(p* + u)_ij/(2m) + γ̇_c y n_x) per
+        // contact. p* is recovered from p_{n−1/2} (in `old`).
+        for (o, b) in s.old.iter().zip(s.b.iter_mut()) {
+            *b = [o[0] - half * o[1], o[1], o[2]];
+        }
+        for (b, u) in s.b.iter_mut().zip(&eng.sys.mom) {
+            *b = [b[0] + u[0], b[1] + u[1], b[2] + u[2]];
+        }
+        pair_pass(&s.pairs, &s.b, 0.5 * eta * inv_m, eta * rate_c, &mut s.sc);
+        s.vir.resize(nc.div_ceil(CHUNK), [0.0; 6]);
+        s.pairs
+            .par_chunks(CHUNK)
+            .zip(s.sc.par_chunks(CHUNK))
+            .zip(s.vir.par_iter_mut())
+            .with_min_len(MIN_TASK_CHUNKS)
+            .for_each(|((pc, sc), v)| {
+                let mut w = [0.0; 6];
+                for (p, &f) in pc.iter().zip(sc) {
+                    let fv = [-f * p.n[0], -f * p.n[1], -f * p.n[2]];
+                    let r = p.rij;
+                    w[0] += r[0] * fv[0];
+                    w[1] += r[1] * fv[1];
+                    w[2] += r[2] * fv[2];
+                    w[3] += r[0] * fv[1];
+                    w[4] += r[0] * fv[2];
+                    w[5] += r[1] * fv[2];
+                }
+                *v = w;
+            });
+        for v in &s.vir {
+            for c in 0..6 {
+                pair.virial[c] += v[c];
+            }
+        }
+        // Total force (elastic + dashpot) for anyone reading `eng.force` after the step.
+        {
+            let (inc_start, inc, pairs, sc) = (&s.inc_start, &s.inc, &s.pairs, &s.sc);
+            par::chunks_mut(&mut eng.force)
+                .enumerate()
+                .for_each(|(c, fch)| {
+                    for (k, f) in fch.iter_mut().enumerate() {
+                        let i = c * CHUNK + k;
+                        let a = incident(inc_start, inc, pairs, sc, i);
+                        f[0] -= a[0];
+                        f[1] -= a[1];
+                        f[2] -= a[2];
+                    }
+                });
+        }
+
+        // Second half of the SLLOD rotation, observables, drift (as in sllod.rs).
+        s.kin.resize(n_atoms.div_ceil(CHUNK), [0.0; 6]);
+        par::chunks_mut(&mut eng.sys.mom)
+            .zip(eng.sys.pos.par_chunks_mut(CHUNK))
+            .zip(s.old.par_chunks(CHUNK))
+            .zip(s.kin.par_iter_mut())
+            .for_each(|(((pc, rc), oc), part)| {
+                par::mark_worker();
+                let mut k = [0.0; 6];
+                for ((p, r), old) in pc.iter_mut().zip(rc.iter_mut()).zip(oc) {
+                    p[0] -= half * p[1];
+                    let h = [
+                        0.5 * (old[0] + p[0]),
+                        0.5 * (old[1] + p[1]),
+                        0.5 * (old[2] + p[2]),
+                    ];
+                    k[0] += h[0] * h[0];
+                    k[1] += h[1] * h[1];
+                    k[2] += h[2] * h[2];
+                    k[3] += h[0] * h[1];
+                    k[4] += h[0] * h[2];
+                    k[5] += h[1] * h[2];
+                    let y_new = r[1] + dt * p[1] * inv_m;
+                    r[0] += dt * p[0] * inv_m + dg_drift * 0.5 * (r[1] + y_new);
+                    r[1] = y_new;
+                    r[2] += dt * p[2] * inv_m;
+                }
+                *part = k;
+            });
+        let mut kin = [0.0; 6];
+        for p in &s.kin {
+            for c in 0..6 {
+                kin[c] += p[c] * inv_m;
+            }
+        }
+        eng.set_strain(g_next);
+        Ok(StepObs {
+            step: n,
+            t: nf * dt,
+            gamma: g_n,
+            gamma_dot: rate_n,
+            pair,
+            kinetic: kin,
+            volume: eng.sys.space.volume(),
+            n: n_atoms,
+        })
+    }
+}
+
+/// Touching pairs of the current neighbour list (list order) and the grain→contact
+/// incidence, into reused buffers.
+fn gather_contacts(eng: &Engine, s: &mut Scratch) {
+    let sys = &eng.sys;
+    let shift = eng.nl.shift_table(&sys.space);
+    s.pairs.clear();
+    for (i, j, img) in eng.nl.pairs() {
+        let sh = shift[code_of(img) as usize];
+        let rij = [
+            sys.pos[i][0] - sys.pos[j][0] - sh[0],
+            sys.pos[i][1] - sys.pos[j][1] - sh[1],
+            sys.pos[i][2] - sys.pos[j][2] - sh[2],
+        ];
+        let rsq = rij[0] * rij[0] + rij[1] * rij[1] + rij[2] * rij[2];
+        let dij = 0.5 * (sys.diam[i] + sys.diam[j]);
+        if rsq >= dij * dij {
+            continue;
+        }
+        let inv = 1.0 / rsq.sqrt();
+        s.pairs.push(Pair {
+            i: i as u32,
+            j: j as u32,
+            n: [rij[0] * inv, rij[1] * inv, rij[2] * inv],
+            rij,
+        });
+    }
+    let n = sys.n();
+    s.inc_start.clear();
+    s.inc_start.resize(n + 1, 0);
+    for p in &s.pairs {
+        s.inc_start[p.i as usize + 1] += 1;
+        s.inc_start[p.j as usize + 1] += 1;
+    }
+    for a in 0..n {
+        s.inc_start[a + 1] += s.inc_start[a];
+    }
+    s.fill.clear();
+    s.fill.extend_from_slice(&s.inc_start[..n]);
+    s.inc.resize(2 * s.pairs.len(), 0);
+    for (c, p) in s.pairs.iter().enumerate() {
+        let (i, j) = (p.i as usize, p.j as usize);
+        s.inc[s.fill[i] as usize] = 2 * c as u32;
+        s.fill[i] += 1;
+        s.inc[s.fill[j] as usize] = 2 * c as u32 + 1;
+        s.fill[j] += 1;
+    }
+}
+
+/// Per contact `sc_c = k n_c·(x_i − x_j) + g n_c,x y_ij`.
+fn pair_pass(pairs: &[Pair], x: &[[f64; 3]], k: f64, g: f64, sc: &mut [f64]) {
+    pairs
+        .par_chunks(CHUNK)
+        .zip(sc.par_chunks_mut(CHUNK))
+        .with_min_len(MIN_TASK_CHUNKS)
+        .for_each(|(pc, scc)| {
+            par::mark_worker();
+            for (p, o) in pc.iter().zip(scc.iter_mut()) {
+                let (a, b) = (&x[p.i as usize], &x[p.j as usize]);
+                let dn = p.n[0] * (a[0] - b[0]) + p.n[1] * (a[1] - b[1]) + p.n[2] * (a[2] - b[2]);
+                *o = k * dn + g * p.n[0] * p.rij[1];
+            }
+        });
+}
+
+/// `Σ_{c ∋ i} ± sc_c n_c` (+ for the pair's i, − for its j), in contact order.
+#[inline]
+fn incident(inc_start: &[u32], inc: &[u32], pairs: &[Pair], sc: &[f64], i: usize) -> [f64; 3] {
+    let mut a = [0.0; 3];
+    for &e in &inc[inc_start[i] as usize..inc_start[i + 1] as usize] {
+        let p = &pairs[(e >> 1) as usize];
+        let v = if e & 1 == 0 {
+            sc[(e >> 1) as usize]
+        } else {
+            -sc[(e >> 1) as usize]
+        };
+        a[0] += v * p.n[0];
+        a[1] += v * p.n[1];
+        a[2] += v * p.n[2];
+    }
+    a
+}
+
+/// `y_i = base(i) + sign Σ_{c ∋ i} ± sc_c n_c`.
+fn gather(
+    inc_start: &[u32],
+    inc: &[u32],
+    pairs: &[Pair],
+    sc: &[f64],
+    sign: f64,
+    y: &mut [[f64; 3]],
+    base: impl Fn(usize) -> [f64; 3] + Sync,
+) {
+    par::chunks_mut(y).enumerate().for_each(|(c, ych)| {
+        par::mark_worker();
+        for (k, out) in ych.iter_mut().enumerate() {
+            let i = c * CHUNK + k;
+            let a = incident(inc_start, inc, pairs, sc, i);
+            let b = base(i);
+            *out = [b[0] + sign * a[0], b[1] + sign * a[1], b[2] + sign * a[2]];
+        }
+    });
+}
+
+/// `Σ a·b` over grains, chunk partials added in chunk order.
+fn dot(a: &[[f64; 3]], b: &[[f64; 3]], parts: &mut Vec<f64>) -> f64 {
+    parts.resize(a.len().div_ceil(CHUNK), 0.0);
+    par::chunks(a)
+        .zip(b.par_chunks(CHUNK))
+        .zip(parts.par_iter_mut())
+        .for_each(|((ac, bc), o)| {
+            *o = ac
+                .iter()
+                .zip(bc)
+                .map(|(x, y)| x[0] * y[0] + x[1] * y[1] + x[2] * y[2])
+                .sum();
+        });
+    parts.iter().sum()
+}
+
+/// Conjugate gradients for `(I + k Σ_c (e_i − e_j)(e_i − e_j)ᵀ ⊗ n nᵀ) u = s.b`, `u` holding
+/// the start vector. Returns (iterations, |r|/|b|).
+fn cg(s: &mut Scratch, u: &mut [[f64; 3]], k: f64) -> (usize, f64) {
+    let Scratch {
+        pairs,
+        sc,
+        inc_start,
+        inc,
+        b,
+        r,
+        d,
+        q,
+        dots,
+        ..
+    } = s;
+    let bb = dot(b, b, dots);
+    if bb == 0.0 || pairs.is_empty() {
+        return (0, 0.0);
+    }
+    let tol2 = CG_TOL * CG_TOL * bb;
+    // r = b − A u.
+    pair_pass(pairs, u, k, 0.0, sc);
+    gather(inc_start, inc, pairs, sc, 1.0, q, |i| u[i]);
+    for ((ri, bi), qi) in r.iter_mut().zip(b.iter()).zip(q.iter()) {
+        *ri = [bi[0] - qi[0], bi[1] - qi[1], bi[2] - qi[2]];
+    }
+    d.copy_from_slice(r);
+    let mut rr = dot(r, r, dots);
+    let mut it = 0;
+    while rr > tol2 && it < CG_MAX_ITER {
+        pair_pass(pairs, d, k, 0.0, sc);
+        {
+            let dd = &*d;
+            gather(inc_start, inc, pairs, sc, 1.0, q, |i| dd[i]);
+        }
+        let dq = dot(d, q, dots);
+        let alpha = rr / dq;
+        for ((ui, di), (ri, qi)) in u.iter_mut().zip(d.iter()).zip(r.iter_mut().zip(q.iter())) {
+            for c in 0..3 {
+                ui[c] += alpha * di[c];
+                ri[c] -= alpha * qi[c];
+            }
+        }
+        let rr_new = dot(r, r, dots);
+        let beta = rr_new / rr;
+        rr = rr_new;
+        for (di, ri) in d.iter_mut().zip(r.iter()) {
+            for c in 0..3 {
+                di[c] = ri[c] + beta * di[c];
+            }
+        }
+        it += 1;
+    }
+    (it, (rr / bb).sqrt())
+}
