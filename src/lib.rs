@@ -14,4 +14,5 @@ pub mod plot;
 pub mod prep;
 pub mod run;
 pub mod shear;
+pub mod study;
 pub mod validate;

@@ -160,11 +160,13 @@ fn data_range(panel: &Panel, axis_x: bool) -> (f64, f64) {
         return if log { (1e-3, 1.0) } else { (0.0, 1.0) };
     }
     if log {
-        if hi <= lo {
-            return (lo / 2.0, hi * 2.0);
-        }
-        let f = (hi / lo).powf(0.04);
-        (lo / f, hi * f)
+        // Whole decades: plotters puts log ticks at powers of ten and their multiples
+        // upward from the first power inside the range, so a range that starts past a
+        // power of ten loses the ticks below it (or all of them, within one decade).
+        // (Widened by 1e-9 so that both end decades survive plotters' rounding.)
+        let lo = 10f64.powf((lo.log10() + 1e-9).floor());
+        let hi = 10f64.powf((hi.log10() - 1e-9).ceil()).max(10.0 * lo);
+        (lo * (1.0 - 1e-9), hi * (1.0 + 1e-9))
     } else {
         if hi <= lo {
             let d = if lo == 0.0 { 1.0 } else { lo.abs() * 0.1 };
@@ -386,6 +388,24 @@ pub fn write_figure(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn log_ranges_are_whole_decades() {
+        let p = Panel::new("", "", "")
+            .log_x()
+            .log_y()
+            .with(Series::line("", vec![(0.012, 3e-5), (0.25, 4e-5)]));
+        let (x0, x1) = data_range(&p, true);
+        let (y0, y1) = data_range(&p, false);
+        assert!(
+            (x0 - 0.01).abs() < 1e-15 && (x1 - 1.0).abs() < 1e-12,
+            "{x0} {x1}"
+        );
+        assert!(
+            (y0 - 1e-5).abs() < 1e-18 && (y1 - 1e-4).abs() < 1e-16,
+            "{y0} {y1}"
+        );
+    }
 
     #[test]
     fn draws_linear_and_log_panels() {

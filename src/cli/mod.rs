@@ -7,6 +7,7 @@ mod analysis;
 mod lammps;
 mod modulus;
 mod sim;
+mod study;
 mod validate;
 
 #[derive(Parser)]
@@ -47,6 +48,9 @@ enum Command {
     Model(analysis::ModelCmd),
     /// Compute the linear-response moduli of a configuration.
     Modulus(modulus::ModulusArgs),
+    /// Speed against accuracy and stability per integrator (docs/accuracy/REPORT.md).
+    #[command(subcommand)]
+    Study(study::StudyCmd),
 }
 
 pub fn main() -> ExitCode {
@@ -63,6 +67,7 @@ pub fn main() -> ExitCode {
         Command::Model(c) => analysis::model(c),
         Command::Contacts(a) => analysis::contacts(a),
         Command::Modulus(a) => modulus::run(a),
+        Command::Study(c) => study::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,132 @@
+//! `granshear study accuracy|stability`: the speed–accuracy chart and the stability map
+//! (docs/accuracy/REPORT.md).
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+
+use granshear::study::{self, report, AccuracyCfg, StabilityCfg};
+
+#[derive(Subcommand)]
+pub enum StudyCmd {
+    /// Error of G', G'', P against wall time per cycle for each integrator, and e(dt).
+    Accuracy(StudyArgs),
+    /// Largest stable dt per integrator by bisection, against the bound.
+    Stability(StudyArgs),
+}
+
+#[derive(Args)]
+pub struct StudyArgs {
+    /// The small version (seconds to a minute) instead of the full study (hours).
+    #[arg(long)]
+    pub small: bool,
+    /// Where REPORT.md, the JSON results and figures/ go.
+    #[arg(long, default_value = "docs/accuracy")]
+    pub out: PathBuf,
+    /// Override the number of grains (8 to 100000).
+    #[arg(long)]
+    pub n: Option<usize>,
+    /// Override the packing fractions (comma list, each in 0.5..0.9).
+    #[arg(long, value_delimiter = ',')]
+    pub phi: Option<Vec<f64>>,
+    /// Override the contact exponents (comma list of 1 and 1.5).
+    #[arg(long, value_delimiter = ',')]
+    pub delta: Option<Vec<f64>>,
+    /// Accuracy: override the time steps (comma list, each in 0.001..1).
+    #[arg(long, value_delimiter = ',')]
+    pub dt: Option<Vec<f64>>,
+    /// Accuracy: override the angular frequency ω τ (1e-5..1).
+    #[arg(long)]
+    pub omega: Option<f64>,
+    /// Stability: override the dashpot coefficients (comma list, each in 0.001..1000).
+    #[arg(long, value_delimiter = ',')]
+    pub eta: Option<Vec<f64>>,
+    /// Stability: override the steps of the at-rest test (10 to 10000000).
+    #[arg(long)]
+    pub steps: Option<u64>,
+}
+
+fn check(name: &str, v: &[f64], lo: f64, hi: f64) -> Result<()> {
+    for &x in v {
+        if !(x.is_finite() && (lo..=hi).contains(&x)) {
+            bail!("--{name} {x}: allowed range {lo}..{hi}");
+        }
+    }
+    Ok(())
+}
+
+fn validate(a: &StudyArgs) -> Result<()> {
+    if let Some(n) = a.n {
+        if !(8..=100_000).contains(&n) {
+            bail!("--n {n}: allowed range 8..100000");
+        }
+    }
+    check("phi", a.phi.as_deref().unwrap_or(&[]), 0.5, 0.9)?;
+    check("dt", a.dt.as_deref().unwrap_or(&[]), 0.001, 1.0)?;
+    check("omega", a.omega.as_slice(), 1e-5, 1.0)?;
+    check("eta", a.eta.as_deref().unwrap_or(&[]), 0.001, 1000.0)?;
+    for &d in a.delta.as_deref().unwrap_or(&[]) {
+        if d != 1.0 && d != 1.5 {
+            bail!("--delta {d}: allowed values 1 and 1.5");
+        }
+    }
+    if let Some(s) = a.steps {
+        if !(10..=10_000_000).contains(&s) {
+            bail!("--steps {s}: allowed range 10..10000000");
+        }
+    }
+    Ok(())
+}
+
+pub fn run(c: StudyCmd) -> Result<()> {
+    let log = &mut |l: String| eprintln!("{l}");
+    let out = match c {
+        StudyCmd::Accuracy(a) => {
+            validate(&a)?;
+            let mut cfg = if a.small {
+                AccuracyCfg::small()
+            } else {
+                AccuracyCfg::full()
+            };
+            cfg.n = a.n.unwrap_or(cfg.n);
+            cfg.phis = a.phi.clone().unwrap_or(cfg.phis);
+            cfg.laws = a.delta.clone().unwrap_or(cfg.laws);
+            cfg.dts = a.dt.clone().unwrap_or(cfg.dts);
+            cfg.omega = a.omega.unwrap_or(cfg.omega);
+            let r = granshear::md::par::on_pool(|| study::accuracy(&cfg, log))
+                .context("accuracy study")?;
+            report::save(&a.out, "accuracy.json", &r)?;
+            a.out
+        }
+        StudyCmd::Stability(a) => {
+            validate(&a)?;
+            let mut cfg = if a.small {
+                StabilityCfg::small()
+            } else {
+                StabilityCfg::full()
+            };
+            cfg.n = a.n.unwrap_or(cfg.n);
+            cfg.phis = a.phi.clone().unwrap_or(cfg.phis);
+            cfg.laws = a.delta.clone().unwrap_or(cfg.laws);
+            cfg.etas = a.eta.clone().unwrap_or(cfg.etas);
+            cfg.steps = a.steps.unwrap_or(cfg.steps);
+            let r = granshear::md::par::on_pool(|| study::stability(&cfg, log))
+                .context("stability study")?;
+            report::save(&a.out, "stability.json", &r)?;
+            a.out
+        }
+    };
+    report::write_report(&out, &command_line())?;
+    println!("wrote {}", out.join("REPORT.md").display());
+    Ok(())
+}
+
+/// The command as typed (for the report header).
+fn command_line() -> String {
+    let mut args = std::env::args();
+    args.next();
+    std::iter::once("granshear".to_string())
+        .chain(args)
+        .collect::<Vec<_>>()
+        .join(" ")
+}

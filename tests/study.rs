@@ -1,0 +1,111 @@
+//! The small versions of `granshear study accuracy` and `granshear study stability`
+//! (issue 12), through the CLI, asserting what they measure. Measured on this machine
+//! (N = 128, φ = 0.70, Hooke, ωτ = 0.05, γ0 = 1e-4; stability over η ∈ {0.1, 1, 10},
+//! 2000 steps at rest): sllod G′ errors 5.7e-4, 3.1e-4, 1.4e-4, 7.8e-5 at Δt = 0.2, 0.1,
+//! 0.05, 0.025 (order 0.96); trapezoid 2.2e-5 at Δt = 0.2; sllod stable Δt within
+//! [bound, 1.016 bound] at every η (bounds 0.676, 0.260, 0.0293), trapezoid 0.771–0.783
+//! whatever η (bound 0.771).
+
+use std::process::Command;
+
+fn order(pts: &[(f64, f64)]) -> f64 {
+    let n = pts.len() as f64;
+    let l: Vec<(f64, f64)> = pts.iter().map(|p| (p.0.ln(), p.1.ln())).collect();
+    let (mx, my) = (
+        l.iter().map(|p| p.0).sum::<f64>() / n,
+        l.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    l.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+        / l.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>()
+}
+
+#[test]
+fn small_studies_measure_order_and_stable_dt() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("acc");
+    for which in ["accuracy", "stability"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_granshear"))
+            .args(["study", which, "--small", "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let acc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("accuracy.json")).unwrap()).unwrap();
+    let pts = acc["points"].as_array().unwrap();
+    let err = |m: &str, dt: f64| {
+        pts.iter()
+            .find(|p| p["method"] == m && (p["dt"].as_f64().unwrap() - dt).abs() < 1e-12)
+            .unwrap()["err_g_storage"]
+            .as_f64()
+            .unwrap()
+    };
+    let sllod: Vec<(f64, f64)> = [0.025, 0.05, 0.1, 0.2]
+        .iter()
+        .map(|&dt| (dt, err("sllod", dt)))
+        .collect();
+    let p = order(&sllod);
+    println!("sllod G' errors {sllod:?}, order {p:.3}");
+    assert!((0.8..1.2).contains(&p), "sllod order {p} (measured 0.96)");
+    for w in sllod.windows(2) {
+        assert!(w[0].1 < w[1].1, "sllod error decreases with dt: {sllod:?}");
+    }
+    let t = err("trapezoid", 0.2);
+    assert!(
+        t < err("sllod", 0.2) / 10.0,
+        "trapezoid {t} vs sllod {} at dt = 0.2 (measured 2.2e-5 vs 5.7e-4)",
+        err("sllod", 0.2)
+    );
+    let exact = (-std::f64::consts::PI).exp();
+    for r in acc["restitution"].as_array().unwrap() {
+        if r["method"] == "trapezoid" && r["dt"].as_f64() == Some(0.05) {
+            let m = r["mean"].as_f64().unwrap();
+            assert!((m - exact).abs() < 2e-5, "trapezoid e at dt 0.05: {m}");
+        }
+    }
+
+    let st: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stability.json")).unwrap())
+            .unwrap();
+    let mut seen = 0;
+    for p in st["points"].as_array().unwrap() {
+        let (s, u, b) = (
+            p["dt_stable"].as_f64().unwrap(),
+            p["dt_unstable"].as_f64().unwrap(),
+            p["dt_bound"].as_f64().unwrap(),
+        );
+        let mid = 0.5 * (s + u);
+        println!(
+            "{} eta {}: stable {s} unstable {u} bound {b}",
+            p["method"], p["eta"]
+        );
+        assert!((u - s) / s <= 0.021, "bisection to 2 %");
+        match p["method"].as_str().unwrap() {
+            // Measured within 1.6 % above the bound; asked: within 10 %.
+            "sllod" | "trapezoid" => {
+                assert!((mid / b - 1.0).abs() < 0.1, "{p}");
+                seen += 1;
+            }
+            // LAMMPS' order measured 3–10 % above the same bound.
+            _ => assert!((0.98..1.2).contains(&(mid / b)), "{p}"),
+        }
+    }
+    assert_eq!(seen, 6);
+    let md = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    assert!(md.contains("## Error against cost") && md.contains("## Stability"));
+    assert!(md.contains("commit ") && md.contains("CPU "));
+    assert!(
+        out.join("figures/accuracy.png").exists() && out.join("figures/stability.png").exists()
+    );
+}
+
+#[test]
+fn bad_study_options_are_refused() {
+    let o = Command::new(env!("CARGO_BIN_EXE_granshear"))
+        .args(["study", "accuracy", "--small", "--dt", "0,0.1"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("--dt 0") && e.contains("allowed range"), "{e}");
+}
