@@ -67,7 +67,7 @@ pub struct TrapezoidLeapfrog {
     /// Largest relative CG residual `|r|/|b|` at exit seen so far.
     pub worst_residual: f64,
     #[serde(skip)]
-    s: Scratch,
+    s: Box<Scratch>,
 }
 
 #[derive(Debug, Default, Clone)]
