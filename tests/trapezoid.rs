@@ -341,3 +341,39 @@ fn measure() {
         }
     }
 }
+
+/// `granshear run` with `integrator = "trapezoid"`: the stability estimate drops the
+/// damping (ωΔt < 2), so Δt = 0.6, refused for `sllod` (beyond twice its 0.27), runs
+/// without a warning and completes a cycle with finite moduli.
+#[test]
+fn cli_runs_the_trapezoid_beyond_the_lagged_limit() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = |integ: &str| {
+        format!(
+            "name = \"trap\"\nn = 256\nphi = 0.66\ndt = 0.6\nintegrator = \"{integ}\"\n\
+             [[stage]]\ngamma0 = 1e-3\nomega = 5e-2\n[output]\nplots = false\n"
+        )
+    };
+    let run = |integ: &str| {
+        let sc = tmp.path().join(format!("{integ}.toml"));
+        std::fs::write(&sc, scene(integ)).unwrap();
+        let out = tmp.path().join(integ);
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_granshear"))
+            .args(["run", sc.to_str().unwrap(), "--out", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        (o, out)
+    };
+    let (o, _) = run("sllod");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    let (o, out) = run("trapezoid");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("exceeds"), "{err}");
+    let s = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    println!("{s}");
+    assert!(!s.contains("\"failed\""), "{s}");
+    let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    assert!(!runs.contains("NaN") && runs.lines().count() >= 2, "{runs}");
+}
