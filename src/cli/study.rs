@@ -13,6 +13,11 @@ pub enum StudyCmd {
     Accuracy(StudyArgs),
     /// Largest stable dt per integrator by bisection, against the bound.
     Stability(StudyArgs),
+    /// Rewrite REPORT.md and the figures from the JSON results already in the folder.
+    Report {
+        #[arg(long, default_value = "docs/accuracy")]
+        out: PathBuf,
+    },
 }
 
 #[derive(Args)]
@@ -115,6 +120,7 @@ pub fn run(c: StudyCmd) -> Result<()> {
             report::save(&a.out, "stability.json", &r)?;
             a.out
         }
+        StudyCmd::Report { out } => out,
     };
     report::write_report(&out, &command_line())?;
     println!("wrote {}", out.join("REPORT.md").display());

@@ -115,6 +115,21 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
          Δt ∈ {:?}. Reference: the trapezoidal scheme at Δt = {} on the same packing. Study wall time {:.0} s.\n",
         c.n, c.phis, c.laws, c.gamma0, c.omega, c.dts, a.reference_dt, a.wall_s
     );
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let _ = writeln!(
+        md,
+        "Command: `granshear study accuracy --n {} --omega {} --phi {} --delta {} --dt {}`.\n",
+        c.n,
+        c.omega,
+        list(&c.phis),
+        list(&c.laws),
+        list(&c.dts)
+    );
     let _ = writeln!(md, "![error against cost](figures/accuracy.png)\n");
     let _ = writeln!(
         md,
@@ -256,6 +271,21 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
          from ω²_max and γ_max by power iteration (`modulus::stability`). Study wall time {:.0} s. \
          Not run: the sheared criterion (γ0 = 0.1, G′ and P within 5 %).\n",
         c.n, c.laws, c.phis, c.etas, c.steps, s.wall_s
+    );
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let _ = writeln!(
+        md,
+        "Command: `granshear study stability --n {} --steps {} --phi {} --delta {} --eta {}`.\n",
+        c.n,
+        c.steps,
+        list(&c.phis),
+        list(&c.laws),
+        list(&c.etas)
     );
     let _ = writeln!(md, "![stable dt](figures/stability.png)\n");
     let _ = writeln!(md, "| Δ | φ | η | method | ω²_max | γ_max | bound Δt | stable Δt | unstable Δt | stable/bound |");
