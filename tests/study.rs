@@ -95,7 +95,9 @@ fn small_studies_measure_order_and_stable_dt() {
     assert!(md.contains("## Error against cost") && md.contains("## Stability"));
     assert!(md.contains("commit ") && md.contains("CPU "));
     assert!(
-        out.join("figures/accuracy.png").exists() && out.join("figures/stability.png").exists()
+        out.join("figures/accuracy.png").exists()
+            && out.join("figures/restitution.png").exists()
+            && out.join("figures/stability.png").exists()
     );
 }
 

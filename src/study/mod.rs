@@ -157,6 +157,9 @@ pub struct AccuracyResult {
     pub points: Vec<AccuracyPoint>,
     pub restitution: Vec<Restitution>,
     pub wall_s: f64,
+    /// Commit, versions, CPU and threads of the run (`report::provenance`).
+    #[serde(default)]
+    pub provenance: String,
 }
 
 /// A FIRE-relaxed packing (k = 1, η = `eta`).
@@ -342,6 +345,7 @@ pub fn accuracy(
         points,
         restitution: rest,
         wall_s: t0.elapsed().as_secs_f64(),
+        provenance: report::provenance(),
     })
 }
 
@@ -402,6 +406,9 @@ pub struct StabilityResult {
     pub cfg: StabilityCfg,
     pub points: Vec<StabilityPoint>,
     pub wall_s: f64,
+    /// Commit, versions, CPU and threads of the run (`report::provenance`).
+    #[serde(default)]
+    pub provenance: String,
 }
 
 /// Whether `packed` (with its kick) stays at rest under scheme `m` at `dt` for `steps`.
@@ -522,5 +529,6 @@ pub fn stability(
         cfg: cfg.clone(),
         points,
         wall_s: t0.elapsed().as_secs_f64(),
+        provenance: report::provenance(),
     })
 }

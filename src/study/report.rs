@@ -70,6 +70,14 @@ pub fn provenance() -> String {
     )
 }
 
+fn or_unrecorded(s: &str) -> &str {
+    if s.is_empty() {
+        "not recorded (results from before the provenance field)"
+    } else {
+        s
+    }
+}
+
 /// Regenerate REPORT.md and the figures in `dir` from whatever results it holds.
 pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
     let acc: Option<AccuracyResult> = load(&dir.join("accuracy.json"))?;
@@ -85,14 +93,20 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
     );
     let _ = writeln!(
         md,
-        "Generated {} by `{command}`; {}.\n",
+        "Report written {} by `{command}` ({}).\n",
         crate::validate::report::now_utc(),
         provenance()
     );
     let _ = writeln!(
         md,
-        "Regenerate: `granshear study accuracy [--small]` and `granshear study stability [--small]` \
-         (each rewrites its JSON here and this report). The full study is the command without `--small`.\n"
+        "Regenerate: `granshear study accuracy` and `granshear study stability` (each rewrites its JSON here and \
+         this report; `granshear study report` redraws from the JSON). Without options they run the issue's full \
+         study: accuracy at N = 1000, ωτ = 1e-3, Δt ∈ {{0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3}}, Δ ∈ {{1, 3/2}}, \
+         φ ∈ {{0.66, 0.70}}; stability at N = 1000 over the whole (Δ, φ, η) grid with 1e5 steps at rest. `--small` is the \
+         test suite's version; each section below names the command that produced it.\n\n\
+         Not in this report yet (issue 12): LAMMPS itself as a fourth method, the plastic amplitude γ0 = 0.1 over \
+         seeds, Hertz restitution at v0 = 10, G′ against N and ω, skin against time, FIRE against damped \
+         preparation, and the sheared stability criterion.\n"
     );
     if let Some(a) = &acc {
         accuracy_section(dir, a, &mut md)?;
@@ -109,6 +123,7 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
 fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(), StudyError> {
     let c = &a.cfg;
     let _ = writeln!(md, "## Error against cost\n");
+    let _ = writeln!(md, "Run on: {}.\n", or_unrecorded(&a.provenance));
     let _ = writeln!(
         md,
         "N = {}, φ ∈ {:?}, Δ ∈ {:?}, η = 1, cosine shear at γ0 = {:e}, ωτ = {:e}: one warm-up and one measured cycle per run, \
@@ -130,7 +145,10 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
         list(&c.laws),
         list(&c.dts)
     );
-    let _ = writeln!(md, "![error against cost](figures/accuracy.png)\n");
+    let _ = writeln!(
+        md,
+        "![error against cost](figures/accuracy.png)\n\nOne row per (Δ, φ); runs with an error above 50 % (unstable) are in the table only.\n"
+    );
     let _ = writeln!(
         md,
         "| Δ | φ | method | Δt | G′ | err G′ | G″ | err G″ | P | err P | s/cycle |"
@@ -144,6 +162,46 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
             p.delta, p.phi, p.method, p.dt, p.g_storage, p.err_g_storage, p.g_loss, p.err_g_loss,
             p.pressure, p.err_pressure, p.wall_per_cycle
         );
+    }
+    // Which runs are on the error–cost Pareto front (no other run both faster and more
+    // accurate), per case and quantity: the chart's verdict in words.
+    let _ = writeln!(
+        md,
+        "\n### Pareto front\n\nRuns that no other run beats in both wall time and error (fastest first; runs with an error above 50 % left out):\n"
+    );
+    for &delta in &c.laws {
+        for &phi in &c.phis {
+            for (q, name) in [(0, "G′"), (1, "G″"), (2, "P")] {
+                let pts: Vec<(&super::AccuracyPoint, f64)> = a
+                    .points
+                    .iter()
+                    .filter(|p| p.delta == delta && p.phi == phi && p.finite)
+                    .map(|p| (p, [p.err_g_storage, p.err_g_loss, p.err_pressure][q]))
+                    .filter(|(_, e)| *e < 0.5)
+                    .collect();
+                let mut front: Vec<_> = pts
+                    .iter()
+                    .filter(|(p, e)| {
+                        !pts.iter().any(|(o, f)| {
+                            o.wall_per_cycle <= p.wall_per_cycle
+                                && f <= e
+                                && (o.wall_per_cycle < p.wall_per_cycle || f < e)
+                        })
+                    })
+                    .collect();
+                front.sort_by(|x, y| x.0.wall_per_cycle.total_cmp(&y.0.wall_per_cycle));
+                let list: Vec<String> = front
+                    .iter()
+                    .map(|(p, e)| {
+                        format!(
+                            "{} Δt {} ({:.2e}, {:.3} s)",
+                            p.method, p.dt, e, p.wall_per_cycle
+                        )
+                    })
+                    .collect();
+                let _ = writeln!(md, "- Δ = {delta}, φ = {phi}, {name}: {}", list.join("; "));
+            }
+        }
     }
     let exact = (-std::f64::consts::PI).exp();
     let _ = writeln!(
@@ -163,60 +221,64 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
     }
     md.push('\n');
 
-    // Figure: error against cost for G′, G″, P, and e(Δt).
+    // Figure: error against cost, one row per (Δ, φ), one column per quantity, colour =
+    // method. Runs with an error above 50 % (blown up) are in the table only.
     let mut panels = Vec::new();
-    for (q, name) in [(0, "G'"), (1, "G''"), (2, "P")] {
-        let mut pan = Panel::new(
-            format!("relative error of {name} vs wall time"),
-            "wall time per cycle [s]",
-            format!("|{name} - {name}_ref| / {name}_ref"),
-        )
-        .log_x()
-        .log_y();
-        let mut col = 0;
-        for &delta in &c.laws {
-            for &phi in &c.phis {
-                for m in METHODS {
-                    let pts: Vec<(f64, f64)> = a
-                        .points
+    for &delta in &c.laws {
+        for &phi in &c.phis {
+            for (q, name) in [(0, "G'"), (1, "G''"), (2, "P")] {
+                let mut pan = Panel::new(
+                    format!("{name}: Delta = {delta}, phi = {phi}"),
+                    "wall time per cycle [s]",
+                    format!("|{name} - {name}_ref| / {name}_ref"),
+                )
+                .log_x()
+                .log_y();
+                let err =
+                    |p: &super::AccuracyPoint| [p.err_g_storage, p.err_g_loss, p.err_pressure][q];
+                let here: Vec<&super::AccuracyPoint> = a
+                    .points
+                    .iter()
+                    .filter(|p| {
+                        p.delta == delta && p.phi == phi && p.finite && err(p) < 0.5 && err(p) > 0.0
+                    })
+                    .collect();
+                for (k, m) in METHODS.iter().enumerate() {
+                    let pts: Vec<(f64, f64)> = here
                         .iter()
-                        .filter(|p| {
-                            p.method == method_name(m)
-                                && p.delta == delta
-                                && p.phi == phi
-                                && p.finite
-                        })
-                        .map(|p| {
-                            let e = [p.err_g_storage, p.err_g_loss, p.err_pressure][q];
-                            (p.wall_per_cycle, e)
-                        })
+                        .filter(|p| p.method == method_name(*m))
+                        .map(|p| (p.wall_per_cycle, err(p)))
                         .collect();
-                    pan.push(
-                        Series::new(
-                            format!("{} D={delta} phi={phi}", method_name(m)),
-                            pts,
-                            Style::LinePoints,
-                        )
-                        .with_color(col),
-                    );
-                    col += 1;
+                    pan.push(Series::new(method_name(*m), pts, Style::LinePoints).with_color(k));
                 }
+                let paper: Vec<(f64, f64)> = here
+                    .iter()
+                    .filter(|p| p.method == "sllod" && (p.dt - 0.2).abs() < 1e-12)
+                    .map(|p| (p.wall_per_cycle, err(p)))
+                    .collect();
+                pan.push(Series::points("paper: sllod, dt = 0.2", paper).with_color(3));
+                let (lo, hi) = here
+                    .iter()
+                    .map(|p| err(p))
+                    .fold((f64::INFINITY, 0.0f64), |(l, h), e| (l.min(e), h.max(e)));
+                if hi > 0.0 {
+                    // Two decades of headroom: the legend (upper right) sits there.
+                    pan.y_range = Some((
+                        10f64.powf(lo.log10().floor()) * 0.999_999,
+                        10f64.powf(hi.log10().ceil() + 2.0) * 1.000_001,
+                    ));
+                }
+                panels.push(pan);
             }
         }
-        let paper: Vec<(f64, f64)> = a
-            .points
-            .iter()
-            .filter(|p| p.method == "sllod" && (p.dt - 0.2).abs() < 1e-12 && p.finite)
-            .map(|p| {
-                (
-                    p.wall_per_cycle,
-                    [p.err_g_storage, p.err_g_loss, p.err_pressure][q],
-                )
-            })
-            .collect();
-        pan.push(Series::points("paper: sllod, dt = 0.2", paper).with_color(7));
-        panels.push(pan);
     }
+    write_figure(
+        &dir.join("figures").join("accuracy.png"),
+        &panels,
+        3,
+        (560, 420),
+    )?;
+    let mut panels = Vec::new();
     let mut pe = Panel::new("two-grain restitution e(dt)", "dt [tau]", "e").log_x();
     for (k, m) in METHODS.iter().enumerate() {
         let rs: Vec<_> = a
@@ -252,9 +314,9 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
     pe.y_range = Some((0.0, 1.6 * top));
     panels.push(pe);
     write_figure(
-        &dir.join("figures").join("accuracy.png"),
+        &dir.join("figures").join("restitution.png"),
         &panels,
-        2,
+        1,
         (720, 520),
     )?;
     Ok(())
@@ -263,6 +325,7 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
 fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result<(), StudyError> {
     let c = &s.cfg;
     let _ = writeln!(md, "## Stability\n");
+    let _ = writeln!(md, "Run on: {}.\n", or_unrecorded(&s.provenance));
     let _ = writeln!(
         md,
         "N = {}, Δ ∈ {:?}, φ ∈ {:?}, η ∈ {:?}. Criterion: a FIRE packing at rest, kicked with momenta of size 1e-4, \
@@ -346,7 +409,15 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
             .iter()
             .map(|p| p.dt_stable.min(p.dt_bound))
             .fold(1.0, f64::min);
-        pan.y_range = Some((10f64.powf(lo.log10().floor()) * 0.999_999, 10.0 * 1.000_001));
+        let hi = s
+            .points
+            .iter()
+            .map(|p| p.dt_unstable.max(p.dt_bound))
+            .fold(0.0, f64::max);
+        pan.y_range = Some((
+            10f64.powf(lo.log10().floor()) * 0.999_999,
+            10f64.powf(hi.log10().ceil() + 2.0) * 1.000_001,
+        ));
         panels.push(pan);
     }
     write_figure(
