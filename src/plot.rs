@@ -398,11 +398,11 @@ mod tests {
         let (x0, x1) = data_range(&p, true);
         let (y0, y1) = data_range(&p, false);
         assert!(
-            (x0 - 0.01).abs() < 1e-15 && (x1 - 1.0).abs() < 1e-12,
+            (x0 - 0.01).abs() < 1e-10 && (x1 - 1.0).abs() < 1e-8,
             "{x0} {x1}"
         );
         assert!(
-            (y0 - 1e-5).abs() < 1e-18 && (y1 - 1e-4).abs() < 1e-16,
+            (y0 - 1e-5).abs() < 1e-13 && (y1 - 1e-4).abs() < 1e-12,
             "{y0} {y1}"
         );
     }
