@@ -245,8 +245,9 @@ fn fcc_affine_modulus_and_pressure_match_analytic() {
             eng.sys.max_grain_ke(),
             integ.mean_cg_iterations()
         );
-        assert!(((c.g_storage - g_exact) / g_exact).abs() < 1e-6);
-        assert!(((p0 - p_exact) / p_exact).abs() < 1e-10);
+        // Measured: G' 8.7e-12 (Hooke), 2.9e-11 (Hertz) relative; P 1e-15.
+        assert!(((c.g_storage - g_exact) / g_exact).abs() < 3e-9);
+        assert!(((p0 - p_exact) / p_exact).abs() < 1e-13);
         assert!(
             eng.sys.max_grain_ke() < 1e-30,
             "the crystal deforms affinely"
@@ -280,7 +281,8 @@ fn without_damping_it_is_the_leapfrog() {
         t.cg_iterations
     );
     assert_eq!(t.cg_iterations, 0);
-    assert!(dp < 1e-12 && worst < 1e-12, "dp {dp:e}, dS {worst:e}");
+    // Measured: |dp| 1.8e-14, |dS| 2.3e-16 (round-off of a different summation order).
+    assert!(dp < 2e-12 && worst < 3e-14, "dp {dp:e}, dS {worst:e}");
 }
 
 /// 3200 grains (50 chunks of 64: every grain loop splits in two, the contact loops
