@@ -7,6 +7,7 @@ mod analysis;
 mod lammps;
 mod modulus;
 mod sim;
+mod study;
 mod sweep;
 mod validate;
 
@@ -62,6 +63,9 @@ enum Command {
     Modulus(modulus::ModulusArgs),
     /// Many runs from a sweep file: local pool, Slurm job array, status, collect.
     Sweep(sweep::SweepArgs),
+    /// Speed against accuracy and stability per integrator (docs/accuracy/REPORT.md).
+    #[command(subcommand)]
+    Study(study::StudyCmd),
 }
 
 pub fn main() -> ExitCode {
@@ -79,6 +83,7 @@ pub fn main() -> ExitCode {
         Command::Contacts(a) => analysis::contacts(a),
         Command::Modulus(a) => modulus::run(a),
         Command::Sweep(a) => sweep::run(a),
+        Command::Study(c) => study::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -177,6 +177,9 @@ pub enum IntegratorKind {
     /// remap v`, the SLLOD body force of `fix addforce` (unless `lammps_body_force = false`),
     /// LAMMPS' re-neighbouring test. For step-by-step comparison with LAMMPS.
     Lammps,
+    /// The SLLOD leapfrog with a time-centred dashpot (`integrate::TrapezoidLeapfrog`):
+    /// one sparse solve per step; the paper's velocity damping −η v_n only.
+    Trapezoid,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -684,6 +687,19 @@ impl Scene {
             ));
         }
         let contact = self.resolve_contact()?;
+        if self.integrator == IntegratorKind::Trapezoid
+            && (contact.model.damping != crate::md::contact::Damping::Velocity
+                || !contact.pairs.is_empty())
+        {
+            return Err(invalid(
+                "integrator",
+                "\"trapezoid\"",
+                format!(
+                    "\"sllod\" or \"lammps\" for {} (the trapezoid integrator solves the paper's velocity damping -eta v_n with one global eta only)",
+                    contact.model
+                ),
+            ));
+        }
         pos("dt", self.dt)?;
         let ns = self.species.diameters.len();
         if ns == 0 {
