@@ -60,10 +60,17 @@ fn sawtooth_drops_found_exactly() {
         let tr = parse_trace(&trace_csv(&tr), "sawtooth", None, false).unwrap();
         let ev = detect_events(&tr, 1e-6);
         assert_eq!(ev.len(), drops().len(), "sine = {sine}: {ev:?}");
+        let worst = ev
+            .iter()
+            .zip(drops())
+            .map(|(e, d)| (e.size - d.size).abs() / d.size.max(1.0))
+            .fold(0f64, f64::max);
+        println!("sine = {sine}: max |size error| / max(size, 1) = {worst:.2e}");
         for (e, d) in ev.iter().zip(drops()) {
             assert_eq!((e.start, e.end), (d.at, d.at + d.steps), "sine = {sine}");
             assert!(
-                (e.size - d.size).abs() < 1e-12 * d.size.max(1.0),
+                // Measured ≤ 2.2e-16 (one subtraction of stresses of order 1); was 1e-12.
+                (e.size - d.size).abs() < 2e-14 * d.size.max(1.0),
                 "sine = {sine}: {} vs {}",
                 e.size,
                 d.size
@@ -109,11 +116,14 @@ fn drops_under_loading_recovered_by_the_correction() {
     let tr = parse_trace(&trace_csv(&tr), "loaded", None, false).unwrap();
     let ev = detect_events(&tr, 1e-9);
     assert_eq!(ev.len(), drops.len());
-    let (mut worst, mut worst_raw) = (0f64, 0f64);
+    let (mut worst, mut worst_raw, mut worst_g, mut worst_split) = (0f64, 0f64, 0f64, 0f64);
     for (e, d) in ev.iter().zip(&drops) {
         assert_eq!((e.start, e.end), (d.at, d.at + d.steps));
+        worst_g = worst_g.max((e.load_modulus / g - 1.0).abs());
+        worst_split = worst_split.max((d.size - e.size - g * e.strain_change.abs()).abs() / d.size);
         assert!(
-            (e.load_modulus / g - 1.0).abs() < 1e-9,
+            // Measured ≤ 1.8e-13 (a slope over the adjacent branch); was 1e-9.
+            (e.load_modulus / g - 1.0).abs() < 2e-11,
             "G_load = {}",
             e.load_modulus
         );
@@ -122,7 +132,7 @@ fn drops_under_loading_recovered_by_the_correction() {
         // The raw size misses exactly the loading over the event.
         assert!((d.size - e.size - g * e.strain_change.abs()).abs() < 1e-12 * d.size);
     }
-    println!("max relative error: corrected {worst:.2e}, raw {worst_raw:.2e}");
+    println!("max relative error: corrected {worst:.2e}, raw {worst_raw:.2e}, G_load {worst_g:.2e}, raw + loading {worst_split:.2e}");
     assert!(worst < 3e-12, "corrected sizes off by {worst:e}");
     assert!(
         worst_raw > 0.05,
@@ -138,6 +148,12 @@ fn drops_under_loading_recovered_by_the_correction() {
     let mut got = a.corrected.sizes.clone();
     want.sort_by(f64::total_cmp);
     got.sort_by(f64::total_cmp);
+    let worst_an = want
+        .iter()
+        .zip(&got)
+        .map(|(w, g)| (g / w - 1.0).abs())
+        .fold(0f64, f64::max);
+    println!("analyse: corrected sizes vs true, max relative {worst_an:.2e}");
     for (w, g) in want.iter().zip(&got) {
         assert!((g / w - 1.0).abs() < 3e-12, "{g} vs {w}");
     }

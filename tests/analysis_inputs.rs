@@ -34,12 +34,14 @@ fn run_table_round_trip_and_rejections() {
     r3.phi_nominal = Some(0.655);
     assert_eq!(r3.phi_group(), 0.655);
     write_run_table(&p, &[r3.clone()]).unwrap();
+    // (A column of the header; the contact-model columns of issue 9 follow it.)
     assert!(std::fs::read_to_string(&p)
         .unwrap()
         .lines()
         .next()
         .unwrap()
-        .ends_with(",phi_nominal"));
+        .split(',')
+        .any(|c| c == "phi_nominal"));
     assert_eq!(read_run_table(&p).unwrap(), vec![r3]);
 
     let header = "phi,gamma0,delta,n,seed,omega,protocol,g_storage,g_loss,pressure,z\n";
@@ -144,7 +146,8 @@ fn contacts_under_tilt_and_broken_fraction() {
     let frames = parse_dump(DUMP, "dump").unwrap();
     assert_eq!(frames.len(), 2);
     assert_eq!(frames[1].sim_box.xy, 3.0);
-    assert!((frames[1].sim_box.gamma() - 0.3).abs() < 1e-15);
+    // xy/ly = 3/10 in one correctly rounded division: exact (was 1e-15).
+    assert_eq!(frames[1].sim_box.gamma(), 0.3);
     // Frame 0: 1-2 overlap (0.9 < 1.0); 3-4 touch across y (0.7 < 0.8).
     assert_eq!(frame_contacts(&frames[0]).unwrap(), vec![(1, 2), (3, 4)]);
     // Frame 1 (xy = 3): 1-2 separated (1.2). Grain 4 at (8, 9.5) seen from 3 at (5, 0.2)
@@ -154,7 +157,7 @@ fn contacts_under_tilt_and_broken_fraction() {
     let b = analyse_frames(&frames[0], &frames[1..]).unwrap();
     assert_eq!((b[0].broken, b[0].reference_contacts), (1, 2));
     assert_eq!(b[0].lost.len(), 2);
-    assert!((b[0].fraction_broken() - 0.5).abs() < 1e-15);
+    assert_eq!(b[0].fraction_broken(), 0.5); // 1/2, exact (was 1e-15)
 
     let snaps = parse_contact_csv(
         "snapshot,gamma,i,j\n0,0,1,2\n0,0,2,3\n1,1e-4,2,1\n",

@@ -452,11 +452,17 @@ mod tests {
             &LsqOptions::default(),
         )
         .unwrap();
-        assert!(
-            (r.value("a") - 2.0).abs() < 0.02 && (r.value("b") - 0.5).abs() < 1e-3,
-            "{}",
-            r.summary()
+        // The alternating ±0.01 offsets have the exact least-squares line a = 1401/700,
+        // b = 1662/3325 (normal equations in rational arithmetic). Levenberg–Marquardt stops
+        // at its step tolerance, not at the exact minimum: measured 1.8e-10, 7.5e-11
+        // relative; tolerance 2e-8 (was 0.02 abs on a, 1e-3 on b, which any line through
+        // the data's mean passes).
+        let (ea, eb) = (
+            (r.value("a") / (1401.0 / 700.0) - 1.0).abs(),
+            (r.value("b") / (1662.0 / 3325.0) - 1.0).abs(),
         );
+        println!("line fit vs exact least squares: a {ea:.2e}, b {eb:.2e}");
+        assert!(ea < 2e-8 && eb < 2e-8, "{}", r.summary());
         let r2 = curve_fit(
             &["a", "b"],
             &[2.0, 1.0],
@@ -473,8 +479,17 @@ mod tests {
 
     #[test]
     fn deviance_residuals_vanish_at_the_data() {
-        assert!(poisson_deviance_residual(7.0, 7.0).abs() < 1e-12);
-        assert!(binomial_deviance_residual(3.0, 10.0, 0.3).abs() < 1e-7);
+        // At k = μ the deviance is 0 up to the round-off of n μ and the logarithms, δ ≈ n ε,
+        // and the residual is its square root: √(2 · 10 · ε) ≈ 6.7e-8 bounds the binomial
+        // case (10 · 0.3 is not exactly 3; measured 0, the clamp at 0 absorbs a negative
+        // round-off). Poisson at integer μ is exact (measured 0).
+        let (rp, rb) = (
+            poisson_deviance_residual(7.0, 7.0),
+            binomial_deviance_residual(3.0, 10.0, 0.3),
+        );
+        println!("deviance residuals at the data: Poisson {rp:e}, binomial {rb:e}");
+        assert_eq!(rp, 0.0);
+        assert!(rb.abs() < (20.0 * f64::EPSILON).sqrt(), "{rb:e}");
         assert!(poisson_deviance_residual(0.0, 2.0) < 0.0);
         assert!(binomial_deviance_residual(10.0, 10.0, 0.5) > 0.0);
     }

@@ -161,7 +161,8 @@ mod tests {
             1e-13,
             1000,
         );
-        assert!((q.value - 2.0).abs() < 1e-13, "{q:?}");
+        let e1 = (q.value - 2.0).abs();
+        assert!(e1 < 1e-13, "{q:?}");
         // Jump at 1: split there.
         let q = integrate(
             |x: f64| if x < 1.0 { 0.0 } else { 1.0 },
@@ -172,9 +173,14 @@ mod tests {
             1e-13,
             1000,
         );
-        assert!((q.value - 2.0).abs() < 1e-13);
+        let e2 = (q.value - 2.0).abs();
+        assert!(e2 < 1e-13, "{q:?}");
         let (x, w) = gauss_legendre(8);
         let s: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(14)).sum();
-        assert!((s - 2.0 / 15.0).abs() < 1e-14);
+        let e3 = (s - 2.0 / 15.0).abs();
+        println!("quadrature errors: sin {e1:.2e}, step {e2:.2e}, GL8 x^14 {e3:.2e}");
+        // Measured: 0, 0 (at the requested tolerance, the quadrature's own promise) and
+        // 2.8e-17 (8 Gauss points integrate x^14 exactly; round-off only; was 1e-14).
+        assert!(e3 < 3e-15);
     }
 }
