@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use granshear::analysis::elastoplastic::{f_moment, FVariant};
 use granshear::analysis::synthetic::{
     avalanche_sizes, jamming_rows, sawtooth, sawtooth_loaded, scaling_rows, trace_csv, Drop,
     PAPER_COLLAPSE,
@@ -46,6 +47,21 @@ fn fails_with_code(o: &Output, code: i32, needles: &[&str]) {
     }
 }
 
+/// The number printed right after `needle` in `out` (up to the next space or comma).
+fn number_after(out: &str, needle: &str) -> f64 {
+    let at = out
+        .find(needle)
+        .unwrap_or_else(|| panic!("no `{needle}` in {out}"))
+        + needle.len();
+    let tail = &out[at..];
+    let end = tail
+        .find(|c: char| c.is_whitespace() || c == ',')
+        .unwrap_or(tail.len());
+    tail[..end]
+        .parse()
+        .unwrap_or_else(|e| panic!("`{}` after `{needle}`: {e}", &tail[..end]))
+}
+
 fn fixture(name: &str) -> String {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures/analysis")
@@ -86,6 +102,20 @@ fn fit_scaling() {
             && out.contains("x* = 10 (the paper's")
             && out.contains("resampling seeds within each (N, nominal phi, gamma0) cell"),
         "{out}"
+    );
+    // Statistical: the free phi_J within 3 s.e. (the fit's and the bootstrap's) of the
+    // synthetic truth (fixed seed; measured 0.649392 ± 2.74e-5, bootstrap 3.13e-5: 0.3 s.e.).
+    let free = &out[out.find("phi_J free:").unwrap()..];
+    let line = free.lines().find(|l| l.contains("phi_j  = ")).unwrap();
+    let (phi_j, se, bse) = (
+        number_after(line, "= "),
+        number_after(line, "± "),
+        number_after(line, "bootstrap s.e. "),
+    );
+    println!("fit scaling: phi_J = {phi_j} ± {se} (bootstrap {bse})");
+    assert!(
+        (phi_j - PAPER_COLLAPSE[0]).abs() <= 3.0 * se.min(bse),
+        "{line}"
     );
     has_files(
         &dir.path().join("runs_scaling"),
@@ -150,10 +180,17 @@ fn fit_jamming() {
         &["fit", "jamming", "jam.csv", "--out", "j"],
         dir.path(),
     ));
-    assert!(
-        out.contains("phi_J vs P_th") && out.contains("stable within errors"),
-        "{out}"
-    );
+    // "stable within errors" alone would also match "NOT stable within errors": read the
+    // number. The criterion is a shift ≤ 1 combined s.e. (measured 0.15).
+    assert!(out.contains("phi_J vs P_th"), "{out}");
+    let shift = number_after(&out, "from the P_th = 1e-6 value: ");
+    assert!(shift <= 1.0, "phi_J moves by {shift} s.e. with P_th: {out}");
+    // Statistical: the synthetic truth 0.6494 within 3 s.e. of the fit (fixed seed;
+    // measured 0.6492982 ± 1.24e-4, 0.82 s.e.).
+    let line = out.lines().find(|l| l.contains("phi_j    = ")).unwrap();
+    let (phi_j, se) = (number_after(line, "= "), number_after(line, "± "));
+    println!("fit jamming: phi_J = {phi_j} ± {se}, shift {shift}");
+    assert!((phi_j - 0.6494).abs() <= 3.0 * se, "{line}");
     has_files(
         &dir.path().join("j"),
         &[
@@ -306,11 +343,21 @@ fn avalanches_bad_input() {
 fn model_elastoplastic_defaults() {
     let dir = tempfile::tempdir().unwrap();
     let out = ok(&granshear(&["model", "elastoplastic"], dir.path()));
-    assert!(
-        out.contains("direct F (yields for x < 2) = 1.200421754876")
-            && out.contains("paper's F (F = 1 for x >= 1) = 1.776008573298"),
-        "{out}"
-    );
+    // The printed moments are the library's f_moment rounded to 12 decimals (deterministic:
+    // the check is that the verb prints this quantity, to its printed precision 5e-13; the
+    // value itself is checked against an independent quadrature in tests/analysis_models.rs).
+    for (needle, v) in [
+        ("direct F (yields for x < 2) = ", FVariant::Direct),
+        ("paper's F (F = 1 for x >= 1) = ", FVariant::Paper),
+    ] {
+        let printed = number_after(&out, needle);
+        let want = f_moment(v);
+        println!("{v:?}: printed {printed}, f_moment {want:.16}");
+        assert!(
+            (printed - want).abs() <= 5e-13,
+            "{v:?}: {printed} vs {want}: {out}"
+        );
+    }
     assert!(out.contains("G turns negative"), "{out}");
     has_files(
         &dir.path().join("model-elastoplastic"),
