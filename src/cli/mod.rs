@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 mod analysis;
 mod lammps;
 mod modulus;
+mod reproduce;
 mod sim;
 mod sweep;
 mod validate;
@@ -50,6 +51,8 @@ enum Command {
     Modulus(modulus::ModulusArgs),
     /// Many runs from a sweep file: local pool, Slurm job array, status, collect.
     Sweep(sweep::SweepArgs),
+    /// The paper end to end: a preset's sweeps, fits and REPORT.md with PNGs.
+    Reproduce(reproduce::ReproduceArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -67,6 +70,7 @@ pub fn main() -> ExitCode {
         Command::Contacts(a) => analysis::contacts(a),
         Command::Modulus(a) => modulus::run(a),
         Command::Sweep(a) => sweep::run(a),
+        Command::Reproduce(a) => reproduce::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

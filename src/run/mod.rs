@@ -12,6 +12,7 @@
 pub mod checkpoint;
 pub mod outputs;
 pub mod pipeline;
+pub mod reproduce;
 pub mod scene;
 pub mod sweep;
 

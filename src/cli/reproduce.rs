@@ -1,0 +1,174 @@
+//! `granshear reproduce`: the paper's presets on the sweep runner, analysed and reported.
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::time::Instant;
+
+use anyhow::{bail, Result};
+use clap::{Args, ValueEnum};
+
+use granshear::run::reproduce::{self, Preset, Provenance, RunPlan};
+use granshear::run::sweep::{self, Event, Outcome, SlurmOptions};
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum Emit {
+    Slurm,
+}
+
+#[derive(Args)]
+pub struct ReproduceArgs {
+    /// tiny (<= 2 min, the test suite's), quick (<= 30 min on 2 cores), paper (the paper's set-up).
+    #[arg(long)]
+    preset: String,
+    /// Output folder: the sweeps under it, REPORT.md and the PNGs in it (default: out/reproduce-<preset>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Run the paper preset locally in spite of its cost.
+    #[arg(long)]
+    yes: bool,
+    /// Do not run: write one Slurm job array per sweep (then `granshear reproduce --report-only`).
+    #[arg(long, value_enum)]
+    emit: Option<Emit>,
+    /// Seeds per cell in both sweeps instead of the preset's (a documented reduction, >= 2).
+    #[arg(long)]
+    seeds: Option<u64>,
+    /// Runs at a time (default: the number of cores).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Bootstrap replicates of the collapse fit (0: none).
+    #[arg(long, default_value_t = 100)]
+    bootstrap: usize,
+    /// Only analyse the sweeps already collected under --out (after a Slurm array).
+    #[arg(long)]
+    report_only: bool,
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Speed of this machine now [atom-steps/s]: one short N = 1000 shear on one thread.
+fn measured_speed() -> Result<f64> {
+    let dir = std::env::temp_dir().join(format!("granshear-speed-{}", std::process::id()));
+    let text = "name = \"speed\"\nn = 1000\nphi = 0.66\ndelta = 1\nk = 1.0\neta = 1.0\ndt = 0.2\nseed = 1\n\n[preparation]\nmethod = \"fire\"\nke_threshold = 1e-14\nforce_tolerance = 1e-8\n\n[[stage]]\nprotocol = \"cosine\"\ngamma0 = 1e-3\nomega = 1e-1\ncycles = 10\n\n[output]\nsample_every = 100\n";
+    let scene = granshear::run::scene::Scene::from_toml(text, &dir.join("speed.toml"))?;
+    let s = granshear::run::run(&scene, &dir, &mut |_| {});
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(s?.timing.atom_steps_per_s)
+}
+
+pub fn run(a: ReproduceArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let mut preset = Preset::by_name(&a.preset)?;
+    if let Some(s) = a.seeds {
+        preset = preset.with_seeds(s)?;
+    }
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(format!("reproduce-{}", preset.name)));
+    let workers = a.workers.unwrap_or_else(cores);
+    if workers == 0 {
+        bail!("--workers 0: allowed an integer >= 1");
+    }
+    let atom = preset.atom_steps()?;
+    let runs: usize = preset.manifests()?.iter().map(|(_, m)| m.runs.len()).sum();
+    if !a.report_only {
+        let speed = measured_speed()?;
+        let hours = atom as f64 / (speed * workers as f64) / 3600.0;
+        println!(
+            "preset {}: {runs} runs, {:.3e} shear atom-steps; at the measured {:.2e} atom-steps/s per core x {workers} workers: {:.2} h (preparation not included)",
+            preset.name, atom as f64, speed, hours
+        );
+        if let Some(Emit::Slurm) = a.emit {
+            let exe = std::env::current_exe()?;
+            for (label, m) in preset.manifests()? {
+                let dir = out.join(&label);
+                sweep::init_folder(&dir, &m)?;
+                let e = sweep::emit_slurm(
+                    &dir,
+                    &m,
+                    &exe,
+                    &SlurmOptions {
+                        partition: None,
+                        only_missing: false,
+                        retry_failed: false,
+                        runs_per_task: 1,
+                        threads: 1,
+                        speed: Some(speed),
+                    },
+                )?;
+                println!("{label}: sbatch {}", e.script.display());
+            }
+            println!(
+                "after the arrays: granshear sweep collect <each folder>, then granshear reproduce --preset {} --out {} --report-only",
+                preset.name,
+                out.display()
+            );
+            return Ok(());
+        }
+        if preset.name == "paper" && !a.yes {
+            bail!("the paper preset costs {:.3e} atom-steps ({hours:.1} h here): pass --yes to run it locally, or --emit slurm", atom as f64);
+        }
+    }
+    let tty = std::io::stderr().is_terminal();
+    let done = AtomicUsize::new(0);
+    let steps = AtomicU64::new(0);
+    let last_pct = AtomicU64::new(0);
+    let on_event = |e: Event<'_>| match e {
+        Event::Advance { atom_steps } => {
+            let s = steps.fetch_add(atom_steps, Ordering::SeqCst) + atom_steps;
+            let pct = 100 * s / atom.max(1);
+            if pct >= last_pct.load(Ordering::SeqCst) + 5 {
+                last_pct.store(pct, Ordering::SeqCst);
+                eprintln!("{pct} % of the shear atom-steps, {:.0} s", t0.elapsed().as_secs_f64());
+            }
+        }
+        Event::Finished { id, outcome } => {
+            let k = done.fetch_add(1, Ordering::SeqCst) + 1;
+            if let Outcome::Failed { reason } = outcome {
+                eprintln!("[{k}/{runs}] {id}: FAILED: {reason}");
+            } else if tty {
+                eprintln!("[{k}/{runs}] {id}: done");
+            }
+        }
+        Event::Started { .. } => {}
+    };
+    let on_sweep = |label: &str, n: usize| eprintln!("sweep {label}: {n} runs");
+    let laws = if a.report_only {
+        reproduce::analyse(&preset, &out, a.bootstrap)?
+    } else {
+        reproduce::run(
+            &preset,
+            &RunPlan {
+                out: &out,
+                workers,
+                threads: 1,
+                bootstrap: a.bootstrap,
+                on_event: &on_event,
+                on_sweep: &on_sweep,
+            },
+        )?
+    };
+    let mut cmd = format!("granshear reproduce --preset {}", preset.name);
+    if let Some(s) = a.seeds {
+        cmd += &format!(" --seeds {s}");
+    }
+    // The sweeps' wall time, kept so that a report regenerated with --report-only still
+    // states what the runs cost.
+    let wall_file = out.join("wall_s.txt");
+    let wall = if a.report_only {
+        std::fs::read_to_string(&wall_file)
+            .ok()
+            .and_then(|t| t.trim().parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    } else {
+        let w = t0.elapsed().as_secs_f64();
+        std::fs::write(&wall_file, format!("{w}\n"))?;
+        w
+    };
+    let prov = Provenance::gather(workers, 1, wall, cmd);
+    let p = reproduce::write_report(&preset, &laws, &prov, &out)?;
+    println!("report: {} ({:.1} s)", p.display(), t0.elapsed().as_secs_f64());
+    Ok(())
+}

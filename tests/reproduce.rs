@@ -1,0 +1,84 @@
+//! `granshear reproduce`: the tiny preset end to end (sweeps, FSS, collapse, report, PNGs)
+//! and the paper preset's cost gate.
+use std::path::Path;
+use std::process::Command;
+
+use granshear::run::reproduce::{self, Preset};
+
+fn granshear(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_granshear"))
+        .args(args)
+        .output()
+        .expect("granshear runs")
+}
+
+#[test]
+fn tiny_preset_end_to_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("tiny");
+    let o = granshear(&[
+        "reproduce",
+        "--preset",
+        "tiny",
+        "--out",
+        out.to_str().unwrap(),
+        "--bootstrap",
+        "20",
+    ]);
+    assert!(
+        o.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    for needle in ["git commit", "LAMMPS", "CPU", "wall time", "| phi_J | 1 |", "| a + bc | 1 |"] {
+        assert!(report.contains(needle), "REPORT.md lacks {needle:?}");
+    }
+    for png in ["f_hooke.png", "G_scale_hooke.png", "G_large_hooke.png"] {
+        let p = out.join(png);
+        assert!(std::fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{}", p.display());
+    }
+    // The numbers, from the collected tables through the library.
+    let laws = reproduce::analyse(&Preset::tiny(), Path::new(&out), 0).unwrap();
+    let l = &laws[0];
+    assert_eq!(l.fss_rows.len(), 2 * 8 * 6, "one last-stage row per FSS run");
+    assert_eq!(l.grid_rows.len(), 3 * 4 * 2, "one row per grid run");
+    for r in l.fss_rows.iter().chain(&l.grid_rows) {
+        for v in [r.g_storage, r.g_loss, r.pressure, r.z] {
+            assert!(v.is_some_and(f64::is_finite), "non-finite row {r:?}");
+        }
+    }
+    // Measured 0.6411 ± 0.0027 from these packings (FIRE).
+    let (pj, _) = l.phi_j().expect("a phi_J measurement");
+    assert!((0.63..=0.67).contains(&pj), "phi_J = {pj}");
+    // G' rises with phi at every gamma0 between the grid's ends, and step by step at the
+    // largest gamma0 (measured at 1e-1: 0.0057, 0.0127, 0.0226); at gamma0 = 1e-3 the
+    // N = 256 first cycle scatters by more than the step between neighbours.
+    let cells = l.g_cells();
+    let mut gam: Vec<f64> = cells.iter().map(|c| c.1).collect();
+    gam.sort_by(f64::total_cmp);
+    gam.dedup();
+    for &g0 in &gam {
+        let g: Vec<f64> = cells.iter().filter(|c| c.1 == g0).map(|c| c.2).collect();
+        assert!(g[g.len() - 1] > g[0], "G' at gamma0 = {g0}: {g:?}");
+        if g0 == gam[gam.len() - 1] {
+            assert!(g.windows(2).all(|w| w[1] > w[0]), "G' at gamma0 = {g0}: {g:?}");
+        }
+    }
+}
+
+#[test]
+fn paper_preset_needs_yes_and_states_its_cost() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("paper");
+    let o = granshear(&["reproduce", "--preset", "paper", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(err.contains("--yes") && err.contains("--emit slurm"), "{err}");
+    assert!(stdout.contains("atom-steps") && stdout.contains(" h "), "{stdout}");
+    assert!(!out.exists(), "nothing written without --yes");
+    let o = granshear(&["reproduce", "--preset", "huge"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("allowed tiny, quick, paper"));
+}
