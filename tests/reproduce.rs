@@ -25,23 +25,36 @@ fn tiny_preset_end_to_end() {
         "--bootstrap",
         "20",
     ]);
-    assert!(
-        o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
-    for needle in ["git commit", "LAMMPS", "CPU", "wall time", "| phi_J | 1 |", "| a + bc | 1 |"] {
+    for needle in [
+        "git commit",
+        "LAMMPS",
+        "CPU",
+        "wall time",
+        "| phi_J | 1 |",
+        "| a + bc | 1 |",
+    ] {
         assert!(report.contains(needle), "REPORT.md lacks {needle:?}");
     }
     for png in ["f_hooke.png", "G_scale_hooke.png", "G_large_hooke.png"] {
         let p = out.join(png);
-        assert!(std::fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{}", p.display());
+        assert!(
+            std::fs::metadata(&p)
+                .map(|m| m.len() > 1000)
+                .unwrap_or(false),
+            "{}",
+            p.display()
+        );
     }
     // The numbers, from the collected tables through the library.
     let laws = reproduce::analyse(&Preset::tiny(), Path::new(&out), 0).unwrap();
     let l = &laws[0];
-    assert_eq!(l.fss_rows.len(), 2 * 8 * 6, "one last-stage row per FSS run");
+    assert_eq!(
+        l.fss_rows.len(),
+        2 * 8 * 6,
+        "one last-stage row per FSS run"
+    );
     assert_eq!(l.grid_rows.len(), 3 * 4 * 2, "one row per grid run");
     for r in l.fss_rows.iter().chain(&l.grid_rows) {
         for v in [r.g_storage, r.g_loss, r.pressure, r.z] {
@@ -62,7 +75,10 @@ fn tiny_preset_end_to_end() {
         let g: Vec<f64> = cells.iter().filter(|c| c.1 == g0).map(|c| c.2).collect();
         assert!(g[g.len() - 1] > g[0], "G' at gamma0 = {g0}: {g:?}");
         if g0 == gam[gam.len() - 1] {
-            assert!(g.windows(2).all(|w| w[1] > w[0]), "G' at gamma0 = {g0}: {g:?}");
+            assert!(
+                g.windows(2).all(|w| w[1] > w[0]),
+                "G' at gamma0 = {g0}: {g:?}"
+            );
         }
     }
 }
@@ -71,12 +87,24 @@ fn tiny_preset_end_to_end() {
 fn paper_preset_needs_yes_and_states_its_cost() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("paper");
-    let o = granshear(&["reproduce", "--preset", "paper", "--out", out.to_str().unwrap()]);
+    let o = granshear(&[
+        "reproduce",
+        "--preset",
+        "paper",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(err.contains("--yes") && err.contains("--emit slurm"), "{err}");
-    assert!(stdout.contains("atom-steps") && stdout.contains(" h "), "{stdout}");
+    assert!(
+        err.contains("--yes") && err.contains("--emit slurm"),
+        "{err}"
+    );
+    assert!(
+        stdout.contains("atom-steps") && stdout.contains(" h "),
+        "{stdout}"
+    );
     assert!(!out.exists(), "nothing written without --yes");
     let o = granshear(&["reproduce", "--preset", "huge"]);
     assert_eq!(o.status.code(), Some(2));

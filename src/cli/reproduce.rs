@@ -32,6 +32,12 @@ pub struct ReproduceArgs {
     /// Seeds per cell in both sweeps instead of the preset's (a documented reduction, >= 2).
     #[arg(long)]
     seeds: Option<u64>,
+    /// Seeds per cell of the collapse grid only (a documented reduction, >= 1).
+    #[arg(long)]
+    grid_seeds: Option<u64>,
+    /// Only these contact laws (comma-separated hooke, hertz; a documented reduction).
+    #[arg(long, value_delimiter = ',')]
+    laws: Option<Vec<String>>,
     /// Runs at a time (default: the number of cores).
     #[arg(long)]
     workers: Option<usize>,
@@ -62,6 +68,12 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     let mut preset = Preset::by_name(&a.preset)?;
     if let Some(s) = a.seeds {
         preset = preset.with_seeds(s)?;
+    }
+    if let Some(k) = a.grid_seeds {
+        preset = preset.with_grid_seeds(k)?;
+    }
+    if let Some(l) = &a.laws {
+        preset = preset.with_laws(l)?;
     }
     let out = a
         .out
@@ -121,7 +133,10 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
             let pct = 100 * s / atom.max(1);
             if pct >= last_pct.load(Ordering::SeqCst) + 5 {
                 last_pct.store(pct, Ordering::SeqCst);
-                eprintln!("{pct} % of the shear atom-steps, {:.0} s", t0.elapsed().as_secs_f64());
+                eprintln!(
+                    "{pct} % of the shear atom-steps, {:.0} s",
+                    t0.elapsed().as_secs_f64()
+                );
             }
         }
         Event::Finished { id, outcome } => {
@@ -154,6 +169,12 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     if let Some(s) = a.seeds {
         cmd += &format!(" --seeds {s}");
     }
+    if let Some(k) = a.grid_seeds {
+        cmd += &format!(" --grid-seeds {k}");
+    }
+    if let Some(l) = &a.laws {
+        cmd += &format!(" --laws {}", l.join(","));
+    }
     // The sweeps' wall time, kept so that a report regenerated with --report-only still
     // states what the runs cost.
     let wall_file = out.join("wall_s.txt");
@@ -169,6 +190,10 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     };
     let prov = Provenance::gather(workers, 1, wall, cmd);
     let p = reproduce::write_report(&preset, &laws, &prov, &out)?;
-    println!("report: {} ({:.1} s)", p.display(), t0.elapsed().as_secs_f64());
+    println!(
+        "report: {} ({:.1} s)",
+        p.display(),
+        t0.elapsed().as_secs_f64()
+    );
     Ok(())
 }

@@ -31,6 +31,10 @@ pub enum ReproduceError {
     Preset(String),
     #[error("--seeds {0}: allowed an integer >= 2 (the bootstrap and the jammed fraction need two samples per cell)")]
     Seeds(u64),
+    #[error("--grid-seeds {0}: allowed an integer >= 1")]
+    GridSeeds(u64),
+    #[error("--laws {0}: allowed hooke, hertz (comma-separated)")]
+    Law(String),
     #[error(transparent)]
     Sweep(#[from] SweepError),
     #[error(transparent)]
@@ -213,9 +217,47 @@ impl Preset {
         Ok(self)
     }
 
+    /// Only `k` seeds per cell of the collapse grid (a documented reduction, k >= 1).
+    pub fn with_grid_seeds(mut self, k: u64) -> Result<Self, ReproduceError> {
+        if k < 1 {
+            return Err(ReproduceError::GridSeeds(k));
+        }
+        if k != self.grid.seeds {
+            self.differences.push(format!(
+                "--grid-seeds {k}: {k} seed(s) per (phi, gamma0) cell of the collapse grid (the preset's own: {})",
+                self.grid.seeds
+            ));
+        }
+        self.grid.seeds = k;
+        Ok(self)
+    }
+
+    /// Only the laws named (`hooke`, `hertz`): a documented reduction.
+    pub fn with_laws(mut self, names: &[String]) -> Result<Self, ReproduceError> {
+        let mut d = Vec::new();
+        for n in names {
+            match n.as_str() {
+                "hooke" => d.push(1.0),
+                "hertz" => d.push(1.5),
+                other => return Err(ReproduceError::Law(other.to_string())),
+            }
+        }
+        if d != self.deltas {
+            self.differences.push(format!(
+                "--laws {}: only these contact laws were run (the preset's own: Delta = {:?})",
+                names.join(","),
+                self.deltas
+            ));
+        }
+        self.deltas = d;
+        Ok(self)
+    }
+
     fn scene_table(&self, delta: f64, n: u64, phi: f64) -> String {
         let prep = match self.preparation {
-            "damped" => "method = \"damped\"\nke_threshold = 1e-14\ndrag = 0.01\nmax_steps = 2000000\n",
+            "damped" => {
+                "method = \"damped\"\nke_threshold = 1e-14\ndrag = 0.01\nmax_steps = 2000000\n"
+            }
             _ => "method = \"fire\"\nke_threshold = 1e-14\nforce_tolerance = 1e-12\n",
         };
         format!(
@@ -343,6 +385,8 @@ pub struct LawResult {
     pub grid_rows: Vec<RunRow>,
     pub jam: Result<JamFit, String>,
     pub scaling: Option<Result<ScalingAnalysis, String>>,
+    /// Sweeps of this law without a collected table (not run, or not finished).
+    pub missing: Vec<String>,
 }
 
 impl LawResult {
@@ -462,14 +506,7 @@ pub fn run(preset: &Preset, plan: &RunPlan) -> Result<Vec<LawResult>, ReproduceE
         let dir = plan.out.join(label);
         sweep::init_folder(&dir, m)?;
         (plan.on_sweep)(label, m.runs.len());
-        sweep::run_pool(
-            &dir,
-            m,
-            plan.workers,
-            plan.threads,
-            false,
-            plan.on_event,
-        )?;
+        sweep::run_pool(&dir, m, plan.workers, plan.threads, false, plan.on_event)?;
         sweep::collect(&dir)?;
     }
     analyse(preset, plan.out, plan.bootstrap)
@@ -483,10 +520,17 @@ pub fn analyse(
 ) -> Result<Vec<LawResult>, ReproduceError> {
     let mut res = Vec::new();
     for &d in &preset.deltas {
-        let table = |kind: &str| -> Result<Vec<RunRow>, ReproduceError> {
-            let p = out.join(format!("{kind}_{}", law(d))).join("table.csv");
+        let mut missing = Vec::new();
+        let mut table = |kind: &str| -> Result<Vec<RunRow>, ReproduceError> {
+            let sd = out.join(format!("{kind}_{}", law(d)));
+            let p = sd.join("table.csv");
             if !p.exists() {
-                // Every run of that sweep failed: no table, no rows.
+                // Not collected: the sweep is unfinished (or every run failed); say which.
+                let why = match sweep::status(&sd) {
+                    Ok(st) => format!("{:?}", st),
+                    Err(e) => e.to_string(),
+                };
+                missing.push(format!("{kind}_{}: no collected table ({why})", law(d)));
                 return Ok(Vec::new());
             }
             Ok(read_run_table(&p)?)
@@ -500,6 +544,7 @@ pub fn analyse(
             grid_rows,
             jam,
             scaling: None,
+            missing,
         };
         if let Some((pj, _)) = lr.phi_j() {
             let opts = ScalingOptions {
@@ -647,7 +692,10 @@ pub fn write_report(
         r,
         "Agreement: |paper − ours| ≤ √(σ_paper² + σ_ours²) (1 s.e. each). Scaling parameters from the fit with φ_J fixed at our own FSS value.\n"
     );
-    let _ = writeln!(r, "| quantity | Δ | paper | ours | agree |\n|---|---|---|---|---|");
+    let _ = writeln!(
+        r,
+        "| quantity | Δ | paper | ours | agree |\n|---|---|---|---|---|"
+    );
     for (q, d, pv, pe) in paper_values() {
         let ours = laws.iter().find(|l| l.delta == d).and_then(|l| {
             if q.contains("rho(s)") {
@@ -656,10 +704,7 @@ pub fn write_report(
                 l.ours(q)
             }
         });
-        let failed = laws
-            .iter()
-            .find(|l| l.delta == d)
-            .and_then(|l| l.failed(q));
+        let failed = laws.iter().find(|l| l.delta == d).and_then(|l| l.failed(q));
         let verdict = match ours {
             Some(_) if failed.is_some() => "no (fit degenerate, see below)",
             Some(o) if o.1.is_finite() => {
@@ -694,6 +739,9 @@ pub fn write_report(
             l.fss_rows.len(),
             l.grid_rows.len()
         );
+        for m in &l.missing {
+            let _ = writeln!(r, "**Missing sweep** {m}\n");
+        }
         match &l.jam {
             Ok(j) => {
                 let _ = writeln!(
@@ -727,7 +775,11 @@ pub fn write_report(
                             format!(
                                 "{} ({} 0.05 of {t})",
                                 sig(x),
-                                if (x - t).abs() <= 0.05 { "within" } else { "not within" }
+                                if (x - t).abs() <= 0.05 {
+                                    "within"
+                                } else {
+                                    "not within"
+                                }
                             )
                         })
                     };
@@ -747,7 +799,10 @@ pub fn write_report(
                 let _ = writeln!(r, "No collapse: no φ_J measured for this law.\n");
             }
         }
-        let _ = writeln!(r, "G′ per (φ, γ0) cell (mean ± s.e. over seeds), G″ beside it:\n");
+        let _ = writeln!(
+            r,
+            "G′ per (φ, γ0) cell (mean ± s.e. over seeds), G″ beside it:\n"
+        );
         let _ = writeln!(
             r,
             "| φ | γ0 | G′ [k d0^(Δ−2)] | G″ [k d0^(Δ−2)] |\n|---|---|---|---|"
@@ -784,7 +839,9 @@ pub fn write_report(
 fn figures(l: &LawResult, dir: &Path) -> Result<(), ReproduceError> {
     let lw = law(l.delta);
     if let Ok(j) = &l.jam {
-        jamming::figure(&dir.join(format!("f_{lw}.png")), j, &[])?;
+        // φ_J against P_th (App. A's robustness check) beside the collapse.
+        let scan = jamming::pth_scan(&l.fss_rows, &[1e-6, 3e-6, 1e-5, 1e-4]);
+        jamming::figure(&dir.join(format!("f_{lw}.png")), j, &scan)?;
     }
     if let Some(Ok(s)) = &l.scaling {
         s.figure(&dir.join(format!("G_scale_{lw}.png")))?;
@@ -826,7 +883,11 @@ fn figures(l: &LawResult, dir: &Path) -> Result<(), ReproduceError> {
                 format!("gamma0 = {g0:e}"),
                 pts.iter().map(|c| (c.0 - pj, c.2)).collect(),
             )
-            .with_errors(pts.iter().map(|c| if c.3.is_finite() { c.3 } else { 0.0 }).collect())
+            .with_errors(
+                pts.iter()
+                    .map(|c| if c.3.is_finite() { c.3 } else { 0.0 })
+                    .collect(),
+            )
             .with_color(k),
         );
         let lp: Vec<_> = pts
@@ -865,6 +926,18 @@ fn figures(l: &LawResult, dir: &Path) -> Result<(), ReproduceError> {
             ));
         }
     }
+    // Whole decades on the log φ − φ_J axis, so that it carries tick labels.
+    if let (Some(lo), Some(hi)) = (
+        xs.iter().copied().reduce(f64::min),
+        xs.iter().copied().reduce(f64::max),
+    ) {
+        let r = (
+            10f64.powf(lo.log10().floor()),
+            10f64.powf(hi.log10().ceil()),
+        );
+        p1.x_range = Some(r);
+        p2.x_range = Some(r);
+    }
     write_figure(
         &dir.join(format!("G_large_{lw}.png")),
         &[p1, p2],
@@ -898,7 +971,10 @@ mod tests {
     #[test]
     fn bad_preset_and_seeds_are_named() {
         let e = Preset::by_name("huge").unwrap_err().to_string();
-        assert!(e.contains("huge") && e.contains("tiny, quick, paper"), "{e}");
+        assert!(
+            e.contains("huge") && e.contains("tiny, quick, paper"),
+            "{e}"
+        );
         let e = Preset::tiny().with_seeds(1).unwrap_err().to_string();
         assert!(e.contains("--seeds 1") && e.contains(">= 2"), "{e}");
         let p = Preset::quick().with_seeds(2).unwrap();
