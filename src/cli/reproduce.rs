@@ -38,6 +38,9 @@ pub struct ReproduceArgs {
     /// Only these contact laws (comma-separated hooke, hertz; a documented reduction).
     #[arg(long, value_delimiter = ',')]
     laws: Option<Vec<String>>,
+    /// Jammed threshold on P after the sequence [k d0^(Delta-2)] (App. A: 1e-6; a documented deviation).
+    #[arg(long)]
+    p_th: Option<f64>,
     /// Runs at a time (default: the number of cores).
     #[arg(long)]
     workers: Option<usize>,
@@ -68,6 +71,9 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     let mut preset = Preset::by_name(&a.preset)?;
     if let Some(s) = a.seeds {
         preset = preset.with_seeds(s)?;
+    }
+    if let Some(t) = a.p_th {
+        preset = preset.with_p_th(t)?;
     }
     if let Some(k) = a.grid_seeds {
         preset = preset.with_grid_seeds(k)?;
@@ -168,6 +174,12 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     let mut cmd = format!("granshear reproduce --preset {}", preset.name);
     if let Some(s) = a.seeds {
         cmd += &format!(" --seeds {s}");
+    }
+    if let Some(t) = a.p_th {
+        cmd += &format!(" --p-th {t:e}");
+    }
+    if a.report_only {
+        cmd += " --report-only";
     }
     if let Some(k) = a.grid_seeds {
         cmd += &format!(" --grid-seeds {k}");

@@ -31,6 +31,8 @@ pub enum ReproduceError {
     Preset(String),
     #[error("--seeds {0}: allowed an integer >= 2 (the bootstrap and the jammed fraction need two samples per cell)")]
     Seeds(u64),
+    #[error("--p-th {0}: allowed a finite number > 0 [k d0^(Delta-2)]")]
+    PTh(f64),
     #[error("--grid-seeds {0}: allowed an integer >= 1")]
     GridSeeds(u64),
     #[error("--laws {0}: allowed hooke, hertz (comma-separated)")]
@@ -82,6 +84,8 @@ pub struct Preset {
     /// `fire` or `damped` (the paper's damped MD).
     pub preparation: &'static str,
     pub dt: f64,
+    /// Threshold on P after the sequence [k d0^(Δ−2)]; App. A's P_TH unless overridden.
+    pub p_th: f64,
     pub fss: FssPlan,
     pub grid: GridPlan,
     /// How this preset differs from the paper, one line each (the report's top).
@@ -95,8 +99,8 @@ fn log_grid(from: f64, to: f64, points: usize) -> Vec<f64> {
             let e = a + (b - a) * i as f64 / (points - 1) as f64;
             // Round to three significant digits so the run folders carry readable values.
             let v = 10f64.powf(e);
-            let m = 10f64.powi(v.log10().floor() as i32 - 2);
-            (v / m).round() * m
+            // Via the decimal text, so that 1e-4 stays 1e-4 (not 9.999999999999999e-5).
+            format!("{v:.2e}").parse().expect("a number")
         })
         .collect()
 }
@@ -119,6 +123,7 @@ impl Preset {
             deltas: vec![1.0],
             preparation: "fire",
             dt: 0.2,
+            p_th: P_TH,
             fss: FssPlan {
                 n: vec![64, 256],
                 phi: vec![0.63, 0.635, 0.6375, 0.64, 0.6425, 0.645, 0.65, 0.655],
@@ -151,6 +156,7 @@ impl Preset {
             deltas: vec![1.0, 1.5],
             preparation: "fire",
             dt: 0.2,
+            p_th: P_TH,
             fss: FssPlan {
                 n: vec![256, 1000, 2000],
                 phi: vec![0.63, 0.635, 0.6375, 0.64, 0.6425, 0.645, 0.65, 0.655],
@@ -181,6 +187,7 @@ impl Preset {
             deltas: vec![1.0, 1.5],
             preparation: "damped",
             dt: 0.2,
+            p_th: P_TH,
             fss: FssPlan {
                 n: vec![1000, 4000, 16000],
                 phi: vec![0.645, 0.6475, 0.649, 0.65, 0.6525, 0.655],
@@ -250,6 +257,21 @@ impl Preset {
             ));
         }
         self.deltas = d;
+        Ok(self)
+    }
+
+    /// Another jammed threshold (a documented deviation from App. A's 1e-6).
+    pub fn with_p_th(mut self, p_th: f64) -> Result<Self, ReproduceError> {
+        if !(p_th.is_finite() && p_th > 0.0) {
+            return Err(ReproduceError::PTh(p_th));
+        }
+        if p_th != self.p_th {
+            self.differences.push(format!(
+                "--p-th {p_th:e}: jammed if P > {p_th:e} k d0^(Delta-2) after the sequence (App. A: {:e})",
+                self.p_th
+            ));
+        }
+        self.p_th = p_th;
         Ok(self)
     }
 
@@ -390,10 +412,11 @@ pub struct LawResult {
 }
 
 impl LawResult {
-    /// φ_J measured from this law's own packings, if the FSS fit is a measurement.
+    /// φ_J measured from this law's own packings, if φ_J itself is a measurement (an
+    /// undetermined α with a well-located step still locates φ_J; the report marks α).
     pub fn phi_j(&self) -> Option<(f64, f64)> {
         match &self.jam {
-            Ok(j) if j.failure.is_none() => j.fit.get("phi_j"),
+            Ok(j) if !j.failure.as_ref().is_some_and(|f| names_phi_j(f)) => j.fit.get("phi_j"),
             _ => None,
         }
     }
@@ -417,8 +440,12 @@ impl LawResult {
     /// Why our value of `q` is no measurement (its fit failed or is degenerate), if so.
     pub fn failed(&self, q: &str) -> Option<String> {
         match q {
-            "phi_J" | "alpha" => match &self.jam {
-                Ok(j) => j.failure.clone(),
+            "phi_J" => match &self.jam {
+                Ok(j) => j.failure.clone().filter(|f| names_phi_j(f)),
+                Err(e) => Some(e.clone()),
+            },
+            "alpha" => match &self.jam {
+                Ok(j) => j.failure.clone().filter(|f| f.contains("alpha")),
                 Err(e) => Some(e.clone()),
             },
             _ => match self.scaling.as_ref()? {
@@ -427,10 +454,12 @@ impl LawResult {
                     let mine: Vec<String> = f
                         .into_iter()
                         .filter(|w| {
-                            if q == "c" || q == "a + bc" {
-                                true
-                            } else {
-                                w.starts_with("collapse with phi_J fixed")
+                            let on_c = w.starts_with("power-law c") || w.starts_with("c:");
+                            let on_fixed = w.starts_with("collapse with phi_J fixed");
+                            match q {
+                                "c" => on_c,
+                                "a + bc" => on_c || on_fixed,
+                                _ => on_fixed,
                             }
                         })
                         .collect();
@@ -468,6 +497,11 @@ impl LawResult {
             })
             .collect()
     }
+}
+
+/// Whether a jamming-fit failure concerns φ_J (its error, or its place outside the table).
+fn names_phi_j(failure: &str) -> bool {
+    failure.to_ascii_lowercase().contains("phi_j")
 }
 
 fn mean_se(v: &[f64]) -> (f64, f64) {
@@ -537,7 +571,7 @@ pub fn analyse(
         };
         let fss_rows = last_stage(table("fss")?);
         let grid_rows = table("grid")?;
-        let jam = jamming::fit_table(&fss_rows, P_TH).map_err(|e| e.to_string());
+        let jam = jamming::fit_table(&fss_rows, preset.p_th).map_err(|e| e.to_string());
         let mut lr = LawResult {
             delta: d,
             fss_rows,
@@ -676,7 +710,7 @@ pub fn write_report(
         preset.preparation,
         preset.dt,
         preset.fss.omega,
-        P_TH,
+        preset.p_th,
         preset.fss.n,
         preset.fss.phi,
         preset.fss.seeds,
@@ -840,7 +874,7 @@ fn figures(l: &LawResult, dir: &Path) -> Result<(), ReproduceError> {
     let lw = law(l.delta);
     if let Ok(j) = &l.jam {
         // φ_J against P_th (App. A's robustness check) beside the collapse.
-        let scan = jamming::pth_scan(&l.fss_rows, &[1e-6, 3e-6, 1e-5, 1e-4]);
+        let scan = jamming::pth_scan(&l.fss_rows, &[1e-6, 3e-6, 1e-5, 3e-5, 1e-4]);
         jamming::figure(&dir.join(format!("f_{lw}.png")), j, &scan)?;
     }
     if let Some(Ok(s)) = &l.scaling {
