@@ -324,26 +324,6 @@ fn one_and_two_threads_give_identical_bits() {
     );
 }
 
-#[test]
-#[ignore]
-fn measure() {
-    for m in [M::Sllod, M::Trap] {
-        for dt in [0.2, 0.1, 0.05, 0.025] {
-            println!(
-                "{m:?} dt {dt}: persistent err {:e}",
-                persistent_error(m, dt)
-            );
-        }
-        for dt in [0.2, 0.1, 0.05] {
-            let (a, l, h) = restitution_band(m, dt, 40);
-            println!(
-                "{m:?} dt {dt}: e mean {a:.6} band [{l:.6}, {h:.6}] exact {:.6}",
-                (-std::f64::consts::PI).exp()
-            );
-        }
-    }
-}
-
 /// `granshear run` with `integrator = "trapezoid"`: the stability estimate drops the
 /// damping (ωΔt < 2), so Δt = 0.6, refused for `sllod` (beyond twice its 0.27), runs
 /// without a warning and completes a cycle with finite moduli.

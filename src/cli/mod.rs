@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 mod analysis;
 mod lammps;
 mod modulus;
+mod reproduce;
 mod sim;
 mod study;
 mod sweep;
@@ -66,6 +67,8 @@ enum Command {
     /// Speed against accuracy and stability per integrator (docs/accuracy/REPORT.md).
     #[command(subcommand)]
     Study(study::StudyCmd),
+    /// The paper end to end: a preset's sweeps, fits and REPORT.md with PNGs.
+    Reproduce(reproduce::ReproduceArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -84,6 +87,7 @@ pub fn main() -> ExitCode {
         Command::Modulus(a) => modulus::run(a),
         Command::Sweep(a) => sweep::run(a),
         Command::Study(c) => study::run(c),
+        Command::Reproduce(a) => reproduce::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
