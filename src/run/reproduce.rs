@@ -624,7 +624,7 @@ impl Provenance {
             .filter(|o| o.status.success() || !o.stdout.is_empty())
             .map(|o| {
                 let t = String::from_utf8_lossy(&o.stdout);
-                let lines: Vec<&str> = t.lines().filter(|l| !l.trim().is_empty()).take(3).collect();
+                let lines: Vec<&str> = t.lines().filter(|l| !l.trim().is_empty()).take(2).collect();
                 lines.join(" / ")
             })
             .filter(|s| !s.is_empty())
