@@ -6,6 +6,7 @@
 //! does not justify. After a successful parse the result is pushed one step further (the
 //! first thing the CLI does with it), since that is where unchecked values would bite.
 
+use crate::md::engine::DashpotVelocity;
 use std::path::Path;
 
 use crate::analysis::contacts::{frame_contacts, frames_of_dump};
@@ -39,7 +40,7 @@ pub fn data(data: &[u8]) {
         let _ = d.system.phi();
         let mut eng = static_engine(d.system, Normal::Hooke, 1.0);
         if eng.refresh_neighbors().is_ok() {
-            eng.compute_forces(0.0, 0.0, 0.0);
+            eng.compute_forces(DashpotVelocity::Off);
         }
     }
 }

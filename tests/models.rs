@@ -12,6 +12,7 @@ use common::*;
 use granshear::md::contact::{
     ContactModel, ContactSpec, ContactState, Damping, Normal, PairCoeffs,
 };
+use granshear::md::engine::DashpotVelocity;
 use granshear::md::engine::Engine;
 use granshear::md::forces::ForceField;
 use granshear::md::integrate::SllodLeapfrog;
@@ -104,7 +105,7 @@ fn every_model_kernel_force_is_minus_energy_gradient() {
         let ff = ff_of(&ContactSpec::with_defaults(model), 4);
         let mut eng = Engine::new(sys, ff, 0.2);
         eng.refresh_neighbors().unwrap();
-        eng.compute_forces(0.0, 0.0, 0.0);
+        eng.compute_forces(DashpotVelocity::Off);
         let f0 = eng.force.clone();
         let mut worst = 0.0f64;
         let fscale = f0.iter().map(|f| f[0].abs()).fold(0.0, f64::max);
@@ -113,9 +114,9 @@ fn every_model_kernel_force_is_minus_energy_gradient() {
                 let h = 1e-6;
                 let x0 = eng.sys.pos[i][c];
                 eng.sys.pos[i][c] = x0 + h;
-                let ep = eng.compute_forces(0.0, 0.0, 0.0).energy;
+                let ep = eng.compute_forces(DashpotVelocity::Off).energy;
                 eng.sys.pos[i][c] = x0 - h;
-                let em = eng.compute_forces(0.0, 0.0, 0.0).energy;
+                let em = eng.compute_forces(DashpotVelocity::Off).energy;
                 eng.sys.pos[i][c] = x0;
                 let g = -(ep - em) / (2.0 * h);
                 worst = worst.max((g - f0[i][c]).abs() / fscale);
@@ -368,11 +369,11 @@ fn pair_table_matches_uniform_path_and_overrides_only_its_pair() {
         eng.refresh_neighbors().unwrap();
         eng.ff = ff_of(&base, 4);
         assert!(eng.ff.table.is_none());
-        eng.compute_forces(0.0, 0.0, 1.0);
+        eng.compute_forces(DashpotVelocity::Peculiar { rate: 0.0 });
         let f_uniform = eng.force.clone();
         eng.ff = ff_of(&same, 4);
         assert!(eng.ff.table.is_some());
-        eng.compute_forces(0.0, 0.0, 1.0);
+        eng.compute_forces(DashpotVelocity::Peculiar { rate: 0.0 });
         assert_eq!(eng.force, f_uniform, "{model}: table path differs");
         // Override type pair (1, 4) with a stiffer spring.
         let mut stiff = base.clone();
@@ -384,7 +385,7 @@ fn pair_table_matches_uniform_path_and_overrides_only_its_pair() {
             damping_coeff: base.damping_coeff,
         });
         eng.ff = ff_of(&stiff, 4);
-        eng.compute_forces(0.0, 0.0, 1.0);
+        eng.compute_forces(DashpotVelocity::Peculiar { rate: 0.0 });
         let f_table = eng.force.clone();
         // Grains with no 1–4 contact see the uniform forces; species-1 grains touching a
         // species-4 grain see a change.

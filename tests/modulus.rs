@@ -7,6 +7,7 @@ mod common;
 
 use common::*;
 use granshear::md::contact::Normal;
+use granshear::md::engine::DashpotVelocity;
 use granshear::md::engine::Engine;
 use granshear::modulus::{self as lr, check, ModulusError, ModulusParams};
 
@@ -63,14 +64,14 @@ fn sheared_packing(law: Normal) -> Engine {
 fn forces_of(sys: &granshear::md::system::System, eng: &Engine) -> Vec<[f64; 3]> {
     let mut e = Engine::new(sys.clone(), eng.ff.clone(), 0.2);
     e.refresh_neighbors().unwrap();
-    e.compute_forces(0.0, 0.0, 0.0);
+    e.compute_forces(DashpotVelocity::Off);
     e.force.clone()
 }
 
 fn virial_of(sys: &granshear::md::system::System, eng: &Engine) -> [f64; 6] {
     let mut e = Engine::new(sys.clone(), eng.ff.clone(), 0.2);
     e.refresh_neighbors().unwrap();
-    e.compute_forces(0.0, 0.0, 0.0).virial
+    e.compute_forces(DashpotVelocity::Off).virial
 }
 
 #[test]

@@ -7,6 +7,20 @@ use crate::md::forces::{self, Dashpot, ForceField, ForceWorkspace, PairSums};
 use crate::md::neighbor::{NeighborError, NeighborList};
 use crate::md::system::System;
 
+/// Which velocity the dashpot of a force evaluation sees: the momenta of the system in
+/// their frame, with what restores the rest of the relative velocity (`forces::Dashpot`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DashpotVelocity {
+    /// Peculiar momenta; the streaming velocity `rate · y` enters through the separation
+    /// (SLLOD; `rate = 0` for a box at rest).
+    Peculiar { rate: f64 },
+    /// Lab-frame momenta; an image one box up in y moves `image_vx` = γ̇L faster in x
+    /// (LAMMPS with `remap v`).
+    Lab { image_vx: f64 },
+    /// No dashpot: elastic forces only (FIRE, quasistatic states, the implicit dashpot).
+    Off,
+}
+
 #[derive(Debug, Clone)]
 pub struct Engine {
     pub sys: System,
@@ -49,9 +63,14 @@ impl Engine {
         }
     }
 
-    /// Evaluate forces with the dashpot seeing `self.sys.mom` plus the given rates (see
-    /// `forces::Dashpot`); `eta_scale` multiplies the damping prefactor: 0 switches damping off (FIRE).
-    pub fn compute_forces(&mut self, stream_rate: f64, image_vx: f64, eta_scale: f64) -> PairSums {
+    /// Evaluate forces, the dashpot seeing `self.sys.mom` in the frame `dashpot` names
+    /// (`forces::Dashpot`).
+    pub fn compute_forces(&mut self, dashpot: DashpotVelocity) -> PairSums {
+        let (stream_rate, image_vx, eta_scale) = match dashpot {
+            DashpotVelocity::Peculiar { rate } => (rate, 0.0, 1.0),
+            DashpotVelocity::Lab { image_vx } => (0.0, image_vx, 1.0),
+            DashpotVelocity::Off => (0.0, 0.0, 0.0),
+        };
         let dash = Dashpot {
             mom: &self.sys.mom,
             stream_rate,

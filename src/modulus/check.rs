@@ -2,6 +2,7 @@
 //! difference (affine strain, FIRE relaxation, stress difference) and the MD storage
 //! modulus G′ of one oscillation cycle (paper Eq. G:def).
 
+use crate::md::engine::DashpotVelocity;
 use crate::md::engine::Engine;
 use crate::md::integrate::SllodLeapfrog;
 use crate::md::neighbor::NeighborError;
@@ -86,7 +87,7 @@ pub fn quasistatic_shear(eng: &Engine, eps: f64, force_tol: f64) -> Result<FdRes
         sys.zero_momenta();
         let mut e = Engine::new(sys, eng.ff.clone(), eng.nl.skin);
         (steps[t], fmax[t]) = relax(&mut e, force_tol)?;
-        let pair = e.compute_forces(0.0, 0.0, 0.0);
+        let pair = e.compute_forces(DashpotVelocity::Off);
         s[t] = Stress::contacts_only(pair.virial, e.sys.space.volume()).shear();
     }
     Ok(FdResult {
@@ -118,7 +119,7 @@ pub fn quasistatic_bulk(eng: &Engine, eps: f64, force_tol: f64) -> Result<FdResu
         sys.zero_momenta();
         let mut e = Engine::new(sys, eng.ff.clone(), eng.nl.skin);
         (steps[t], fmax[t]) = relax(&mut e, force_tol)?;
-        let pair = e.compute_forces(0.0, 0.0, 0.0);
+        let pair = e.compute_forces(DashpotVelocity::Off);
         vol[t] = e.sys.space.volume();
         p[t] = Stress::contacts_only(pair.virial, vol[t]).pressure();
     }

@@ -48,6 +48,7 @@ pub mod hessian;
 pub mod output;
 pub mod stability;
 
+use crate::md::engine::DashpotVelocity;
 use serde::Serialize;
 
 use crate::md::contact::Normal;
@@ -157,7 +158,7 @@ pub fn static_engine(sys: System, law: Normal, k: f64) -> Engine {
 /// Check force balance: returns the largest net force and its grain, or the error.
 pub fn check_balance(eng: &mut Engine, force_tol: f64) -> Result<f64, ModulusError> {
     eng.refresh_neighbors()?;
-    eng.compute_forces(0.0, 0.0, 0.0);
+    eng.compute_forces(DashpotVelocity::Off);
     let (mut id, mut fmax) = (0, 0.0f64);
     for (i, f) in eng.force.iter().enumerate() {
         let m = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();

@@ -7,6 +7,7 @@
 //! the largest grain kinetic energy is at most `ke_tol`, or fails at `max_steps`.
 //! All global sums are taken in fixed chunks, so the path is the same for any thread count.
 
+use crate::md::engine::DashpotVelocity;
 use rayon::prelude::*;
 
 use crate::md::engine::Engine;
@@ -84,7 +85,7 @@ pub fn fire(
     let mut step = 0u64;
     loop {
         eng.refresh_neighbors()?;
-        eng.compute_forces(0.0, 0.0, 0.0);
+        eng.compute_forces(DashpotVelocity::Off);
         let fmax = eng.max_force();
         let kmax = eng.sys.max_grain_ke();
         if step.is_multiple_of(100) {

@@ -11,6 +11,7 @@
 
 pub mod fire;
 
+use crate::md::engine::DashpotVelocity;
 use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
@@ -184,7 +185,7 @@ pub fn relax(
 pub fn static_report(eng: &mut Engine) -> Result<PrepReport, NeighborError> {
     let max_ke = eng.sys.max_grain_ke();
     eng.refresh_neighbors()?;
-    let pair = eng.compute_forces(0.0, 0.0, 1.0);
+    let pair = eng.compute_forces(DashpotVelocity::Peculiar { rate: 0.0 });
     let kinetic = kinetic_tensor(&eng.sys.mom, eng.sys.mass);
     let pressure = Stress::new(pair.virial, kinetic, eng.sys.space.volume()).pressure();
     let (rattler, z) = rattlers_and_z(eng.sys.n(), &contact_pairs(&eng.sys, &eng.nl));

@@ -28,6 +28,7 @@
 //! behaves like `flip no`, which is what the validation decks use. The λ-coordinate round
 //! trips of LAMMPS change positions by an ulp and are not reproduced either.
 
+use crate::md::engine::DashpotVelocity;
 use rayon::prelude::*;
 
 use super::{StepObs, StrainPath};
@@ -112,7 +113,9 @@ impl LammpsVerlet {
         gamma_ddot: f64,
     ) -> crate::md::forces::PairSums {
         eng.sys.space.offset = self.tilt;
-        let pair = eng.compute_forces(0.0, self.h_rate, 1.0);
+        let pair = eng.compute_forces(DashpotVelocity::Lab {
+            image_vx: self.h_rate,
+        });
         if self.body_force {
             let m = eng.sys.mass;
             for (f, r) in eng.force.iter_mut().zip(&eng.sys.pos) {

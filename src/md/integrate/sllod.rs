@@ -27,6 +27,7 @@
 //! share `Engine` and the force kernel and differ only in the velocity they hand to the
 //! dashpot and in how momenta are updated.
 
+use crate::md::engine::DashpotVelocity;
 use rayon::prelude::*;
 
 use super::{StepObs, StrainPath};
@@ -65,7 +66,7 @@ impl SllodLeapfrog {
         } else {
             (g_n - sched.strain(nf - 1.0)) / dt
         };
-        let pair = eng.compute_forces(stream, 0.0, 1.0);
+        let pair = eng.compute_forces(DashpotVelocity::Peculiar { rate: stream });
 
         let dg_kick = sched.strain(nf + 0.5) - sched.strain(nf - 0.5);
         let dg_drift = sched.strain(nf + 1.0) - g_n;

@@ -34,6 +34,7 @@
 //! chunk order. The iterates, hence the stopping step, are bit-identical for any thread
 //! count.
 
+use crate::md::engine::DashpotVelocity;
 use rayon::prelude::*;
 
 use super::{StepObs, StrainPath};
@@ -117,7 +118,7 @@ impl TrapezoidLeapfrog {
         let [g_n, rate_n, _] = sched.eval(nf);
         eng.set_strain(g_n);
         eng.refresh_neighbors()?;
-        let mut pair = eng.compute_forces(0.0, 0.0, 0.0);
+        let mut pair = eng.compute_forces(DashpotVelocity::Off);
         let g_next = sched.strain(nf + 1.0);
         let rate_old = if n == 0 {
             rate_n
