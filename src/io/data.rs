@@ -525,6 +525,7 @@ pub fn parse_data(text: &str, origin: &str) -> Result<DataFile, DataError> {
         space: LeBox { l, offset: tilt[0] },
         pos,
         mom: vec![[0.0; 3]; natoms],
+        frame: crate::md::system::MomentumFrame::Peculiar,
         diam,
         species,
         species_diameters,

@@ -367,6 +367,7 @@ mod tests {
             },
             pos: vec![[0.1, 0.2, 0.3], [3.9, 3.8, 1.0]],
             mom: vec![[0.0; 3]; 2],
+            frame: crate::md::system::MomentumFrame::Peculiar,
             diam: vec![1.0, 0.7],
             species: vec![1, 0],
             species_diameters: vec![0.7, 1.0],

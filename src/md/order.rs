@@ -48,6 +48,7 @@ fn gather_system(from: &[u32], sys: &System) -> System {
         space: sys.space,
         pos: gather(from, &sys.pos),
         mom: gather(from, &sys.mom),
+        frame: sys.frame,
         diam: gather(from, &sys.diam),
         species: gather(from, &sys.species),
         species_diameters: sys.species_diameters.clone(),

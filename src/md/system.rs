@@ -6,15 +6,29 @@
 
 use crate::md::space::LeBox;
 
+/// The frame the momenta of a [`System`] are measured in. The SLLOD integrators hold
+/// peculiar momenta `p = m (v − γ̇ y e_x)`; LAMMPS' order holds lab momenta `m v`. The
+/// frame travels with the momenta so that nothing reads them in the wrong one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum MomentumFrame {
+    /// Peculiar momenta (Eq. SLLOD:1): the streaming velocity is not included.
+    #[default]
+    Peculiar,
+    /// Lab-frame momenta: the streaming velocity is included.
+    Lab,
+}
+
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct System {
     /// Box and Lees–Edwards offset.
     pub space: LeBox,
     /// Positions (lab frame). Between neighbour-list builds they are not wrapped.
     pub pos: Vec<[f64; 3]>,
-    /// Peculiar momenta `p_i = m (v_i − γ̇ y_i e_x)` (Eq. SLLOD:1), or lab-frame momenta
-    /// when the LAMMPS-order integrator owns the system (see `integrate`).
+    /// Momenta in the frame `frame` names: peculiar `p_i = m (v_i − γ̇ y_i e_x)`
+    /// (Eq. SLLOD:1) for the SLLOD integrators, lab-frame under LAMMPS' order.
     pub mom: Vec<[f64; 3]>,
+    /// The frame of `mom`.
+    pub frame: MomentumFrame,
     /// Diameters.
     pub diam: Vec<f64>,
     /// Species index of each grain (0-based; LAMMPS type = index + 1).

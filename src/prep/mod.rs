@@ -86,6 +86,7 @@ pub fn random_system(n: usize, phi: f64, diameters: &[f64], seed: u64) -> System
         space: LeBox::new(l),
         pos,
         mom: vec![[0.0; 3]; n],
+        frame: crate::md::system::MomentumFrame::Peculiar,
         diam,
         species,
         species_diameters: diameters.to_vec(),

@@ -239,6 +239,7 @@ fn two_grains(eta: f64, gap: f64, v0: f64) -> Engine {
             [5.0 + 0.5 + gap / 2.0, 5.0, 5.0],
         ],
         mom: vec![[0.5 * v0, 0.0, 0.0], [-0.5 * v0, 0.0, 0.0]],
+        frame: crate::md::system::MomentumFrame::Peculiar,
         diam: vec![1.0, 1.0],
         species: vec![0, 0],
         species_diameters: vec![1.0],

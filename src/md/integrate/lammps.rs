@@ -35,6 +35,7 @@ use super::{StepObs, StrainPath};
 use crate::md::engine::Engine;
 use crate::md::neighbor::NeighborError;
 use crate::md::par::{self, CHUNK};
+use crate::md::system::MomentumFrame;
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct LammpsVerlet {
@@ -70,6 +71,12 @@ impl LammpsVerlet {
     /// Convert the engine's peculiar momenta at t = 0 to lab momenta, as the deck's
     /// `velocity … ramp` does for the sine protocol: v = p/m + γ̇(0) y.
     pub fn to_lab_frame(eng: &mut Engine, sched: &impl StrainPath) {
+        assert_eq!(
+            eng.sys.frame,
+            MomentumFrame::Peculiar,
+            "momenta already in the lab frame"
+        );
+        eng.sys.frame = MomentumFrame::Lab;
         let rate0 = sched.rate(0.0);
         let m = eng.sys.mass;
         for (p, r) in eng.sys.mom.iter_mut().zip(&eng.sys.pos) {

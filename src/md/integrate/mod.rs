@@ -21,6 +21,7 @@ pub use trapezoid::TrapezoidLeapfrog;
 use crate::md::engine::Engine;
 use crate::md::forces::PairSums;
 use crate::md::neighbor::NeighborError;
+use crate::md::system::MomentumFrame;
 
 /// The imposed strain as the integrators see it: γ at a (fractional) step index with its
 /// first two time derivatives, `[γ, γ̇, γ̈]`. The shear protocols implement it
@@ -93,6 +94,15 @@ impl Stepper {
         sched: &impl StrainPath,
         n: u64,
     ) -> Result<StepObs, NeighborError> {
+        // Each integrator reads the momenta in its own frame (checked once per step).
+        let want = match self {
+            Self::Lammps(_) => MomentumFrame::Lab,
+            _ => MomentumFrame::Peculiar,
+        };
+        assert_eq!(
+            eng.sys.frame, want,
+            "momenta in the wrong frame for this integrator"
+        );
         match self {
             Self::Sllod(s) => s.step(eng, sched, n, 0.0),
             Self::Lammps(s) => s.step(eng, sched, n),
@@ -117,8 +127,8 @@ impl Stepper {
         done: u64,
     ) -> Vec<[f64; 3]> {
         let inv_m = 1.0 / eng.sys.mass;
-        match self {
-            Self::Sllod(_) | Self::Trapezoid(_) => {
+        match eng.sys.frame {
+            MomentumFrame::Peculiar => {
                 // Peculiar momenta at the half step after the last drift: add γ̇_{n+1/2} y.
                 let rate = if done > 0 {
                     (sched.strain(done as f64) - sched.strain(done as f64 - 1.0)) / sched.dt()
@@ -132,7 +142,7 @@ impl Stepper {
                     .map(|(p, r)| [p[0] * inv_m + rate * r[1], p[1] * inv_m, p[2] * inv_m])
                     .collect()
             }
-            Self::Lammps(_) => eng
+            MomentumFrame::Lab => eng
                 .sys
                 .mom
                 .iter()
