@@ -52,6 +52,9 @@ fn bench(c: &mut Criterion) {
             g.bench_with_input(BenchmarkId::new(name, n), &n, |b, _| {
                 let mut eng = base.clone();
                 let mut st = mk();
+                if let Stepper::Lammps(_) = st {
+                    LammpsVerlet::to_lab_frame(&mut eng, &sched);
+                }
                 let mut k = 0u64;
                 on_pool(|| {
                     b.iter(|| {

@@ -257,6 +257,9 @@ pub fn restitution(m: IntegratorKind, dt: f64, phases: usize) -> Result<Restitut
         let mut eng = two_grains(1.0, gap, v0);
         let sched = AtRest { dt };
         let mut st = stepper(m);
+        if let Stepper::Lammps(_) = st {
+            LammpsVerlet::to_lab_frame(&mut eng, &sched);
+        }
         let mut touched = false;
         let max = ((gap / v0 + 20.0) / dt) as u64;
         let mut e = f64::NAN;
@@ -426,6 +429,9 @@ pub fn stays_at_rest(
         .sum::<f64>();
     let sched = AtRest { dt };
     let mut st = stepper(m);
+    if let Stepper::Lammps(_) = st {
+        LammpsVerlet::to_lab_frame(&mut eng, &sched);
+    }
     for n in 0..steps {
         let o = st.step(&mut eng, &sched, n)?;
         if !o.kinetic_energy().is_finite() || o.pair.max_overlap > 0.3 {
