@@ -66,10 +66,14 @@ fn a_diverging_run_fails_cleanly_and_names_step_grain_and_dt() {
     assert_eq!(summary["status"], "failed");
     let step = summary["failure"]["step"].as_u64().unwrap();
     let dt_stable = summary["dt_stable"].as_f64().unwrap();
-    // The bound of docs/physics.md for ω²_max ≈ γ_max ≈ 7 is 0.254; this packing: 0.267.
-    assert!((0.2..0.32).contains(&dt_stable), "dt_stable = {dt_stable}");
-    // It diverges within a few hundred steps (measured: step 13).
-    assert!(step < 300, "failed only at step {step}");
+    // Deterministic (fixed start vector, fixed summation order): measured 0.26697020102132846
+    // (docs/physics.md); 1e-9 relative leaves room for round-off-level changes only.
+    assert!(
+        (dt_stable / 0.26697020102132846 - 1.0).abs() < 1e-9,
+        "dt_stable = {dt_stable}"
+    );
+    // Caught at step 13 (measured), long before any value is non-finite (step ~140).
+    assert!(step <= 20, "failed only at step {step}");
 
     // Every file written is complete and finite; no result files for a failed run.
     let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
