@@ -8,7 +8,7 @@
 use granshear::analysis::synthetic::{
     avalanche_sizes, jamming_rows, sawtooth_loaded, scaling_rows, trace_csv, Drop, PAPER_COLLAPSE,
 };
-use granshear::analysis::table::write_run_table;
+use granshear::io::table::write_run_table;
 
 fn main() -> anyhow::Result<()> {
     let dir = std::path::PathBuf::from(std::env::args().nth(1).unwrap_or("synthetic".into()));

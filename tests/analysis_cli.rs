@@ -9,7 +9,7 @@ use granshear::analysis::synthetic::{
     avalanche_sizes, jamming_rows, sawtooth, sawtooth_loaded, scaling_rows, trace_csv, Drop,
     PAPER_COLLAPSE,
 };
-use granshear::analysis::table::{write_run_table, RunRow};
+use granshear::io::table::{write_run_table, RunRow};
 
 fn granshear(args: &[&str], cwd: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_granshear"))

@@ -4,8 +4,8 @@
 use granshear::analysis::contacts::{
     analyse_frames, compare, frame_contacts, parse_contact_csv, parse_dump,
 };
-use granshear::analysis::table::{parse_run_table, read_run_table, write_run_table, RunRow};
 use granshear::analysis::trace::parse_trace;
+use granshear::io::table::{parse_run_table, read_run_table, write_run_table, RunRow};
 
 #[test]
 fn run_table_round_trip_and_rejections() {

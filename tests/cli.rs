@@ -167,7 +167,7 @@ fn run_writes_every_output_with_units() {
     );
     assert!((g1 - g).abs() <= 1e-15 * g.abs(), "{g1} vs {g}");
     // The run table reads back through the analysis' own reader: one row per stage.
-    let runs = granshear::analysis::table::read_run_table(&out.join("runs.csv")).unwrap();
+    let runs = granshear::io::table::read_run_table(&out.join("runs.csv")).unwrap();
     assert_eq!(runs.len(), 2);
     assert_eq!(runs[0].g_storage, Some(g));
     assert_eq!(runs[1].protocol, "sine");

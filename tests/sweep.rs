@@ -279,7 +279,7 @@ fn table_does_not_depend_on_the_worker_count_and_names_its_provenance() {
     let seeds: Vec<&str> = rows.iter().map(|r| r[col("seed")]).collect();
     assert_eq!(seeds, ["2", "3", "4", "5", "2", "3", "4", "5"]);
     // The table feeds the fits: the run-table reader accepts the provenance columns.
-    let parsed = granshear::analysis::table::read_run_table(&a.join("table.csv")).unwrap();
+    let parsed = granshear::io::table::read_run_table(&a.join("table.csv")).unwrap();
     assert_eq!(parsed.len(), 8);
     // Each run is the `granshear run` of its expanded scene (run folder's scene.toml).
     let rd = a.join("runs").join(&ids(&a)[5]);

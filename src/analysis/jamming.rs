@@ -14,9 +14,9 @@ use std::path::Path;
 
 use super::lsq::{binomial_deviance_residual, least_squares, CovScale, FitResult, LsqOptions};
 use super::stats::binomial_se;
-use super::table::RunRow;
 use super::{positive, AnalysisError};
 use crate::io::atomic::write_atomic;
+use crate::io::table::RunRow;
 use crate::plot::{write_figure, Panel, Series};
 
 /// Jammed counts in one (N, φ) cell.

@@ -26,7 +26,6 @@ pub mod quad;
 pub mod scaling;
 pub mod stats;
 pub mod synthetic;
-pub mod table;
 pub mod trace;
 
 use crate::plot::PlotError;
@@ -62,6 +61,8 @@ pub enum AnalysisError {
     Data(String),
     #[error(transparent)]
     Plot(#[from] PlotError),
+    #[error(transparent)]
+    Table(#[from] crate::io::table::TableError),
 }
 
 impl AnalysisError {
@@ -80,16 +81,8 @@ impl AnalysisError {
     }
 }
 
-/// Strip a bracketed unit from a column name and normalise it for matching:
-/// `"S [k d0^(Delta-2)]"` → `"s"`, `" gamma_dot[1/tau]"` → `"gamma_dot"`.
-pub fn column_key(name: &str) -> String {
-    let name = name.trim().trim_start_matches('\u{feff}');
-    let base = match name.find('[') {
-        Some(i) if name.trim_end().ends_with(']') => &name[..i],
-        _ => name,
-    };
-    base.trim().to_ascii_lowercase()
-}
+/// Column names are matched as the run table matches them (`"S [k d0^(Delta-2)]"` → `"s"`).
+pub use crate::io::table::column_key;
 
 /// True for a finite number > 0.
 pub(crate) fn positive(x: f64) -> bool {

@@ -32,9 +32,9 @@ use rand_chacha::ChaCha8Rng;
 
 use super::lsq::{curve_fit, least_squares, FitResult, LsqOptions};
 use super::stats::mean_sd;
-use super::table::RunRow;
 use super::{positive, AnalysisError};
 use crate::io::atomic::write_atomic;
+use crate::io::table::RunRow;
 use crate::plot::{write_figure, Panel, Series};
 
 /// Logarithm in Eq. (G_fit).

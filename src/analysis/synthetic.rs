@@ -8,8 +8,8 @@ use rand_distr::{Binomial, Distribution, StandardNormal};
 
 use super::jamming::{h_tanh, Cell};
 use super::scaling::{ln_g_model, LogBase};
-use super::table::RunRow;
 use super::trace::Trace;
+use crate::io::table::RunRow;
 
 /// The paper's Δ = 1 collapse (Eqs. ab_est, G_fit): [φ_J, a, b, B0, B1, B2, B3].
 pub const PAPER_COLLAPSE: [f64; 7] = [0.6494, 0.50, 0.98, 0.39, 1.1, -0.08, -0.008];

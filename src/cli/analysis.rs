@@ -7,10 +7,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 
-use granshear::analysis::{
-    avalanche, contacts, elastoplastic, jamming, meanfield, scaling, table, trace,
-};
+use granshear::analysis::{avalanche, contacts, elastoplastic, jamming, meanfield, scaling, trace};
 use granshear::io::atomic::write_string_atomic;
+use granshear::io::table;
 
 #[derive(Subcommand)]
 pub enum FitCmd {

@@ -2,4 +2,5 @@
 pub mod atomic;
 pub mod data;
 pub mod dump;
+pub mod table;
 pub mod trace;

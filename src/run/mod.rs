@@ -4,7 +4,7 @@
 //!
 //! Run folder: `scene.toml` (the scene as run), `packing.data` (the configuration shear
 //! starts from), `trace.csv`, `snapshots.lammpstrj`, `cycles.csv`, `final.data`,
-//! `runs.csv` (one row per stage in the run-table schema of `analysis::table`),
+//! `runs.csv` (one row per stage in the run-table schema of `io::table`),
 //! `summary.json` (written last: its presence marks a finished run), `trace.png`, and while
 //! the run is going `checkpoint.bin` (`checkpoint`). Every file is written under a
 //! temporary name and renamed when complete.

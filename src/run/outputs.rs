@@ -13,10 +13,10 @@ use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 
 use super::{RunError, RunSummary};
-use crate::analysis::table::{write_run_table, RunRow};
 use crate::io::atomic::{partial_path, write_string_atomic, AtomicFile};
 use crate::io::data::write_data;
 use crate::io::dump::write_frame;
+use crate::io::table::{write_run_table, RunRow};
 use crate::io::trace::{write_cycles, TraceWriter};
 use crate::md::engine::Engine;
 use crate::md::integrate::{StepObs, Stepper};

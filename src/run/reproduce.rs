@@ -13,9 +13,9 @@ use std::path::{Path, PathBuf};
 
 use crate::analysis::jamming::{self, JamFit};
 use crate::analysis::scaling::{self, ScalingAnalysis, ScalingOptions};
-use crate::analysis::table::{read_run_table, RunRow};
 use crate::analysis::AnalysisError;
 use crate::io::atomic::write_string_atomic;
+use crate::io::table::{read_run_table, RunRow};
 use crate::plot::{write_figure, Panel, Series};
 use crate::run::sweep::{self, Manifest, OnEvent, SweepError};
 
@@ -41,6 +41,8 @@ pub enum ReproduceError {
     Sweep(#[from] SweepError),
     #[error(transparent)]
     Analysis(#[from] AnalysisError),
+    #[error(transparent)]
+    Table(#[from] crate::io::table::TableError),
     #[error("{path}: {source}")]
     Io {
         path: String,

@@ -31,9 +31,9 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
 
-use crate::analysis::column_key;
-use crate::analysis::table::PROVENANCE_COLUMNS;
 use crate::io::atomic::write_string_atomic;
+use crate::io::table::column_key;
+use crate::io::table::PROVENANCE_COLUMNS;
 use crate::md::contact::Normal;
 use crate::run::scene::{Scene, SceneError, ValidScene};
 use crate::run::{self, Progress};

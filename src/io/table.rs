@@ -14,8 +14,48 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::{column_key, AnalysisError};
-use crate::io::atomic::write_atomic;
+use super::atomic::write_atomic;
+
+/// Why a run table could not be read or written: the file, the line and the column.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: line {line}, column `{column}`: {msg}")]
+    Field {
+        path: String,
+        line: u64,
+        column: String,
+        msg: String,
+    },
+    #[error("{path}: {msg}")]
+    Format { path: String, msg: String },
+}
+
+impl TableError {
+    fn io(path: &Path, source: std::io::Error) -> Self {
+        TableError::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+}
+
+/// Strip a bracketed unit from a column name and normalise it for matching:
+/// `"S [k d0^(Delta-2)]"` → `"s"`, `" gamma_dot[1/tau]"` → `"gamma_dot"`. Every CSV reader
+/// of the project matches columns through it.
+pub fn column_key(name: &str) -> String {
+    let name = name.trim().trim_start_matches('\u{feff}');
+    let base = match name.find('[') {
+        Some(i) if name.trim_end().ends_with(']') => &name[..i],
+        _ => name,
+    };
+    base.trim().to_ascii_lowercase()
+}
 
 /// Whether a column must be present and whether its cells may be empty.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -411,9 +451,9 @@ fn opt(v: Option<f64>) -> String {
 }
 
 /// Write rows atomically (the file is complete or absent). Every row is validated first.
-pub fn write_run_table(path: &Path, rows: &[RunRow]) -> Result<(), AnalysisError> {
+pub fn write_run_table(path: &Path, rows: &[RunRow]) -> Result<(), TableError> {
     for (i, r) in rows.iter().enumerate() {
-        r.validate().map_err(|(column, msg)| AnalysisError::Field {
+        r.validate().map_err(|(column, msg)| TableError::Field {
             path: path.display().to_string(),
             line: i as u64 + 2,
             column: column.to_string(),
@@ -447,17 +487,17 @@ pub fn write_run_table(path: &Path, rows: &[RunRow]) -> Result<(), AnalysisError
         }
         Ok(())
     })
-    .map_err(|e| AnalysisError::io(path, e))
+    .map_err(|e| TableError::io(path, e))
 }
 
 /// Read and validate a run table from a file.
-pub fn read_run_table(path: &Path) -> Result<Vec<RunRow>, AnalysisError> {
-    let text = std::fs::read_to_string(path).map_err(|e| AnalysisError::io(path, e))?;
+pub fn read_run_table(path: &Path) -> Result<Vec<RunRow>, TableError> {
+    let text = std::fs::read_to_string(path).map_err(|e| TableError::io(path, e))?;
     parse_run_table(&text, &path.display().to_string())
 }
 
 /// Read several run tables and concatenate their rows (a sweep's `*/runs.csv`).
-pub fn read_run_tables(paths: &[impl AsRef<Path>]) -> Result<Vec<RunRow>, AnalysisError> {
+pub fn read_run_tables(paths: &[impl AsRef<Path>]) -> Result<Vec<RunRow>, TableError> {
     let mut rows = Vec::new();
     for p in paths {
         rows.extend(read_run_table(p.as_ref())?);
@@ -469,8 +509,8 @@ pub fn read_run_tables(paths: &[impl AsRef<Path>]) -> Result<Vec<RunRow>, Analys
 fn parse_header(
     h: &csv::StringRecord,
     where_: &str,
-    fmt_err: &dyn Fn(String) -> AnalysisError,
-) -> Result<HashMap<&'static str, usize>, AnalysisError> {
+    fmt_err: &dyn Fn(String) -> TableError,
+) -> Result<HashMap<&'static str, usize>, TableError> {
     let mut index: HashMap<&'static str, usize> = HashMap::new();
     for (i, name) in h.iter().enumerate() {
         let key = column_key(name);
@@ -527,8 +567,8 @@ fn is_header(rec: &csv::StringRecord) -> bool {
 /// Parse and validate a run table; `label` names the source in errors. Lines starting with
 /// `#` are comments. A header line may repeat further down (concatenated tables); each one
 /// applies to the rows after it.
-pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisError> {
-    let fmt_err = |msg: String| AnalysisError::Format {
+pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, TableError> {
+    let fmt_err = |msg: String| TableError::Format {
         path: label.to_string(),
         msg,
     };
@@ -563,7 +603,7 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
         }
         let (index, width) = header.as_ref().expect("header parsed");
         if rec.len() != *width {
-            return Err(AnalysisError::Format {
+            return Err(TableError::Format {
                 path: label.to_string(),
                 msg: format!(
                     "line {line}: {} fields, but the header has {width}",
@@ -571,14 +611,14 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
                 ),
             });
         }
-        let field_err = |column: &str, msg: String| AnalysisError::Field {
+        let field_err = |column: &str, msg: String| TableError::Field {
             path: label.to_string(),
             line,
             column: column.to_string(),
             msg,
         };
         let cell = |name: &str| index.get(name).map(|&i| rec.get(i).unwrap_or(""));
-        let num = |name: &'static str| -> Result<Option<f64>, AnalysisError> {
+        let num = |name: &'static str| -> Result<Option<f64>, TableError> {
             match cell(name) {
                 None | Some("") => Ok(None),
                 Some(s) => s.parse::<f64>().map(Some).map_err(|_| {
@@ -589,7 +629,7 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
                 }),
             }
         };
-        let int = |name: &'static str| -> Result<Option<u64>, AnalysisError> {
+        let int = |name: &'static str| -> Result<Option<u64>, TableError> {
             match cell(name) {
                 None | Some("") => Ok(None),
                 Some(s) => s.parse::<u64>().map(Some).map_err(|_| {
@@ -603,11 +643,11 @@ pub fn parse_run_table(text: &str, label: &str) -> Result<Vec<RunRow>, AnalysisE
                 }),
             }
         };
-        let req_num = |name: &'static str| -> Result<f64, AnalysisError> {
+        let req_num = |name: &'static str| -> Result<f64, TableError> {
             num(name)?
                 .ok_or_else(|| field_err(name, format!("empty cell; required: {}", allowed(name))))
         };
-        let req_int = |name: &'static str| -> Result<u64, AnalysisError> {
+        let req_int = |name: &'static str| -> Result<u64, TableError> {
             int(name)?
                 .ok_or_else(|| field_err(name, format!("empty cell; required: {}", allowed(name))))
         };
