@@ -17,6 +17,9 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use granshear::md::contact::{ContactModel, ContactSpec, Normal};
+use granshear::validate::two_grain;
+
 const K: f64 = 1.0; // the coefficient files are written for k = 1, η = 1
 const ETA: f64 = 1.0;
 const REL_TOL: f64 = 1e-12;
@@ -196,90 +199,11 @@ fn expected_with(data: &DataFile, law: &str, r12: [f64; 3]) -> Expected {
     }
 }
 
-struct LammpsResult {
-    /// per atom id: column name -> value
-    atoms: HashMap<usize, HashMap<String, f64>>,
-    virial: [f64; 6],
-}
-
-const DECK: &str = "\
-units lj
-atom_style sphere
-boundary p p p
-comm_modify vel yes
-read_data ${data}
-include ${coeffs}
-compute pv all pressure NULL virial
-thermo_style custom step c_pv[1] c_pv[2] c_pv[3] c_pv[4] c_pv[5] c_pv[6]
-thermo_modify norm no format float %.17g
-dump d all custom 1 forces.dump id type mass radius x y z vx vy vz fx fy fz
-dump_modify d format float %.17g sort id
-run 0
-";
-
-fn run_lammps(dir: &Path, data: &Path, coeffs: &Path) -> LammpsResult {
-    fs::write(dir.join("in.two_grain"), DECK).unwrap();
-    let out = Command::new(lmp())
-        .current_dir(dir)
-        .args([
-            "-in",
-            "in.two_grain",
-            "-log",
-            "log.lammps",
-            "-screen",
-            "none",
-            "-nocite",
-        ])
-        .arg("-var")
-        .arg("data")
-        .arg(data)
-        .arg("-var")
-        .arg("coeffs")
-        .arg(coeffs)
-        .output()
-        .expect("could not start LAMMPS");
-    let log = fs::read_to_string(dir.join("log.lammps")).unwrap_or_default();
-    assert!(
-        out.status.success(),
-        "LAMMPS failed ({}) on {}:\n{}\n{}",
-        out.status,
-        data.display(),
-        String::from_utf8_lossy(&out.stderr),
-        log.lines().rev().take(15).collect::<Vec<_>>().join("\n")
-    );
-    // thermo: the line after the header that starts with "Step c_pv[1]"
-    let mut lines = log.lines();
-    lines
-        .find(|l| l.split_whitespace().next() == Some("Step"))
-        .expect("no thermo header in log");
-    let vals: Vec<f64> = lines
-        .next()
-        .expect("no thermo line")
-        .split_whitespace()
-        .map(|s| s.parse().unwrap())
-        .collect();
-    let virial = [vals[1], vals[2], vals[3], vals[4], vals[5], vals[6]];
-    // dump
-    let dump = fs::read_to_string(dir.join("forces.dump")).expect("no dump written");
-    let mut atoms = HashMap::new();
-    let mut cols: Vec<String> = vec![];
-    let mut in_atoms = false;
-    for line in dump.lines() {
-        if let Some(rest) = line.strip_prefix("ITEM: ATOMS") {
-            cols = rest.split_whitespace().map(String::from).collect();
-            in_atoms = true;
-        } else if line.starts_with("ITEM:") {
-            in_atoms = false;
-        } else if in_atoms {
-            let v: Vec<f64> = line
-                .split_whitespace()
-                .map(|s| s.parse().unwrap())
-                .collect();
-            let row: HashMap<String, f64> = cols.iter().cloned().zip(v.iter().copied()).collect();
-            atoms.insert(row["id"] as usize, row);
-        }
-    }
-    LammpsResult { atoms, virial }
+/// LAMMPS' `run 0` of a fixture: the library's, which `granshear validate`'s two-grain
+/// stage runs for every registered model.
+fn run_lammps(dir: &Path, data: &Path, coeffs: &Path) -> two_grain::Run0 {
+    two_grain::run0(&lmp(), dir, data, coeffs)
+        .unwrap_or_else(|e| panic!("LAMMPS run 0 on {}: {e}", data.display()))
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -579,4 +503,60 @@ fn step_order_spec_matches_lammps() {
         println!("{row}");
         assert!(df > 1e-6, "a wrong variant matched LAMMPS: {row}");
     }
+}
+
+/// The library's contact force (the registry's sub-models, what the stage compares with
+/// LAMMPS) is the paper's formula for the paper's laws, on every fixture.
+#[test]
+fn library_pair_force_is_the_papers_for_the_papers_laws() {
+    for file in fixtures() {
+        let data = read_data(&repo().join("tests/fixtures/lammps").join(&file));
+        for (law, normal) in [("hooke", Normal::Hooke), ("hertz", Normal::Hertz)] {
+            let exp = expected(&data, law);
+            let r12 = min_image(&data, &data.grains[0].x, &data.grains[1].x);
+            let vol = (data.hi[0] - data.lo[0]) * (data.hi[1] - data.lo[1]) * (data.hi[2] - data.lo[2]);
+            let types = [data.grains[0].ty as u32, data.grains[1].ty as u32];
+            let lib = two_grain::pair_force(
+                &ContactSpec::paper(normal, K, ETA),
+                types,
+                r12,
+                [data.grains[0].v, data.grains[1].v],
+                vol,
+            );
+            let err = norm(&[0, 1, 2].map(|a| lib.f1[a] - exp.f1[a])) / norm(&exp.f1);
+            // Measured 0 to 1.1e-16 (the same operations in another order).
+            assert!(err <= 1e-14, "{file} {law}: library force {:?} vs paper {:?}", lib.f1, exp.f1);
+        }
+    }
+}
+
+/// The two-grain stage of `granshear validate --model` for every registered model with a
+/// LAMMPS equivalent: the static force on every type pair and the head-on collision
+/// against the pinned LAMMPS, at the stage's targets (≈100× the measured round-off,
+/// src/validate/two_grain.rs). A model added to the registry is checked with no new test.
+#[test]
+fn two_grain_stage_every_registered_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut checked = 0;
+    for model in ContactModel::all() {
+        if !model.in_lammps() {
+            println!("{model}: no LAMMPS equivalent, no two-grain stage");
+            continue;
+        }
+        let spec = ContactSpec::with_defaults(model);
+        let r = two_grain::run_stage(&spec, &lmp(), dir.path())
+            .unwrap_or_else(|e| panic!("{model}: {e}"));
+        let c = &r.collision;
+        println!(
+            "{model}: static |df|/|f| {:.2e} |dW|/|W| {:.2e}; collision dS {:.2e} dP {:.2e} dKE {:.2e} e {:.6} |de| {:.2e} (closed form {:?})",
+            r.static_check.max_rel_force, r.static_check.max_rel_virial, c.ds_rel, c.dp_rel, c.dke_rel, c.e_lammps, c.de, c.e_closed
+        );
+        assert_eq!(r.static_check.pairs, 10, "{model}");
+        // The grains do collide (the overdamped Hertz contacts are still creeping apart at
+        // the end: up to 397 of 400 steps).
+        assert!(c.contact_steps > 10, "{model}: contact over {} of {} steps", c.contact_steps, c.steps);
+        assert!(r.pass, "{model}: two-grain stage missed a target: {r:?}");
+        checked += 1;
+    }
+    assert!(checked >= 2);
 }

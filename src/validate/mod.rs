@@ -11,7 +11,9 @@
 //! - **SLLOD mode** (granshear's own leapfrog) against LAMMPS at Δt = 0.2, 0.1, 0.05
 //!   (small amplitude): the difference must shrink at the order derived in the report.
 
+pub mod reference;
 pub mod report;
+pub mod two_grain;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -58,6 +60,8 @@ pub const DTS: [f64; 3] = [0.2, 0.1, 0.05];
 pub enum Amplitude {
     Small,
     Large,
+    /// The two-grain collision of the two-grain stage (N = 2, no shear to speak of).
+    TwoGrain,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -68,6 +72,8 @@ pub struct Case {
     pub protocol: Waveform,
     pub phi: f64,
     pub gamma0: f64,
+    /// Angular frequency ω [1/τ] ([`OMEGA`] except in the smaller reference cases).
+    pub omega: f64,
     pub n: usize,
     pub kind: Amplitude,
     pub seeds: Vec<u64>,
@@ -109,6 +115,7 @@ pub fn cases(full: bool) -> Vec<Case> {
                         protocol,
                         phi,
                         gamma0: g0,
+                        omega: OMEGA,
                         n,
                         kind: Amplitude::Small,
                         seeds: vec![1],
@@ -144,6 +151,7 @@ pub fn cases(full: bool) -> Vec<Case> {
             protocol,
             phi: 0.66,
             gamma0: g0,
+            omega: OMEGA,
             n,
             kind: Amplitude::Large,
             seeds: (1..=8).collect(),
@@ -172,6 +180,7 @@ pub fn model_cases(model: ContactModel) -> Result<Vec<Case>, ValidateError> {
         protocol: Waveform::Cosine,
         phi: 0.66,
         gamma0: g0,
+        omega: OMEGA,
         n: 256,
         kind,
         seeds,
@@ -289,20 +298,23 @@ impl Options {
     }
 }
 
+#[derive(Debug, Clone)]
 pub struct Traces {
     pub t: Vec<f64>,
     pub s: Vec<f64>,
     pub p: Vec<f64>,
+    /// Kinetic energy (peculiar) [k d0^(1+Δ)].
+    pub ke: Vec<f64>,
 }
 
-fn io_err(p: &Path) -> impl FnOnce(std::io::Error) -> ValidateError + '_ {
+pub(crate) fn io_err(p: &Path) -> impl FnOnce(std::io::Error) -> ValidateError + '_ {
     move |source| ValidateError::Io {
         path: p.display().to_string(),
         source,
     }
 }
 
-fn base_scene(case: &Case, seed: u64) -> Scene {
+pub(crate) fn base_scene(case: &Case, seed: u64) -> Scene {
     let mut s = Scene {
         name: format!("{}_s{seed}", case.name),
         n: Some(case.n as u64),
@@ -320,7 +332,7 @@ fn base_scene(case: &Case, seed: u64) -> Scene {
         stages: vec![StageCfg {
             protocol: case.protocol,
             gamma0: case.gamma0,
-            omega: OMEGA,
+            omega: case.omega,
             cycles: 1,
             warmup: 0,
         }],
@@ -339,8 +351,8 @@ fn base_scene(case: &Case, seed: u64) -> Scene {
     s
 }
 
-/// A granshear run of the case from `data` at time step `dt`.
-fn granshear_run(
+/// A granshear run of the case from `data` at time step `dt`: traces, G′, G″.
+pub(crate) fn granshear_run(
     case: &Case,
     data: &Path,
     dt: f64,
@@ -373,12 +385,14 @@ fn granshear_run(
         t: get("t")?,
         s: get("S")?,
         p: get("P")?,
+        ke: get("KE")?,
     };
     Ok((tr, sum.stages[0].g_storage, sum.stages[0].g_loss))
 }
 
-/// A LAMMPS run of the case from `data` at time step `dt`.
-fn lammps_run(
+/// A LAMMPS run of the case from `data` at time step `dt`: traces, G′, G″ (from the
+/// whole trace, every step).
+pub(crate) fn lammps_run(
     case: &Case,
     data: &Path,
     coeffs: &Path,
@@ -389,19 +403,46 @@ fn lammps_run(
 ) -> Result<(Traces, f64, f64), ValidateError> {
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let (deck, hook) = write_deck(dir)?;
+    let params = deck_params(case, data, coeffs, dt, body_force, dir, hook);
+    run_lmp(lmp, dir, &params, &deck, &dir.join("log.lammps"))?;
+    let tr = read_lammps_trace(&params.out)?;
+    // The first G′ of a two-grain case is meaningless (γ₀ ≈ 0): it is only kept.
+    let (gs, gl) = match analyze(&tr, None) {
+        Ok(an) => (an.stage.g_storage, an.stage.g_loss),
+        Err(_) if case.kind == Amplitude::TwoGrain => (f64::NAN, f64::NAN),
+        Err(e) => return Err(ValidateError::Other(e.to_string())),
+    };
+    let traces = Traces {
+        t: tr.rows.iter().map(|r| r.t).collect(),
+        s: tr.rows.iter().map(|r| r.s).collect(),
+        p: tr.rows.iter().map(|r| r.p).collect(),
+        ke: tr.rows.iter().map(|r| r.ke).collect(),
+    };
+    Ok((traces, gs, gl))
+}
+
+/// Every `-var` of the case's deck run in `dir` (trace `dir/trace.txt`, every step).
+pub(crate) fn deck_params(
+    case: &Case,
+    data: &Path,
+    coeffs: &Path,
+    dt: f64,
+    body_force: bool,
+    dir: &Path,
+    hook: PathBuf,
+) -> DeckParams {
     let sched = Schedule::new(
         dt,
         &[StageSpec {
             waveform: case.protocol,
             gamma0: case.gamma0,
-            omega: OMEGA,
+            omega: case.omega,
             cycles: 1,
             warmup: 0,
         }],
     );
     let st = &sched.stages[0];
-    let out = dir.join("trace.txt");
-    let params = DeckParams {
+    DeckParams {
         data: data.to_path_buf(),
         model: case.contact.model,
         coeffs: coeffs.to_path_buf(),
@@ -411,7 +452,7 @@ fn lammps_run(
         protocol: case.protocol,
         dt,
         every: 1,
-        out: out.clone(),
+        out: dir.join("trace.txt"),
         skin: SKIN,
         sllod_force: body_force,
         ramp: true,
@@ -420,16 +461,7 @@ fn lammps_run(
         dump_every: 0,
         dump: dir.join("snap.dump"),
         final_data: None,
-    };
-    run_lmp(lmp, dir, &params, &deck, &dir.join("log.lammps"))?;
-    let tr = read_lammps_trace(&out)?;
-    let an = analyze(&tr, None).map_err(|e| ValidateError::Other(e.to_string()))?;
-    let traces = Traces {
-        t: tr.rows.iter().map(|r| r.t).collect(),
-        s: tr.rows.iter().map(|r| r.s).collect(),
-        p: tr.rows.iter().map(|r| r.p).collect(),
-    };
-    Ok((traces, an.stage.g_storage, an.stage.g_loss))
+    }
 }
 
 /// Compare granshear (`g`) against LAMMPS (`l`) over the steps both have (LAMMPS writes
@@ -591,7 +623,14 @@ pub fn run_all(
             if seed == case.seeds[0] {
                 // Pictures second: a figure that fails is logged, the numbers stand.
                 if let Err(e) = report::overlay(
-                    &opts.out.join("figures").join(format!("{}.png", case.name)),
+                    // A model run rewrites one section of the report: its pictures stay
+                    // in the scratch folder.
+                    &if opts.model.is_some() {
+                        opts.work.join("figures")
+                    } else {
+                        opts.out.join("figures")
+                    }
+                    .join(format!("{}.png", case.name)),
                     &case,
                     &mode.0,
                     &lam.0,
