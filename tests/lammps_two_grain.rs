@@ -514,7 +514,8 @@ fn library_pair_force_is_the_papers_for_the_papers_laws() {
         for (law, normal) in [("hooke", Normal::Hooke), ("hertz", Normal::Hertz)] {
             let exp = expected(&data, law);
             let r12 = min_image(&data, &data.grains[0].x, &data.grains[1].x);
-            let vol = (data.hi[0] - data.lo[0]) * (data.hi[1] - data.lo[1]) * (data.hi[2] - data.lo[2]);
+            let vol =
+                (data.hi[0] - data.lo[0]) * (data.hi[1] - data.lo[1]) * (data.hi[2] - data.lo[2]);
             let types = [data.grains[0].ty as u32, data.grains[1].ty as u32];
             let lib = two_grain::pair_force(
                 &ContactSpec::paper(normal, K, ETA),
@@ -525,7 +526,12 @@ fn library_pair_force_is_the_papers_for_the_papers_laws() {
             );
             let err = norm(&[0, 1, 2].map(|a| lib.f1[a] - exp.f1[a])) / norm(&exp.f1);
             // Measured 0 to 1.1e-16 (the same operations in another order).
-            assert!(err <= 1e-14, "{file} {law}: library force {:?} vs paper {:?}", lib.f1, exp.f1);
+            assert!(
+                err <= 1e-14,
+                "{file} {law}: library force {:?} vs paper {:?}",
+                lib.f1,
+                exp.f1
+            );
         }
     }
 }
@@ -554,7 +560,12 @@ fn two_grain_stage_every_registered_model() {
         assert_eq!(r.static_check.pairs, 10, "{model}");
         // The grains do collide (the overdamped Hertz contacts are still creeping apart at
         // the end: up to 397 of 400 steps).
-        assert!(c.contact_steps > 10, "{model}: contact over {} of {} steps", c.contact_steps, c.steps);
+        assert!(
+            c.contact_steps > 10,
+            "{model}: contact over {} of {} steps",
+            c.contact_steps,
+            c.steps
+        );
         assert!(r.pass, "{model}: two-grain stage missed a target: {r:?}");
         checked += 1;
     }

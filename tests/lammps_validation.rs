@@ -103,7 +103,15 @@ fn quick_validation_against_lammps_meets_its_targets() {
             Amplitude::TwoGrain => panic!("{}: run_all runs no two-grain case", r.case.name),
         }
     }
-    report::write(&opts, &[], &results, t0.elapsed().as_secs_f64(), "test", "test").unwrap();
+    report::write(
+        &opts,
+        &[],
+        &results,
+        t0.elapsed().as_secs_f64(),
+        "test",
+        "test",
+    )
+    .unwrap();
     let md = std::fs::read_to_string(opts.out.join("REPORT.md")).unwrap();
     assert!(md.contains("All LAMMPS-order targets met: **yes**"));
     assert!(opts.out.join("figures/convergence.png").is_file());

@@ -32,23 +32,39 @@ fn every_reference_case_is_stored_and_granshear_matches_it() {
     for r in &res {
         assert!(r.pass, "{}: {}", r.case, r.problems.join("; "));
         let k = usize::from(r.kind == "large");
-        for (slot, v) in [r.ds_rel, r.dp_rel, r.dg_rel, r.dke_rel, r.de].iter().enumerate() {
+        for (slot, v) in [r.ds_rel, r.dp_rel, r.dg_rel, r.dke_rel, r.de]
+            .iter()
+            .enumerate()
+        {
             m[k][slot] = m[k][slot].max(*v);
         }
     }
-    println!("max [dS, dP, dG', dKE, de]: small and collision {:.3e?}, large {:.3e?}", m[0], m[1]);
+    println!(
+        "max [dS, dP, dG', dKE, de]: small and collision {:?}, large {:?}",
+        m[0], m[1]
+    );
     // Measured (docs/tests.md), held at ≈100× (the command's own targets are those of the
     // live comparison, 1e-6/1e-8/1e-6): small and collision max|dS|/max|S| 9.8e-13,
     // |dP|/P 3.3e-14, |dG'|/G' 6.4e-11, |dKE|/KE0 2.0e-10 (packings: / max KE), |de|
     // 6.9e-15; large amplitude (8 seeds, 628 steps: the traces do not part) 5.8e-11,
     // 3.8e-12, 4.6e-12, 4.6e-11.
     for (k, what, tol) in [
-        (0, "small amplitude and collisions", [1e-10, 3e-12, 6e-9, 2e-8, 7e-13]),
+        (
+            0,
+            "small amplitude and collisions",
+            [1e-10, 3e-12, 6e-9, 2e-8, 7e-13],
+        ),
         (1, "large amplitude", [6e-9, 4e-10, 5e-10, 5e-9, 0.0]),
     ] {
         let names = ["max|dS|/max|S|", "|dP|/P", "|dG'|/G'", "|dKE|/KE0", "|de|"];
         for slot in 0..5 {
-            assert!(m[k][slot] <= tol[slot], "{what}: {} = {:e} > {:e}", names[slot], m[k][slot], tol[slot]);
+            assert!(
+                m[k][slot] <= tol[slot],
+                "{what}: {} = {:e} > {:e}",
+                names[slot],
+                m[k][slot],
+                tol[slot]
+            );
         }
     }
 }
@@ -108,7 +124,10 @@ fn a_tampered_reference_or_input_fails_and_names_its_case() {
     let res = run(&b, &work);
     let r = verdict(&res, PACK);
     assert!(!r.pass, "tampered S passed: {r:?}");
-    assert!(r.problems.iter().any(|m| m.contains("max|dS|/max|S|")), "{r:?}");
+    assert!(
+        r.problems.iter().any(|m| m.contains("max|dS|/max|S|")),
+        "{r:?}"
+    );
     assert!(verdict(&res, TWO).pass);
 
     // A perturbed data file (one coordinate digit): the data hash names the case.
@@ -117,7 +136,10 @@ fn a_tampered_reference_or_input_fails_and_names_its_case() {
     let rel = std::fs::read_to_string(c.join(format!("{TWO}.toml")))
         .unwrap()
         .lines()
-        .find_map(|l| l.strip_prefix("data = \"").map(|r| r.trim_end_matches('"').to_string()))
+        .find_map(|l| {
+            l.strip_prefix("data = \"")
+                .map(|r| r.trim_end_matches('"').to_string())
+        })
         .unwrap();
     let dp = c.join(&rel);
     let data = std::fs::read_to_string(&dp).unwrap();
@@ -127,10 +149,17 @@ fn a_tampered_reference_or_input_fails_and_names_its_case() {
     let mut w: Vec<String> = data[a0..a1].split_whitespace().map(String::from).collect();
     let z: f64 = w[6].parse().unwrap();
     w[6] = format!("{}", z * (1.0 + 1e-9));
-    std::fs::write(&dp, format!("{}{}{}", &data[..a0], w.join(" "), &data[a1..])).unwrap();
+    std::fs::write(
+        &dp,
+        format!("{}{}{}", &data[..a0], w.join(" "), &data[a1..]),
+    )
+    .unwrap();
     let res = run(&c, &work);
     let r = verdict(&res, TWO);
-    assert!(!r.pass && r.problems.iter().any(|m| m.contains("data file")), "{r:?}");
+    assert!(
+        !r.pass && r.problems.iter().any(|m| m.contains("data file")),
+        "{r:?}"
+    );
     assert!(verdict(&res, PACK).pass);
 
     // A deck hash that is not the one of these inputs (as after a change of the deck, an
@@ -144,5 +173,8 @@ fn a_tampered_reference_or_input_fails_and_names_its_case() {
     std::fs::write(&p, format!("{}{flipped}{}", &text[..i], &text[i + 1..])).unwrap();
     let res = run(&d, &work);
     let r = verdict(&res, PACK);
-    assert!(!r.pass && r.problems.iter().any(|m| m.contains("deck hash")), "{r:?}");
+    assert!(
+        !r.pass && r.problems.iter().any(|m| m.contains("deck hash")),
+        "{r:?}"
+    );
 }

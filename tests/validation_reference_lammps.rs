@@ -11,8 +11,9 @@ use granshear::validate::reference::reproduce_references;
 
 #[test]
 fn pinned_lammps_reproduces_every_stored_reference_bit_for_bit() {
-    let lmp = granshear::lammps::find_lmp()
-        .expect("LAMMPS is needed: run scripts/install-lammps (a skipped LAMMPS comparison is not a pass)");
+    let lmp = granshear::lammps::find_lmp().expect(
+        "LAMMPS is needed: run scripts/install-lammps (a skipped LAMMPS comparison is not a pass)",
+    );
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("validation/reference");
     let work = tempfile::tempdir().unwrap();
     let res = reproduce_references(&dir, work.path(), &lmp, None).unwrap();
@@ -20,7 +21,12 @@ fn pinned_lammps_reproduces_every_stored_reference_bit_for_bit() {
     let values: usize = res.iter().map(|r| r.values).sum();
     println!("{} references, {values} stored values rerun", res.len());
     for r in &res {
-        assert!(r.problems.is_empty(), "{}: {}", r.case, r.problems.join("; "));
+        assert!(
+            r.problems.is_empty(),
+            "{}: {}",
+            r.case,
+            r.problems.join("; ")
+        );
         assert_eq!(
             r.differing, 0,
             "{}: {} of {} stored values not reproduced (max relative difference {:e})",

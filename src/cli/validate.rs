@@ -142,7 +142,11 @@ pub fn run(a: ValidateArgs) -> Result<()> {
             .filter_map(|m| rows.get(&m.to_string()).cloned())
             .collect();
         report::merge_results(&opts.out, "models", serde_json::to_value(&rows)?)?;
-        report::splice_section(&opts.out, "contact models", &report::models_section(&ordered))?;
+        report::splice_section(
+            &opts.out,
+            "contact models",
+            &report::models_section(&ordered),
+        )?;
         println!(
             "wrote the contact-models section of {} ({} models, {:.0} s)",
             opts.out.join("REPORT.md").display(),
@@ -193,7 +197,10 @@ fn compare(a: &ValidateArgs) -> Result<()> {
     let res = granshear::md::par::on_pool(|| {
         reference::compare_references(&a.reference_dir, &work, a.only.as_deref(), &mut |_| {})
     })?;
-    println!("granshear (LAMMPS-order mode) against the stored LAMMPS references in {}", a.reference_dir.display());
+    println!(
+        "granshear (LAMMPS-order mode) against the stored LAMMPS references in {}",
+        a.reference_dir.display()
+    );
     println!(
         "{:<44} {:>9} {:>5} {:>11} {:>11} {:>11} {:>11} {:>11}  result",
         "case", "kind", "seeds", "max|dS|/S", "max|dP|/P", "|dG'|/G'", "|dKE|/KE0", "|de|"
@@ -259,7 +266,11 @@ fn reproduce(a: &ValidateArgs) -> Result<()> {
         }
     }
     if !bad.is_empty() {
-        bail!("LAMMPS does not reproduce {} references: {}", bad.len(), bad.join(", "));
+        bail!(
+            "LAMMPS does not reproduce {} references: {}",
+            bad.len(),
+            bad.join(", ")
+        );
     }
     println!("LAMMPS reproduces all {} references bit for bit", res.len());
     Ok(())

@@ -34,7 +34,7 @@ use super::{
 };
 use crate::io::data::{read_data, write_data};
 use crate::lammps::coeffs_include;
-use crate::lammps::deck::{EMPTY_HOOK, DECK};
+use crate::lammps::deck::{DECK, EMPTY_HOOK};
 use crate::md::contact::{ContactModel, ContactSpec};
 use crate::run::scene::IntegratorKind;
 use crate::shear::protocol::Waveform;
@@ -434,7 +434,8 @@ pub fn write_references(
             provenance: prov.clone(),
             seeds,
         };
-        let text = toml::to_string_pretty(&file).map_err(|e| ValidateError::Other(e.to_string()))?;
+        let text =
+            toml::to_string_pretty(&file).map_err(|e| ValidateError::Other(e.to_string()))?;
         let head = format!(
             "# granshear validation reference: LAMMPS' output for case {} (written by `{}`; do not edit: regenerate).\n# Units: {UNITS}.\n",
             case.name, prov.command
@@ -585,7 +586,11 @@ struct RowDiff {
     dke: f64,
 }
 
-fn row_diff(rows: &[(usize, f64, f64, f64)], t: &Traces, collision: bool) -> Result<RowDiff, String> {
+fn row_diff(
+    rows: &[(usize, f64, f64, f64)],
+    t: &Traces,
+    collision: bool,
+) -> Result<RowDiff, String> {
     let mut d = RowDiff {
         ds: 0.0,
         dp: 0.0,
@@ -601,7 +606,10 @@ fn row_diff(rows: &[(usize, f64, f64, f64)], t: &Traces, collision: bool) -> Res
     };
     for &(k, s, p, ke) in rows {
         if k >= t.s.len() {
-            return Err(format!("stored step {k} beyond granshear's {} steps", t.s.len()));
+            return Err(format!(
+                "stored step {k} beyond granshear's {} steps",
+                t.s.len()
+            ));
         }
         smax = smax.max(s.abs());
         pmax = pmax.max(p.abs());
@@ -699,22 +707,39 @@ fn compare_one(dir: &Path, work: &Path, file: &RefFile) -> RefComparison {
             let e = (g.0.ke[n - 1] / g.0.ke[0]).sqrt();
             r.de = r.de.max((e - seed.restitution.unwrap_or(f64::NAN)).abs());
         } else {
-            r.dg_rel = r.dg_rel.max(((g.1 - seed.g_storage) / seed.g_storage).abs());
+            r.dg_rel = r
+                .dg_rel
+                .max(((g.1 - seed.g_storage) / seed.g_storage).abs());
             pairs.push((g.1, seed.g_storage));
         }
     }
     let tol = |what: &str, v: f64, t: f64, probs: &mut Vec<String>| {
         // NaN fails too.
-        if !(v <= t) {
+        if v.is_nan() || v > t {
             probs.push(format!("{what} = {v:.3e} > {t:e}"));
         }
     };
     let mut probs = Vec::new();
     match case.kind {
         Amplitude::TwoGrain => {
-            tol("max|dS|/max|S|", r.ds_rel, two_grain::COLLISION_TRACE_TOL, &mut probs);
-            tol("max|dP|/max|P|", r.dp_rel, two_grain::COLLISION_TRACE_TOL, &mut probs);
-            tol("max|dKE|/KE0", r.dke_rel, two_grain::COLLISION_TRACE_TOL, &mut probs);
+            tol(
+                "max|dS|/max|S|",
+                r.ds_rel,
+                two_grain::COLLISION_TRACE_TOL,
+                &mut probs,
+            );
+            tol(
+                "max|dP|/max|P|",
+                r.dp_rel,
+                two_grain::COLLISION_TRACE_TOL,
+                &mut probs,
+            );
+            tol(
+                "max|dKE|/KE0",
+                r.dke_rel,
+                two_grain::COLLISION_TRACE_TOL,
+                &mut probs,
+            );
             tol("|de|", r.de, two_grain::COLLISION_E_TOL, &mut probs);
         }
         Amplitude::Small => {

@@ -353,7 +353,6 @@ pub fn write(
     Ok(())
 }
 
-
 /// Markers of a section that a command other than `validate --quick/--full` generates
 /// (kept when the rest of REPORT.md is rewritten).
 fn markers(name: &str) -> (String, String) {
@@ -387,18 +386,18 @@ pub fn splice_section(out: &Path, name: &str, body: &str) -> Result<(), super::V
     let block = format!("{a}\n{}\n{b}", body.trim_end());
     let new = match (text.find(&a), text.find(&b)) {
         (Some(i), Some(j)) if i < j => format!("{}{block}{}", &text[..i], &text[j + b.len()..]),
-        _ if text.is_empty() => format!("# Validation report: granshear against LAMMPS\n\n{block}\n"),
+        _ if text.is_empty() => {
+            format!("# Validation report: granshear against LAMMPS\n\n{block}\n")
+        }
         _ => format!("{}\n\n{block}\n", text.trim_end()),
     };
     std::fs::create_dir_all(out).map_err(|source| super::ValidateError::Io {
         path: out.display().to_string(),
         source,
     })?;
-    crate::io::atomic::write_string_atomic(&path, &new).map_err(|source| {
-        super::ValidateError::Io {
-            path: path.display().to_string(),
-            source,
-        }
+    crate::io::atomic::write_string_atomic(&path, &new).map_err(|source| super::ValidateError::Io {
+        path: path.display().to_string(),
+        source,
     })
 }
 
@@ -458,7 +457,7 @@ pub fn two_grain_table(rows: &[&TwoGrainResult]) -> String {
 /// How the two-grain stage works and its targets, in words.
 pub fn two_grain_text() -> String {
     use super::two_grain::*;
-    format!("Two-grain stage (`src/validate/two_grain.rs`), the first of every model's cross-check. **Static**: for each of the 10 type pairs of the four-species mix (diameters 0.7–1.0), two grains overlapping by δ = 0.01–0.0325 along (2, 3, 6)/7 with a normal and a tangential relative velocity, `run 0` in LAMMPS; its force on both grains and its virial against granshear's contact force from the registry's sub-models at the positions LAMMPS used (target {STATIC_TOL:e}). **Collision**: grains of types {} and {} approaching head-on along (2, 3, 6)/7 at |v₁ − v₂| = {COLLISION_V0}, surfaces {COLLISION_GAP} apart, box {BOX}³, Δt = {COLLISION_DT}, {COLLISION_STEPS} steps, the oscillatory-shear deck at γ₀ = {COLLISION_GAMMA0:e} (no shear to speak of) against granshear's LAMMPS-order mode on the same data file: the S, P and KE traces (target {COLLISION_TRACE_TOL:e}) and the restitution coefficient e = √(KE_end/KE₀) (target |Δe| ≤ {COLLISION_E_TOL:e}); targets ≈100× the largest value measured over the registry. The closed-form e (no damping: 1; Hooke with a constant prefactor c: exp(−πζ/√(1 − ζ²)), ζ = c/(2√(k m_eff))) is given beside for information: at Δt = {COLLISION_DT} it differs from the discrete one by the integrator's error (tests/models.rs checks it at converged Δt). \"contact steps\" counts the steps with a nonzero virial: the strongly damped Hertz contacts (velocity and mass_velocity damping, prefactor ≫ √(m_eff k_eff) at small δ) creep apart and are still touching at the last step, so their e is √(KE_end/KE₀) at that step rather than a restitution coefficient; both codes agree on it all the same.\n", COLLISION_TYPES[0], COLLISION_TYPES[1])
+    format!("Two-grain stage (`src/validate/two_grain.rs`), the first of every model's cross-check. **Static**: for each of the 10 type pairs of the four-species mix (diameters 0.7–1.0), two grains overlapping by δ = 0.01–0.0325 along (2, 3, 6)/7 with a normal and a tangential relative velocity (the ten pairs 4 d0 apart in one box of edge 20), `run 0` in LAMMPS; its force on every grain and its virial (summed over the pairs) against granshear's contact force from the registry's sub-models at the positions LAMMPS used (target {STATIC_TOL:e}). **Collision**: grains of types {} and {} approaching head-on along (2, 3, 6)/7 at |v₁ − v₂| = {COLLISION_V0}, surfaces {COLLISION_GAP} apart, box {BOX}³, Δt = {COLLISION_DT}, {COLLISION_STEPS} steps, the oscillatory-shear deck at γ₀ = {COLLISION_GAMMA0:e} (no shear to speak of) against granshear's LAMMPS-order mode on the same data file: the S, P and KE traces (target {COLLISION_TRACE_TOL:e}) and the restitution coefficient e = √(KE_end/KE₀) (target |Δe| ≤ {COLLISION_E_TOL:e}); targets ≈100× the largest value measured over the registry. The closed-form e (no damping: 1; Hooke with a constant prefactor c: exp(−πζ/√(1 − ζ²)), ζ = c/(2√(k m_eff))) is given beside for information: at Δt = {COLLISION_DT} it differs from the discrete one by the integrator's error (tests/models.rs checks it at converged Δt). \"contact steps\" counts the steps with a nonzero virial: the strongly damped Hertz contacts (velocity and mass_velocity damping, prefactor ≫ √(m_eff k_eff) at small δ) creep apart and are still touching at the last step, so their e is √(KE_end/KE₀) at that step rather than a restitution coefficient; both codes agree on it all the same.\n", COLLISION_TYPES[0], COLLISION_TYPES[1])
 }
 
 /// One model's row of the contact-models section (kept in results.json under "models").
@@ -508,7 +507,11 @@ impl ModelRow {
             small_dp_rel: d.dp_rel,
             small_dg_rel: d.dg_storage_rel,
             large_max_rel: p.max_rel,
-            large_mean_over_se: if p.se > 0.0 { (p.mean / p.se).abs() } else { 0.0 },
+            large_mean_over_se: if p.se > 0.0 {
+                (p.mean / p.se).abs()
+            } else {
+                0.0
+            },
             large_seeds: p.n,
             large_parted: parted.len(),
             large_first_part: parted.iter().copied().min(),
@@ -523,7 +526,10 @@ impl ModelRow {
 /// The contact-models section from every stored row (registry order).
 pub fn models_section(rows: &[ModelRow]) -> String {
     let mut r = String::new();
-    let _ = writeln!(r, "## Contact models (granshear validate --model NORMAL/DAMPING)\n");
+    let _ = writeln!(
+        r,
+        "## Contact models (granshear validate --model NORMAL/DAMPING)\n"
+    );
     let _ = writeln!(r, "This section is generated by `granshear validate --model M` (or `--model all`): each run replaces the rows of its models (kept in results.json under \"models\") and rewrites this section only. Registry default coefficients (k = 1, E = 1, ν = 0, η = 1, e = 0.9). Each model: the two-grain stage, then one packing of N = 256 at φ = 0.66 relaxed by granshear (FIRE), cosine protocol, ωτ = 1e-2, Δt = 0.2, LAMMPS with the include file written from the model's registry entry: small amplitude γ₀ = 1e-5 (seed 1) and large amplitude γ₀ = 1e-2 (seeds 1–8), granshear's LAMMPS-order mode against LAMMPS. Targets as for the paper's laws: small amplitude max|ΔS|/max|S| ≤ 1e-6, |ΔP|/P ≤ 1e-8, |ΔG′|/G′ ≤ 1e-6; large amplitude the paired G′ test (mean difference within 3 s.e., or every seed at round-off ≤ 1e-9).\n");
     let _ = writeln!(r, "### Two-grain stage\n\n{}", two_grain_text());
     let tg: Vec<&TwoGrainResult> = rows.iter().map(|m| &m.two_grain).collect();
@@ -584,7 +590,7 @@ pub fn references_section(files: &[super::reference::RefFile], dir_name: &str) -
     let _ = writeln!(r, "## Stored references (validation/reference/)\n");
     let _ = writeln!(r, "`{dir_name}/` holds LAMMPS' output for {} cases, so that granshear can be checked against LAMMPS on a machine without LAMMPS (`granshear validate --reference`) and a change on either side is caught (tests/validation_reference.rs, tests/validation_reference_lammps.rs). This section is rewritten by `granshear validate --write-reference`, which also writes the files.\n", files.len());
     let _ = writeln!(r, "**Cases.** For every registered model with a LAMMPS equivalent, at its registry default coefficients: the collision of the two-grain stage (`*_two_grain`, every 4th of {} steps stored) and a small packing, N = {REF_N}, φ = 0.66, cosine, ωτ = {REF_OMEGA}, Δt = {DT} (one cycle, 628 steps): small amplitude γ₀ = 1e-5, seed 1 (every 8th step stored) and large amplitude γ₀ = 1e-2, seeds 1–8 (every 32nd step); plus the LAMMPS-order cases of `validate --quick` (N = 256, ωτ = 1e-2, every 32nd step). The packings are smaller and faster than the live cases' (N = 256, ωτ = 1e-2) so the files stay small.\n", super::two_grain::COLLISION_STEPS);
-    let _ = writeln!(r, "**Format.** One TOML file per case (`<case>.toml`): the case's parameters, `[provenance]` (LAMMPS version line of `lmp -h`, granshear version and commit — `+dirty` when src/ or lammps_inputs/ differed from it —, UTC date, command) and one `[[seeds]]` table per seed: the data file (`data/<FNV-1a 64 of its bytes>.data`, stored beside, so the packing is exactly reproducible), its hash, the **deck hash** (FNV-1a 64 of the deck `lammps_inputs/in.oscillatory_shear`, the empty hook, the include file written from the registry, the data file and every non-path `-var`), G′ and G″ of LAMMPS' whole trace, the restitution coefficient of a collision, and the rows `step S P KE` (shortest round-trip decimals). Units: {}.\n", "lj reduced, m = k = d0 = 1, τ = √(m d0^(1−Δ)/k); S, P in k d0^(Δ−2), KE in k d0^(1+Δ)");
+    let _ = writeln!(r, "**Format.** One TOML file per case (`<case>.toml`): the case's parameters, `[provenance]` (LAMMPS version line of `lmp -h`, granshear version and commit — `+dirty` when src/ or lammps_inputs/ differed from it —, UTC date, command) and one `[[seeds]]` table per seed: the data file (`data/<FNV-1a 64 of its bytes>.data`, stored beside, so the packing is exactly reproducible), its hash, the **deck hash** (FNV-1a 64 of the deck `lammps_inputs/in.oscillatory_shear`, the empty hook, the include file written from the registry, the data file and every non-path `-var`), G′ and G″ of LAMMPS' whole trace, the restitution coefficient of a collision, and the rows `step S P KE` (shortest round-trip decimals). Units: lj reduced, m = k = d0 = 1, τ = √(m d0^(1−Δ)/k); S, P in k d0^(Δ−2), KE in k d0^(1+Δ).\n");
     let _ = writeln!(r, "**Comparison** (`granshear validate --reference`, no LAMMPS): the data file's hash and the deck hash are recomputed (a changed packing, deck, include file or `-var` fails and names the case: the reference no longer describes these inputs); granshear's LAMMPS-order mode runs the stored data file; per case the largest max|ΔS|/max|S|, |ΔP|/P and |ΔG′|/G′ over the stored rows and seeds, with the live comparison's targets (small amplitude 1e-6, 1e-8, 1e-6; large amplitude the paired G′ test; collision the two-grain targets). Exit status 1 when a case fails.\n");
     let _ = writeln!(r, "**Regenerate**: `granshear validate --write-reference` (all cases, about a minute; `--only TEXT` for the cases whose name contains TEXT), then commit `validation/reference/` and this section. Do it when the deck, an include file or a registry default changes on purpose, or when a model is added (its cases appear by themselves). `granshear validate --reference-lammps` reruns the pinned LAMMPS on the stored inputs and reports the stored values it does not reproduce bit for bit.\n");
     let mut lam: Vec<&str> = files.iter().map(|f| f.provenance.lammps.as_str()).collect();

@@ -2,9 +2,10 @@
 //! cross-check against LAMMPS, before the small packing.
 //!
 //! 1. **Static force, every type pair**: two overlapping grains with a known overlap and
-//!    relative velocity (normal and tangential parts), one file per type pair of the
-//!    default four-species mix (the configurations of tests/fixtures/lammps/make_fixtures.py),
-//!    `run 0` in LAMMPS; its force on both grains and its virial must equal granshear's
+//!    relative velocity (normal and tangential parts) for each type pair of the default
+//!    four-species mix (the configurations of tests/fixtures/lammps/make_fixtures.py, the
+//!    ten pairs side by side in one box), `run 0` in LAMMPS; its force on every grain and
+//!    its virial must equal granshear's
 //!    contact force `(F_el(δ) − c_pre v_n) n_ij` (Eqs. Fel, Fdis, built from the registry's
 //!    sub-models) and `Σ r_ij,a f_ij,b / V` (Eq. S:calc with V = L³), evaluated at the
 //!    positions LAMMPS used (its triclinic setup moves coordinates by an ulp).
@@ -53,7 +54,7 @@ pub const COLLISION_GAMMA0: f64 = 1e-12;
 
 /// Targets of the stage, ≈100× the largest value measured over the 18 registered models
 /// (validation/REPORT.md, "Contact models"): static force and virial at LAMMPS' positions
-/// (measured ≤ 3.7e-15 and ≤ 3.9e-15: round-off), the collision traces (measured
+/// (measured ≤ 4.1e-15 and ≤ 4.0e-16: round-off), the collision traces (measured
 /// max|ΔS|/max|S| ≤ 7.7e-15, max|ΔP|/max|P| ≤ 6.7e-15, max|ΔKE|/KE₀ ≤ 1.4e-14) and the
 /// restitution coefficient (|Δe| ≤ 6.9e-15).
 pub const STATIC_TOL: f64 = 4e-13;
@@ -70,14 +71,20 @@ fn coeffs_file(spec: &ContactSpec, dir: &Path) -> Result<std::path::PathBuf, Val
 
 /// Text of a two-grain data file (the format granshear writes, lab velocities).
 pub fn data_text(title: &str, types: [u32; 2], x: [[f64; 3]; 2], v: [[f64; 3]; 2]) -> String {
+    grains_text(title, BOX, &types, &x, &v)
+}
+
+/// Text of a data file of `types.len()` grains in a cubic box of edge `l`.
+pub fn grains_text(title: &str, l: f64, types: &[u32], x: &[[f64; 3]], v: &[[f64; 3]]) -> String {
     let mut s = format!(
-        "{title} (units: lj reduced, m = k = d0 = 1)\n\n2 atoms\n4 atom types\n\n"
+        "{title} (units: lj reduced, m = k = d0 = 1)\n\n{} atoms\n4 atom types\n\n",
+        types.len()
     );
     for ax in ["x", "y", "z"] {
-        s += &format!("0 {} {ax}lo {ax}hi\n", fmt17(BOX));
+        s += &format!("0 {} {ax}lo {ax}hi\n", fmt17(l));
     }
     s += "0 0 0 xy xz yz\n\nAtoms # sphere\n\n";
-    for k in 0..2 {
+    for k in 0..types.len() {
         let d = DIAMETERS[types[k] as usize - 1];
         let rho = 1.0 / (std::f64::consts::PI / 6.0 * d * d * d);
         s += &format!(
@@ -92,7 +99,7 @@ pub fn data_text(title: &str, types: [u32; 2], x: [[f64; 3]; 2], v: [[f64; 3]; 2
         );
     }
     s += "\nVelocities\n\n";
-    for k in 0..2 {
+    for k in 0..types.len() {
         s += &format!(
             "{} {} {} {} 0 0 0\n",
             k + 1,
@@ -166,7 +173,14 @@ pub fn run0(lmp: &Path, dir: &Path, data: &Path, coeffs: &Path) -> Result<Run0, 
     std::fs::write(&deck, RUN0_DECK).map_err(io_err(&deck))?;
     let out = Command::new(lmp)
         .current_dir(dir)
-        .args(["-in", "in.two_grain", "-log", "log.lammps", "-screen", "none"])
+        .args([
+            "-in",
+            "in.two_grain",
+            "-log",
+            "log.lammps",
+            "-screen",
+            "none",
+        ])
         .args(["-nocite", "-var", "data"])
         .arg(data)
         .arg("-var")
@@ -267,11 +281,11 @@ fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
-/// `a − b` under the minimum image of the untilted cubic box of edge [`BOX`].
-fn min_image(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+/// `a − b` under the minimum image of an untilted cubic box of edge `l`.
+fn min_image(a: [f64; 3], b: [f64; 3], l: f64) -> [f64; 3] {
     [0, 1, 2].map(|k| {
         let d = a[k] - b[k];
-        d - (d / BOX).round() * BOX
+        d - (d / l).round() * l
     })
 }
 
@@ -281,37 +295,51 @@ pub struct StaticCheck {
     pub pairs: usize,
     /// Largest |f_LAMMPS − f_granshear|/|f| over both grains and every pair.
     pub max_rel_force: f64,
-    /// Largest |W_LAMMPS − W_granshear| / max|W| over the six components and every pair.
+    /// |W_LAMMPS − W_granshear| / max|W| over the six components of the virial summed
+    /// over the pairs.
     pub max_rel_virial: f64,
     /// The type pair of the largest force difference.
     pub worst_pair: [u32; 2],
 }
 
-/// Force difference of one `run 0` (at LAMMPS' positions and velocities).
+/// Force difference of one `run 0` of two grains in the box of edge [`BOX`] (at LAMMPS'
+/// positions and velocities): (force, virial).
 pub fn compare_run0(spec: &ContactSpec, types: [u32; 2], res: &Run0) -> (f64, f64) {
-    let a = [&res.atoms[&1], &res.atoms[&2]];
-    let pos = a.map(|m| [m["x"], m["y"], m["z"]]);
-    let vel = a.map(|m| [m["vx"], m["vy"], m["vz"]]);
-    let f = a.map(|m| [m["fx"], m["fy"], m["fz"]]);
-    let exp = pair_force(
-        spec,
-        types,
-        min_image(pos[0], pos[1]),
-        vel,
-        BOX * BOX * BOX,
-    );
-    let scale = norm(&exp.f1);
-    let e1 = norm(&[0, 1, 2].map(|k| f[0][k] - exp.f1[k])) / scale;
-    let e2 = norm(&[0, 1, 2].map(|k| f[1][k] + exp.f1[k])) / scale;
+    let (ef, exp) = compare_pair(spec, types, res, [1, 2], BOX);
     let vs = exp.virial.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     let ev = (0..6)
         .map(|k| (res.virial[k] - exp.virial[k]).abs())
         .fold(0.0, f64::max)
         / vs;
-    (e1.max(e2), ev)
+    (ef, ev)
 }
 
-/// The static check of one model over the ten type pairs.
+/// Force difference of the pair of atom ids `ids` in a `run 0` (box of edge `l`), and
+/// granshear's contact.
+fn compare_pair(
+    spec: &ContactSpec,
+    types: [u32; 2],
+    res: &Run0,
+    ids: [usize; 2],
+    l: f64,
+) -> (f64, PairForce) {
+    let a = ids.map(|i| &res.atoms[&i]);
+    let pos = a.map(|m| [m["x"], m["y"], m["z"]]);
+    let vel = a.map(|m| [m["vx"], m["vy"], m["vz"]]);
+    let f = a.map(|m| [m["fx"], m["fy"], m["fz"]]);
+    let exp = pair_force(spec, types, min_image(pos[0], pos[1], l), vel, l * l * l);
+    let scale = norm(&exp.f1);
+    let e1 = norm(&[0, 1, 2].map(|k| f[0][k] - exp.f1[k])) / scale;
+    let e2 = norm(&[0, 1, 2].map(|k| f[1][k] + exp.f1[k])) / scale;
+    (e1.max(e2), exp)
+}
+
+/// Edge of the box holding all ten static pairs, 4 d0 apart (no contact between pairs).
+const STATIC_BOX: f64 = 20.0;
+
+/// The static check of one model: the ten type pairs of [`static_config`], each shifted
+/// to its own place in one box, in ONE `run 0` (a LAMMPS start costs more than the
+/// run). Forces are compared pair by pair, the virial as the sum over the pairs.
 pub fn static_check(
     spec: &ContactSpec,
     lmp: &Path,
@@ -319,33 +347,50 @@ pub fn static_check(
 ) -> Result<StaticCheck, ValidateError> {
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let coeffs = coeffs_file(spec, dir)?;
+    let pairs = type_pairs();
+    let (mut types, mut xs, mut vs) = (Vec::new(), Vec::new(), Vec::new());
+    for (idx, pair) in pairs.iter().enumerate() {
+        let (x, v) = static_config(*pair, idx);
+        let shift = [4.0 * (idx % 5) as f64, 4.0 * (idx / 5) as f64, 0.0];
+        for k in 0..2 {
+            types.push(pair[k]);
+            xs.push([0, 1, 2].map(|a| x[k][a] + shift[a]));
+            vs.push(v[k]);
+        }
+    }
+    let data = dir.join("static_pairs.data");
+    let text = grains_text(
+        "granshear two-grain check: the ten type pairs, 4 d0 apart",
+        STATIC_BOX,
+        &types,
+        &xs,
+        &vs,
+    );
+    std::fs::write(&data, text).map_err(io_err(&data))?;
+    let res = run0(lmp, dir, &data, &coeffs)?;
     let mut out = StaticCheck {
         pairs: 0,
         max_rel_force: 0.0,
         max_rel_virial: 0.0,
-        worst_pair: [1, 1],
+        worst_pair: pairs[0],
     };
-    for (idx, pair) in type_pairs().into_iter().enumerate() {
-        let (x, v) = static_config(pair, idx);
-        let sub = dir.join(format!("pair_{}_{}", pair[0], pair[1]));
-        std::fs::create_dir_all(&sub).map_err(io_err(&sub))?;
-        let data = sub.join("two_grain.data");
-        let text = data_text(
-            &format!("granshear two-grain check: types {}-{}", pair[0], pair[1]),
-            pair,
-            x,
-            v,
-        );
-        std::fs::write(&data, text).map_err(io_err(&data))?;
-        let res = run0(lmp, &sub, &data, &coeffs)?;
-        let (ef, ev) = compare_run0(spec, pair, &res);
-        if ef > out.max_rel_force || out.pairs == 0 {
-            out.worst_pair = pair;
+    let mut w = [0.0f64; 6];
+    for (idx, pair) in pairs.iter().enumerate() {
+        let (ef, exp) = compare_pair(spec, *pair, &res, [2 * idx + 1, 2 * idx + 2], STATIC_BOX);
+        if ef > out.max_rel_force {
+            out.worst_pair = *pair;
         }
         out.max_rel_force = out.max_rel_force.max(ef);
-        out.max_rel_virial = out.max_rel_virial.max(ev);
+        for k in 0..6 {
+            w[k] += exp.virial[k];
+        }
         out.pairs += 1;
     }
+    let scale = w.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    out.max_rel_virial = (0..6)
+        .map(|k| (res.virial[k] - w[k]).abs())
+        .fold(0.0, f64::max)
+        / scale;
     Ok(out)
 }
 
@@ -450,7 +495,9 @@ pub fn compare_collision(g: &Traces, l: &Traces, e_closed: Option<f64>) -> Colli
     let e_g = (g.ke[n - 1] / g.ke[0]).sqrt();
     // P = (virial + kinetic)/V: the contact is where P differs from the kinetic part.
     let contact_steps = (0..n)
-        .filter(|&k| (l.p[k] - 2.0 * l.ke[k] / (3.0 * BOX * BOX * BOX)).abs() > 1e-12 * l.p[k].abs())
+        .filter(|&k| {
+            (l.p[k] - 2.0 * l.ke[k] / (3.0 * BOX * BOX * BOX)).abs() > 1e-12 * l.p[k].abs()
+        })
         .count();
     CollisionDiff {
         steps: n,
@@ -497,8 +544,7 @@ pub fn run_stage(
     let st = static_check(spec, lmp, &dir.join("static"))?;
     let (g, l) = collision_runs(&case, lmp, &dir.join("collision"))?;
     let col = compare_collision(&g, &l, closed_form_restitution(spec));
-    let pass =
-        st.max_rel_force <= STATIC_TOL && st.max_rel_virial <= STATIC_TOL && col.pass();
+    let pass = st.max_rel_force <= STATIC_TOL && st.max_rel_virial <= STATIC_TOL && col.pass();
     Ok(TwoGrainResult {
         model: spec.model.to_string(),
         coeffs: spec.coeffs_in_words(),
@@ -519,7 +565,15 @@ pub fn collision_runs(
     let data = dir.join("collision.data");
     std::fs::write(&data, collision_data()).map_err(io_err(&data))?;
     let coeffs = coeffs_file(&case.contact, dir)?;
-    let l = lammps_run(case, &data, &coeffs, COLLISION_DT, true, &dir.join("lammps"), lmp)?;
+    let l = lammps_run(
+        case,
+        &data,
+        &coeffs,
+        COLLISION_DT,
+        true,
+        &dir.join("lammps"),
+        lmp,
+    )?;
     let g = granshear_run(
         case,
         &data,
