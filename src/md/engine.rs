@@ -3,7 +3,7 @@
 //! loop. Keeping these together means a driver asks for forces with one call and the
 //! neighbour-list bookkeeping (rebuild test, wrap) happens in one place.
 
-use crate::md::forces::{self, Dashpot, ForceField, ForceWorkspace, PairSums};
+use crate::md::forces::{self, Dashpot, Detail, ForceField, ForceWorkspace, PairSums};
 use crate::md::neighbor::{NeighborError, NeighborList};
 use crate::md::system::System;
 
@@ -30,6 +30,9 @@ pub struct Engine {
     pub force: Vec<[f64; 3]>,
     /// Image offset at γ = 0 (the tilt the configuration started with).
     pub offset0: f64,
+    /// What the next force evaluations compute (`forces::Detail`): full by default; the
+    /// step loop asks for lean evaluations between sample steps.
+    pub detail: Detail,
     ws: ForceWorkspace,
 }
 
@@ -43,6 +46,7 @@ impl Engine {
             ff,
             force: vec![[0.0; 3]; n],
             offset0,
+            detail: Detail::Full,
             ws: ForceWorkspace::default(),
         }
     }
@@ -79,6 +83,7 @@ impl Engine {
         forces::compute(
             &self.ff,
             eta_scale,
+            self.detail,
             &self.sys,
             dash,
             &self.nl,
@@ -87,7 +92,8 @@ impl Engine {
         )
     }
 
-    /// Touching pairs of the last force evaluation (see `ForceWorkspace::last_contacts`).
+    /// Touching pairs of the last force evaluation, which must have been
+    /// [`Detail::Full`] (see `ForceWorkspace::last_contacts`).
     pub fn last_contacts(&self) -> Vec<(usize, usize)> {
         self.ws.last_contacts(&self.nl)
     }

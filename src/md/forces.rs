@@ -149,13 +149,35 @@ impl PairSums {
 pub struct ForceWorkspace {
     pair_f: Vec<[f64; 3]>,
     partials: Vec<PairSums>,
+    /// Per slot: whether the pair touched ([`touching`]) at the last [`Detail::Full`]
+    /// evaluation.
+    touch: Vec<bool>,
+    /// Whether `touch` describes the last evaluation (false after a lean one).
+    touch_valid: bool,
+}
+
+/// How much of the pair sums one evaluation computes. Every result the step loop needs at
+/// every step (forces, `W_xx, W_yy, W_zz, W_xy` for S and P, the energy and largest overlap
+/// for the failure checks, the contact count for the cycle integrals) is computed either
+/// way, bit for bit the same; only sample steps need the rest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Detail {
+    /// Everything: also `W_xz`, `W_yz` and the touching flags behind
+    /// `ForceWorkspace::last_contacts`.
+    #[default]
+    Full,
+    /// Without `W_xz`, `W_yz` (returned as NaN, so that a reader that should not be
+    /// reading them shows it) and without touching flags.
+    Lean,
 }
 
 /// Compute contact forces on every grain into `force` and return the pair sums. The
 /// damping prefactor is multiplied by `damp_scale` (0 switches it off, as FIRE needs).
+#[allow(clippy::too_many_arguments)]
 pub fn compute(
     ff: &ForceField,
     damp_scale: f64,
+    detail: Detail,
     sys: &System,
     dash: Dashpot<'_>,
     nl: &NeighborList,
@@ -165,6 +187,7 @@ pub fn compute(
     ff.model.visit(Kernel {
         ff,
         damp_scale,
+        detail,
         sys,
         dash,
         nl,
@@ -177,6 +200,7 @@ pub fn compute(
 struct Kernel<'a, 'b> {
     ff: &'a ForceField,
     damp_scale: f64,
+    detail: Detail,
     sys: &'a System,
     dash: Dashpot<'a>,
     nl: &'a NeighborList,
@@ -190,14 +214,17 @@ impl ModelVisitor for Kernel<'_, '_> {
         let Kernel {
             ff,
             damp_scale,
+            detail,
             sys,
             dash,
             nl,
             ws,
             force,
         } = self;
-        match &ff.table {
-            None => compute_model::<N, D, _>(
+        let full = detail == Detail::Full;
+        ws.touch_valid = full;
+        match (&ff.table, full) {
+            (None, true) => compute_model::<N, D, _, true>(
                 Uniform(ff.k, ff.eta * damp_scale),
                 sys,
                 dash,
@@ -205,18 +232,20 @@ impl ModelVisitor for Kernel<'_, '_> {
                 ws,
                 force,
             ),
-            Some(t) => compute_model::<N, D, _>(
-                Table {
-                    species: t.species,
-                    coeffs: &t.coeffs,
-                    damp_scale,
-                },
+            (None, false) => compute_model::<N, D, _, false>(
+                Uniform(ff.k, ff.eta * damp_scale),
                 sys,
                 dash,
                 nl,
                 ws,
                 force,
             ),
+            (Some(t), true) => {
+                compute_model::<N, D, _, true>(Table::of(t, damp_scale), sys, dash, nl, ws, force)
+            }
+            (Some(t), false) => {
+                compute_model::<N, D, _, false>(Table::of(t, damp_scale), sys, dash, nl, ws, force)
+            }
         }
     }
 }
@@ -245,6 +274,16 @@ struct Table<'a> {
     damp_scale: f64,
 }
 
+impl<'a> Table<'a> {
+    fn of(t: &'a PairTable, damp_scale: f64) -> Self {
+        Self {
+            species: t.species,
+            coeffs: &t.coeffs,
+            damp_scale,
+        }
+    }
+}
+
 impl Coeffs for Table<'_> {
     const PER_PAIR: bool = true;
     #[inline(always)]
@@ -254,7 +293,9 @@ impl Coeffs for Table<'_> {
     }
 }
 
-fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs>(
+/// The one kernel: monomorphised per contact model, coefficient source and detail, so
+/// that the uniform fast path has no species load and a lean step no extra sums.
+fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
     co: C,
     sys: &System,
     dash: Dashpot<'_>,
@@ -278,6 +319,8 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs>(
         ];
     }
     ws.pair_f.resize(n * w, [0.0; 3]);
+    // Sized in either detail (the zip below wants its shape), written only by a full one.
+    ws.touch.resize(n * w, false);
     let nchunks = n.div_ceil(CHUNK);
     ws.partials.resize(nchunks, PairSums::default());
     let pos = &sys.pos;
@@ -295,12 +338,16 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs>(
         .zip(nl.slots().par_chunks(CHUNK * w))
         .zip(nl.counts().par_chunks(CHUNK))
         .zip(ws.partials.par_iter_mut())
+        .zip(ws.touch.par_chunks_mut(CHUNK * w))
         .enumerate()
         .with_min_len(MIN_TASK_CHUNKS)
-        .for_each(|(c, (((pf, sl), cnt), part))| {
+        .for_each(|(c, ((((pf, sl), cnt), part), tf))| {
             let (mut wxx, mut wyy, mut wzz, mut wxy, mut wxz, mut wyz) =
                 (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
             let (mut energy, mut contacts, mut max_overlap) = (0.0, 0u64, 0.0f64);
+            if !FULL {
+                (wxz, wyz) = (f64::NAN, f64::NAN);
+            }
             for (kk, &m) in cnt.iter().enumerate() {
                 let i = c * CHUNK + kk;
                 let ri = pos[i];
@@ -309,7 +356,11 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs>(
                 let si = if C::PER_PAIR { species[i] } else { 0 };
                 let base = kk * w;
                 let m = m as usize;
-                for (&v, f) in sl[base..base + m].iter().zip(pf[base..base + m].iter_mut()) {
+                for (s, (&v, f)) in sl[base..base + m]
+                    .iter()
+                    .zip(pf[base..base + m].iter_mut())
+                    .enumerate()
+                {
                     let j = (v >> 5) as usize;
                     let sh = &img[(v & 31) as usize];
                     let rj = &pos[j];
@@ -318,7 +369,11 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs>(
                     let dz = ri[2] - rj[2] - sh[2];
                     let rsq = dx * dx + dy * dy + dz * dz;
                     let dij = 0.5 * (di + diam[j]);
-                    if rsq >= dij * dij {
+                    let t = touching(rsq, dij);
+                    if FULL {
+                        tf[base + s] = t;
+                    }
+                    if !t {
                         *f = [0.0; 3];
                         continue;
                     }
@@ -356,8 +411,10 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs>(
                     wyy += dy * fy;
                     wzz += dz * fz;
                     wxy += dx * fy;
-                    wxz += dx * fz;
-                    wyz += dy * fz;
+                    if FULL {
+                        wxz += dx * fz;
+                        wyz += dy * fz;
+                    }
                     energy += N::energy(k, overlap, r_eff);
                     contacts += 1;
                     max_overlap = max_overlap.max(overlap);
@@ -407,22 +464,57 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs>(
     total
 }
 
-/// The touching pairs `(i, j)`, i < j, of the current configuration.
-pub fn contact_pairs(sys: &System, nl: &NeighborList) -> Vec<(usize, usize)> {
+/// Whether a stored pair touches: overlap `δ = d_ij − r > 0`, i.e. `r² < d_ij²`. Touching
+/// is geometry, not force: a pair whose spring and dashpot cancel exactly still touches.
+/// Every contact count, contact list and Hessian of the crate decides with this one test.
+#[inline(always)]
+pub fn touching(rsq: f64, dij: f64) -> bool {
+    rsq < dij * dij
+}
+
+/// One touching pair of the current configuration, with its geometry.
+#[derive(Debug, Clone, Copy)]
+pub struct Touch {
+    /// Grain ids, i < j.
+    pub i: usize,
+    pub j: usize,
+    /// Separation `r_i − r_j − s(image of j)`.
+    pub rij: [f64; 3],
+    /// `|r_ij|²`.
+    pub rsq: f64,
+    /// Contact distance `d_ij = (d_i + d_j)/2`.
+    pub dij: f64,
+}
+
+/// All touching pairs ([`touching`]) of the stored neighbour list, in list order
+/// (ascending i, then j). The list must be current for the positions.
+pub fn touching_pairs<'a>(
+    sys: &'a System,
+    nl: &'a NeighborList,
+) -> impl Iterator<Item = Touch> + 'a {
     let shift = nl.shift_table(&sys.space);
-    nl.pairs()
-        .filter(|&(i, j, img)| {
-            let sh = shift[code_of(img) as usize];
-            let d = [
-                sys.pos[i][0] - sys.pos[j][0] - sh[0],
-                sys.pos[i][1] - sys.pos[j][1] - sh[1],
-                sys.pos[i][2] - sys.pos[j][2] - sh[2],
-            ];
-            let dij = 0.5 * (sys.diam[i] + sys.diam[j]);
-            d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < dij * dij
+    nl.pairs().filter_map(move |(i, j, img)| {
+        let sh = shift[code_of(img) as usize];
+        let rij = [
+            sys.pos[i][0] - sys.pos[j][0] - sh[0],
+            sys.pos[i][1] - sys.pos[j][1] - sh[1],
+            sys.pos[i][2] - sys.pos[j][2] - sh[2],
+        ];
+        let rsq = rij[0] * rij[0] + rij[1] * rij[1] + rij[2] * rij[2];
+        let dij = 0.5 * (sys.diam[i] + sys.diam[j]);
+        touching(rsq, dij).then_some(Touch {
+            i,
+            j,
+            rij,
+            rsq,
+            dij,
         })
-        .map(|(i, j, _)| (i, j))
-        .collect()
+    })
+}
+
+/// The touching pairs `(i, j)`, i < j, of the current configuration ([`touching_pairs`]).
+pub fn contact_pairs(sys: &System, nl: &NeighborList) -> Vec<(usize, usize)> {
+    touching_pairs(sys, nl).map(|t| (t.i, t.j)).collect()
 }
 
 /// The contact network without rattlers: grains with fewer than `d + 1 = 4` contacts are
@@ -460,19 +552,76 @@ pub fn rattlers_and_z(n: usize, contacts: &[(usize, usize)]) -> (Vec<bool>, f64)
 }
 
 impl ForceWorkspace {
-    /// The touching pairs of the last force evaluation (slots holding a force), i < j.
-    /// Valid until the neighbour list is rebuilt, so it describes the configuration the
-    /// forces were computed for even after the integrator has moved the grains on.
+    /// The touching pairs ([`touching`]) of the last force evaluation, i < j, in list
+    /// order. Valid until the neighbour list is rebuilt, so it describes the configuration
+    /// the forces were computed for even after the integrator has moved the grains on.
+    ///
+    /// # Panics
+    /// If the last evaluation was [`Detail::Lean`] (it records no flags).
     pub fn last_contacts(&self, nl: &NeighborList) -> Vec<(usize, usize)> {
+        assert!(
+            self.touch_valid,
+            "last_contacts after a lean force evaluation (Detail::Lean records no contacts)"
+        );
         let w = nl.width();
         let mut out = Vec::new();
         for (i, &c) in nl.counts().iter().enumerate() {
             for s in i * w..i * w + c as usize {
-                if self.pair_f[s] != [0.0; 3] {
+                if self.touch[s] {
                     out.push((i, (nl.slots()[s] >> 5) as usize));
                 }
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::md::contact::Normal;
+    use crate::md::engine::{DashpotVelocity, Engine};
+    use crate::md::space::LeBox;
+    use crate::md::system::MomentumFrame;
+
+    /// Two unit grains at separation 1/2 (overlap 1/2, normal +x exactly), separating at
+    /// relative normal speed 1/2: with k = η = 1 the spring force kδ = 1/2 and the dashpot
+    /// force −η v_n = −1/2 cancel exactly, and the pair must still count as touching.
+    #[test]
+    fn a_pair_whose_spring_and_dashpot_cancel_still_touches() {
+        let sys = System {
+            space: LeBox::new(10.0),
+            pos: vec![[2.5, 2.0, 2.0], [2.0, 2.0, 2.0]],
+            mom: vec![[0.25, 0.0, 0.0], [-0.25, 0.0, 0.0]],
+            frame: MomentumFrame::Peculiar,
+            diam: vec![1.0, 1.0],
+            species: vec![0, 0],
+            species_diameters: vec![1.0],
+            mass: 1.0,
+        };
+        let mut eng = Engine::new(sys, ForceField::paper(Normal::Hooke, 1.0, 1.0), 0.2);
+        eng.refresh_neighbors().expect("list builds");
+        let pair = eng.compute_forces(DashpotVelocity::Peculiar { rate: 0.0 });
+        assert_eq!(eng.force, vec![[0.0; 3]; 2], "forces must cancel exactly");
+        assert_eq!(pair.contacts, 1);
+        assert_eq!(pair.max_overlap, 0.5);
+        assert_eq!(eng.last_contacts(), vec![(0, 1)]);
+        assert_eq!(contact_pairs(&eng.sys, &eng.nl), vec![(0, 1)]);
+        let cs = crate::modulus::hessian::contacts(&eng.sys, &eng.nl, &eng.ff);
+        assert_eq!((cs.len(), cs[0].i, cs[0].j, cs[0].overlap), (1, 0, 1, 0.5));
+        // Without the dashpot the same pair pushes: the cancellation was the dashpot's.
+        eng.compute_forces(DashpotVelocity::Off);
+        assert_eq!(eng.force[0], [0.5, 0.0, 0.0]);
+    }
+
+    #[test]
+    #[should_panic(expected = "lean")]
+    fn contacts_after_a_lean_evaluation_are_refused() {
+        let sys = crate::prep::random_system(64, 0.5, &[1.0], 1);
+        let mut eng = Engine::new(sys, ForceField::paper(Normal::Hooke, 1.0, 1.0), 0.2);
+        eng.refresh_neighbors().expect("list builds");
+        eng.detail = Detail::Lean;
+        eng.compute_forces(DashpotVelocity::Off);
+        let _ = eng.last_contacts();
     }
 }

@@ -22,8 +22,8 @@
 //! (the last because `K r = φ″ r n`). Both sum to zero over the grains (each contact adds
 //! ± the same vector), i.e. they are orthogonal to global translations.
 
-use crate::md::forces::ForceField;
-use crate::md::neighbor::{code_of, NeighborList};
+use crate::md::forces::{touching_pairs, ForceField};
+use crate::md::neighbor::NeighborList;
 use crate::md::system::System;
 
 /// One touching pair with its geometry and law values.
@@ -68,35 +68,24 @@ impl Contact {
 /// then j). The list must be current for the positions (`Engine::refresh_neighbors`).
 pub fn contacts(sys: &System, nl: &NeighborList, ff: &ForceField) -> Vec<Contact> {
     let law = ff.model.normal;
-    let shift = nl.shift_table(&sys.space);
-    let mut out = Vec::new();
-    for (i, j, img) in nl.pairs() {
-        let sh = shift[code_of(img) as usize];
-        let rij = [
-            sys.pos[i][0] - sys.pos[j][0] - sh[0],
-            sys.pos[i][1] - sys.pos[j][1] - sh[1],
-            sys.pos[i][2] - sys.pos[j][2] - sh[2],
-        ];
-        let rsq = rij[0] * rij[0] + rij[1] * rij[1] + rij[2] * rij[2];
-        let dij = 0.5 * (sys.diam[i] + sys.diam[j]);
-        if rsq >= dij * dij {
-            continue;
-        }
-        let r = rsq.sqrt();
-        let overlap = dij - r;
-        let (k, _) = ff.pair_coeffs(sys.species[i], sys.species[j]);
-        let r_eff = ForceField::r_eff(sys.diam[i], sys.diam[j]);
-        out.push(Contact {
-            i,
-            j,
-            rij,
-            r,
-            overlap,
-            f: law.force(k, overlap, r_eff),
-            stiffness: law.stiffness(k, overlap, r_eff),
-        });
-    }
-    out
+    touching_pairs(sys, nl)
+        .map(|t| {
+            let (i, j) = (t.i, t.j);
+            let r = t.rsq.sqrt();
+            let overlap = t.dij - r;
+            let (k, _) = ff.pair_coeffs(sys.species[i], sys.species[j]);
+            let r_eff = ForceField::r_eff(sys.diam[i], sys.diam[j]);
+            Contact {
+                i,
+                j,
+                rij: t.rij,
+                r,
+                overlap,
+                f: law.force(k, overlap, r_eff),
+                stiffness: law.stiffness(k, overlap, r_eff),
+            }
+        })
+        .collect()
 }
 
 /// A symmetric sparse matrix of 3×3 blocks in compressed rows, over the `n` grains of

@@ -34,7 +34,7 @@ use super::outputs::{warning, Frame, Observer, Record, Sample};
 use super::scene::ValidScene;
 use super::{Progress, RunError, RunFailure, RunSummary, Timing};
 use crate::md::engine::Engine;
-use crate::md::forces::rattlers_and_z;
+use crate::md::forces::{rattlers_and_z, Detail};
 use crate::md::integrate::{StepObs, Stepper};
 use crate::md::neighbor::code_of;
 use crate::md::order::Reorder;
@@ -173,6 +173,12 @@ impl Shear {
             if step == clock.start_step {
                 self.meas.acc = Some(CycleAccumulator::new(si, &clock, self.scene.dt));
             }
+            // Only sample steps write the xz / yz sums and need the contact list.
+            self.eng.detail = if step.is_multiple_of(sample) {
+                Detail::Full
+            } else {
+                Detail::Lean
+            };
             let obs = self.integ.step(&mut self.eng, &self.sched, step)?;
             if let Some(f) = self.check(&obs, d_min, n) {
                 failure = Some(f);

@@ -39,7 +39,8 @@ use rayon::prelude::*;
 
 use super::{StepObs, StrainPath};
 use crate::md::engine::Engine;
-use crate::md::neighbor::{code_of, NeighborError};
+use crate::md::forces::touching_pairs;
+use crate::md::neighbor::NeighborError;
 use crate::md::par::{self, CHUNK, MIN_TASK_CHUNKS};
 
 /// CG stops when `|r| ≤ CG_TOL |b|` (b: right-hand side, of the size of the momenta).
@@ -268,24 +269,13 @@ impl TrapezoidLeapfrog {
 /// incidence, into reused buffers.
 fn gather_contacts(eng: &Engine, s: &mut Scratch) {
     let sys = &eng.sys;
-    let shift = eng.nl.shift_table(&sys.space);
     s.pairs.clear();
-    for (i, j, img) in eng.nl.pairs() {
-        let sh = shift[code_of(img) as usize];
-        let rij = [
-            sys.pos[i][0] - sys.pos[j][0] - sh[0],
-            sys.pos[i][1] - sys.pos[j][1] - sh[1],
-            sys.pos[i][2] - sys.pos[j][2] - sh[2],
-        ];
-        let rsq = rij[0] * rij[0] + rij[1] * rij[1] + rij[2] * rij[2];
-        let dij = 0.5 * (sys.diam[i] + sys.diam[j]);
-        if rsq >= dij * dij {
-            continue;
-        }
-        let inv = 1.0 / rsq.sqrt();
+    for t in touching_pairs(sys, &eng.nl) {
+        let inv = 1.0 / t.rsq.sqrt();
+        let rij = t.rij;
         s.pairs.push(Pair {
-            i: i as u32,
-            j: j as u32,
+            i: t.i as u32,
+            j: t.j as u32,
             n: [rij[0] * inv, rij[1] * inv, rij[2] * inv],
             rij,
         });
