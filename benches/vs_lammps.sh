@@ -1,33 +1,146 @@
 #!/usr/bin/env bash
-# Speed of granshear against LAMMPS on the same packings, measured side by side in one run:
-# for each N, one packing (granshear, damped relaxation) is sheared for STEPS steps by
-#   - LAMMPS (the project's deck, pair granular hooke, 1 MPI rank and 2 ranks),
-#   - granshear's SLLOD leapfrog and its LAMMPS-order mode (1 and 2 threads),
-# REPEAT times each, alternating, and the median loop times and their ratios are printed.
-# LAMMPS time: its "Loop time" (setup excluded); granshear time: the shear wall time of
-# summary.json (preparation and file output excluded).
+# Speed of granshear against LAMMPS, side by side in one run, on the same packings; writes
+# benches/results/vs_lammps.md (the tables BENCHMARKS.md quotes; benches/make_benchmarks.sh
+# assembles BENCHMARKS.md from it).
 #
-# usage: benches/vs_lammps.sh [N ...]        (default 1000 4000 16000; STEPS=2000 REPEAT=3)
+# For each N, one packing (granshear damped relaxation, phi = 0.66, Hooke, seed 1) is sheared
+# (cosine, gamma0 = 1e-2, dt = 0.2, skin 0.1, omega = 2 pi/(2000 dt): one cycle per 2000
+# steps, whole cycles only) by
+#   LAMMPS "lean"          fix nve + fix deform ... remap v, no fix addforce (Newtonian
+#                          Lees-Edwards, not SLLOD), with
+#                            pair granular hooke            (1 and 2 MPI ranks)
+#                            gran/hooke, gamma_n = 2        (1 and 2 MPI ranks; m_eff = 1/2,
+#                                                           so m_eff gamma_n = eta = 1)
+#                            gran/hooke/omp (-sf omp)       (1 rank x 1 and 2 threads)
+#   LAMMPS "same-physics"  the project's deck (pair granular + fix addforce SLLOD body force)
+#   granshear              sllod and lammps integrators, 1 and 2 threads,
+# and, at the largest N, Hertz (pair granular hertz, lean, against granshear sllod) and a
+# large-strain case (gamma0 = 1, LAMMPS flip yes) with neighbour rebuild counts.
+# REPEAT runs of every code, alternating; every timed run lasts at least MIN_S seconds (the
+# number of cycles is raised for later repeats when a run was shorter, and the short run is
+# not counted). LAMMPS time: its "Loop time" (setup excluded); granshear time: shear_s of
+# summary.json (preparation and file output excluded). The 1-minute load average before
+# each run is recorded: the machine is shared.
+#
+# Before a ratio against the lean deck is quoted, G' and P of the first cycle of the lean
+# LAMMPS run (granshear analyze of its trace) and of granshear's sllod run are compared.
+#
+# usage: benches/vs_lammps.sh            (SIZES="1000 4000 16000" REPEAT=3 MIN_S=10)
+#        FULL_AT=16000: the size that gets every code (others: a subset, see below)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-STEPS=${STEPS:-2000}
 REPEAT=${REPEAT:-3}
-SIZES=${*:-1000 4000 16000}
+MIN_S=${MIN_S:-10}
+SIZES=${SIZES:-1000 4000 16000}
+FULL_AT=${FULL_AT:-16000}
+OUT=${OUT:-benches/results/vs_lammps.md}
 scripts/install-lammps >/dev/null
 cargo build --release --quiet
-GS=target/release/granshear
+GS=$(pwd)/target/release/granshear
 LMP=$(pwd)/.venv/bin/lmp
 MPI=$(pwd)/.venv/bin/mpirun
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-omega=$(awk -v s="$STEPS" 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (s * 0.2) }')
-median() { sort -g | awk '{ a[NR] = $1 } END { print (NR % 2) ? a[(NR + 1) / 2] : (a[NR / 2] + a[NR / 2 + 1]) / 2 }'; }
-echo "# granshear vs LAMMPS, $(date -u '+%Y-%m-%d %H:%M UTC'), $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs))"
-echo "# phi = 0.66, Delta = 1, dt = 0.2, cosine gamma0 = 1e-2, $STEPS steps, skin 0.1; median of $REPEAT; atom-steps/s = N * steps / loop time"
-printf "%-7s %-28s %12s %14s %10s\n" N code loop_s atom_steps/s vs_lammps1
+HERTZ_COEFFS=$(pwd)/lammps_inputs/coeffs/hertz_4species.in
+work=${WORK:-$(mktemp -d)}
+mkdir -p "$work" "$(dirname "$OUT")"
+raw="$work/raw.tsv"
+: >"$raw"
+cyc=2000
+omega=$(awk -v s="$cyc" 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (s * 0.2) }')
+load() { cut -d' ' -f1 /proc/loadavg; }
+
+# Expected speed (atom-steps/s) of each code on this machine, to choose the cycles of the
+# first repeat; a run that comes out shorter than MIN_S is repeated longer.
+declare -A est=(
+    [granular_np1]=3.0e6 [granular_np2]=5.5e6 [granhooke_np1]=5e6 [granhooke_np2]=9e6
+    [granhooke_omp1]=5e6 [granhooke_omp2]=9e6 [same_np1]=2.8e6 [same_np2]=5e6
+    [hertz_granular_np1]=2.5e6 [hertz_granular_np2]=4.5e6
+    [gs_sllod_t1]=9e6 [gs_sllod_t2]=14e6 [gs_lammps_t1]=8e6 [gs_lammps_t2]=12e6
+    [gs_hertz_sllod_t1]=7e6 [gs_hertz_sllod_t2]=11e6
+    [big_granular_np1]=2.5e6 [big_granhooke_np1]=4e6 [big_gs_sllod_t1]=7e6 [big_gs_lammps_t1]=6e6
+    [big_gs_sllod_t2]=11e6
+)
+declare -A cycles=()
+
+scene() { # file name integrator gamma0 cycles delta [top-level line]
+    cat >"$1" <<TOML
+name = "$2"
+integrator = "$3"
+delta = $6
+${7:-}
+[preparation]
+method = "file"
+file = "lmp/packing.data"
+[neighbor]
+skin = 0.1
+[[stage]]
+gamma0 = $4
+omega = $omega
+cycles = $5
+[output]
+sample_every = 100
+plots = false
+TOML
+}
+
+# run_one N KEY: one timed run of code KEY on the packing of N; appends to $raw.
+run_one() {
+    local n=$1 key=$2 d="$work/n$1"
+    local c=${cycles[$n.$key]:-}
+    if [[ -z $c ]]; then
+        c=$(awk -v r="${est[$key]}" -v n="$n" -v s="$cyc" -v m="$MIN_S" \
+            'BEGIN { c = int(1.25 * m * r / (n * s)) + 1; print c }')
+        cycles[$n.$key]=$c
+    fi
+    local steps=$((c * cyc)) g0=1e-2 flip=no law=hooke
+    [[ $key == big_* ]] && g0=1 && flip=yes
+    [[ $key == *hertz* ]] && law=hertz
+    local l0 t builds
+    l0=$(load)
+    case $key in
+    *granular_np* | *granhooke_np* | granhooke_omp* | same_np*)
+        local np=${key##*np} sf="" coeffs=coeffs.in body=no
+        [[ $key == *omp* ]] && np=1
+        [[ $key == same_* ]] && body=yes
+        [[ $key == *granhooke* ]] && coeffs=coeffs_granhooke.in
+        [[ $law == hertz ]] && coeffs=$HERTZ_COEFFS
+        local threads=1
+        if [[ $key == granhooke_omp* ]]; then
+            threads=${key##*omp}
+            sf="-sf omp -pk omp $threads"
+        fi
+        (cd "$d/lmp" && OMP_NUM_THREADS=$threads "$MPI" -np "$np" "$LMP" $sf -in in.oscillatory_shear \
+            -var data packing.data -var coeffs "$coeffs" -var gamma0 $g0 -var omega "$omega" \
+            -var steps $steps -var every 100 -var out "trace_$key.txt" -var skin 0.1 \
+            -var flip $flip -var sllod_force $body -var hook hook_none.in -log "log.$key" -screen none)
+        t=$(awk '/^Loop time/ { print $4 }' "$d/lmp/log.$key")
+        builds=$(awk '/^Neighbor list builds/ { print $NF }' "$d/lmp/log.$key")
+        ;;
+    *gs_*)
+        local mode=sllod th=${key##*_t} delta=1
+        [[ $key == *gs_lammps* ]] && mode=lammps
+        [[ $law == hertz ]] && delta=1.5
+        scene "$d/$key.toml" "bench_$key" "$mode" $g0 "$c" $delta
+        rm -rf "$d/out_$key"
+        RAYON_NUM_THREADS=$th "$GS" run "$d/$key.toml" --out "$d/out_$key" >/dev/null
+        t=$(grep -m1 '"shear_s"' "$d/out_$key/summary.json" | sed -E 's/.*: *([0-9.eE+-]+),?.*/\1/')
+        builds=$(grep -m1 '"neighbor_builds"' "$d/out_$key/summary.json" | sed -E 's/.*: *([0-9]+),?.*/\1/')
+        ;;
+    esac
+    if awk -v t="$t" -v m="$MIN_S" 'BEGIN { exit !(t < m) }'; then
+        cycles[$n.$key]=$(awk -v c="$c" -v t="$t" -v m="$MIN_S" 'BEGIN { print int(c * 1.2 * m / t) + 1 }')
+        echo "  $key at N=$n ran $t s < $MIN_S s: rerun with ${cycles[$n.$key]} cycles" >&2
+        run_one "$n" "$key"
+        return
+    fi
+    printf "%s\t%s\t%s\t%s\t%s\t%s\n" "$n" "$key" "$steps" "$t" "$builds" "$l0" >>"$raw"
+    echo "  N=$n $key: $steps steps, $t s, $builds builds, load $l0" >&2
+}
+
 for n in $SIZES; do
-    d="$work/n$n"; mkdir -p "$d"
-    cat > "$d/prep.toml" <<TOML
+    d="$work/n$n"
+    mkdir -p "$d"
+    if [[ ! -f $d/lmp/packing.data ]]; then
+        cat >"$d/prep.toml" <<TOML
 name = "bench"
 n = $n
 phi = 0.66
@@ -41,44 +154,135 @@ skin = 0.1
 gamma0 = 1e-2
 omega = $omega
 TOML
-    "$GS" lammps export "$d/prep.toml" --out "$d/lmp" >/dev/null
-    for mode in sllod lammps; do
-        cat > "$d/$mode.toml" <<TOML
-name = "bench_$mode"
-integrator = "$mode"
-[preparation]
-method = "file"
-file = "lmp/packing.data"
-[neighbor]
-skin = 0.1
-[[stage]]
-gamma0 = 1e-2
-omega = $omega
-[output]
-sample_every = 100
-plots = false
-TOML
-    done
-    declare -A t=()
+        "$GS" lammps export "$d/prep.toml" --out "$d/lmp" >/dev/null
+        # gran/hooke with the same law: kn = 1, no tangential force, m_eff gamma_n = 1.
+        { grep -E '^set type' "$d/lmp/coeffs.in"
+          echo "pair_style gran/hooke 1.0 0.0 2.0 0.0 0.0 0"
+          echo "pair_coeff * *"; } >"$d/lmp/coeffs_granhooke.in"
+    fi
+    keys="granular_np1 granhooke_np1 granhooke_omp1 gs_sllod_t1 gs_sllod_t2 gs_lammps_t1"
+    if [[ $n == "$FULL_AT" ]]; then
+        keys="granular_np1 granular_np2 granhooke_np1 granhooke_np2 granhooke_omp1 granhooke_omp2
+              same_np1 same_np2 gs_sllod_t1 gs_sllod_t2 gs_lammps_t1 gs_lammps_t2
+              hertz_granular_np1 hertz_granular_np2 gs_hertz_sllod_t1 gs_hertz_sllod_t2
+              big_granular_np1 big_granhooke_np1 big_gs_sllod_t1 big_gs_sllod_t2 big_gs_lammps_t1"
+    fi
     for r in $(seq "$REPEAT"); do
-        for np in 1 2; do
-            (cd "$d/lmp" && "$MPI" -np $np "$LMP" -in in.oscillatory_shear -var data packing.data -var coeffs coeffs.in \
-                -var gamma0 1e-2 -var omega "$omega" -var steps "$STEPS" -var every 100 -var out trace.txt \
-                -var skin 0.1 -var flip no -var hook hook_none.in -log log.$np -screen none)
-            t[lammps_np$np]+="$(awk '/^Loop time/ { print $4 }' "$d/lmp/log.$np") "
-        done
-        for mode in sllod lammps; do
-            for th in 1 2; do
-                RAYON_NUM_THREADS=$th "$GS" run "$d/$mode.toml" --out "$d/out_${mode}_$th" >/dev/null
-                t[granshear_${mode}_t$th]+="$(grep -m1 '"shear_s"' "$d/out_${mode}_$th/summary.json" | sed -E 's/.*: *([0-9.eE+-]+),?.*/\1/') "
-            done
-        done
+        for k in $keys; do run_one "$n" "$k"; done
     done
-    ref=$(echo ${t[lammps_np1]} | tr ' ' '\n' | median)
-    for k in lammps_np1 lammps_np2 granshear_sllod_t1 granshear_sllod_t2 granshear_lammps_t1 granshear_lammps_t2; do
-        m=$(echo ${t[$k]} | tr ' ' '\n' | median)
-        awk -v n="$n" -v k="$k" -v m="$m" -v s="$STEPS" -v ref="$ref" \
-            'BEGIN { printf "%-7d %-28s %12.3f %14.3e %10.2f\n", n, k, m, n * s / m, ref / m }'
+    # G' and P of the first cycle: lean LAMMPS (pair granular, gran/hooke) against granshear
+    # (sllod: the timed run; lammps integrator without body force: one untimed cycle).
+    for k in granular_np1 granhooke_np1; do
+        "$GS" analyze "$d/lmp/trace_$k.txt" --out "$d/an_$k" >/dev/null
     done
-    unset t
+    scene "$d/check.toml" check lammps 1e-2 1 1 "lammps_body_force = false"
+    rm -rf "$d/out_check"
+    "$GS" run "$d/check.toml" --out "$d/out_check" >/dev/null
 done
+
+# ---------------------------------------------------------------- report
+{
+    echo "<!-- written by benches/vs_lammps.sh; do not edit by hand -->"
+    echo "Measured $(date -u '+%Y-%m-%d %H:%M UTC') on $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)),"
+    echo "$(head -1 "$work/n$(echo $SIZES | awk '{print $1}')/lmp/log.granular_np1" | sed 's/^LAMMPS/LAMMPS/'), granshear $("$GS" --version | awk '{print $2}') ($(git rev-parse --short HEAD)$(git diff --quiet || echo ', uncommitted changes'))."
+    echo "Median of $REPEAT alternating runs, each ≥ $MIN_S s; spread = (max − min)/median; load = 1-min load average before each run (2 cores, shared)."
+    echo
+    awk -F'\t' -v full="$FULL_AT" '
+    function label(k) {
+        if (k == "granular_np1") return "LAMMPS lean, pair granular hooke, 1 rank"
+        if (k == "granular_np2") return "LAMMPS lean, pair granular hooke, 2 ranks"
+        if (k == "granhooke_np1") return "LAMMPS lean, gran/hooke, 1 rank"
+        if (k == "granhooke_np2") return "LAMMPS lean, gran/hooke, 2 ranks"
+        if (k == "granhooke_omp1") return "LAMMPS lean, gran/hooke/omp, 1 rank x 1 thread"
+        if (k == "granhooke_omp2") return "LAMMPS lean, gran/hooke/omp, 1 rank x 2 threads"
+        if (k == "same_np1") return "LAMMPS same-physics deck, 1 rank"
+        if (k == "same_np2") return "LAMMPS same-physics deck, 2 ranks"
+        if (k == "gs_sllod_t1") return "granshear sllod, 1 thread"
+        if (k == "gs_sllod_t2") return "granshear sllod, 2 threads"
+        if (k == "gs_lammps_t1") return "granshear lammps integrator, 1 thread"
+        if (k == "gs_lammps_t2") return "granshear lammps integrator, 2 threads"
+        if (k == "hertz_granular_np1") return "Hertz: LAMMPS lean, pair granular hertz, 1 rank"
+        if (k == "hertz_granular_np2") return "Hertz: LAMMPS lean, pair granular hertz, 2 ranks"
+        if (k == "gs_hertz_sllod_t1") return "Hertz: granshear sllod, 1 thread"
+        if (k == "gs_hertz_sllod_t2") return "Hertz: granshear sllod, 2 threads"
+        if (k == "big_granular_np1") return "gamma0 = 1: LAMMPS lean, pair granular, 1 rank"
+        if (k == "big_granhooke_np1") return "gamma0 = 1: LAMMPS lean, gran/hooke, 1 rank"
+        if (k == "big_gs_sllod_t1") return "gamma0 = 1: granshear sllod, 1 thread"
+        if (k == "big_gs_sllod_t2") return "gamma0 = 1: granshear sllod, 2 threads"
+        if (k == "big_gs_lammps_t1") return "gamma0 = 1: granshear lammps integrator, 1 thread"
+        return k
+    }
+    function median(s,   a, m, i, j, t) {
+        m = split(s, a, " ")
+        for (i = 1; i <= m; i++) for (j = i + 1; j <= m; j++) if (a[j] + 0 < a[i] + 0) { t = a[i]; a[i] = a[j]; a[j] = t }
+        return (m % 2) ? a[(m + 1) / 2] : (a[m / 2] + a[m / 2 + 1]) / 2
+    }
+    function spread(s, med,   a, m, i, lo, hi) {
+        m = split(s, a, " "); lo = a[1]; hi = a[1]
+        for (i = 2; i <= m; i++) { if (a[i] + 0 < lo + 0) lo = a[i]; if (a[i] + 0 > hi + 0) hi = a[i] }
+        return (hi - lo) / med
+    }
+    {
+        id = $1 SUBSEP $2
+        if (!(id in seen)) { seen[id] = 1; order[++nk] = id; ns[$1] = 1 }
+        # rate per run (steps may differ between repeats)
+        rate[id] = rate[id] " " ($1 * $3 / $4); secs[id] = secs[id] " " $4
+        builds[id] = builds[id] " " $5 / ($3 / 1000); ld[id] = ld[id] " " $6
+        st[id] = st[id] " " $3
+    }
+    END {
+        for (i = 1; i <= nk; i++) {
+            split(order[i], p, SUBSEP); n = p[1]; k = p[2]
+            med[n, k] = median(rate[order[i]])
+        }
+        for (i = 1; i <= nk; i++) {
+            split(order[i], p, SUBSEP); n = p[1]; k = p[2]
+            if (n != last) {
+                printf "\n### N = %d\n\n", n
+                printf "| code | steps | median loop s | M atom-steps/s (median) | spread | rebuilds / 1000 steps | load | × pair granular 1 rank | × gran/hooke 1 rank |\n"
+                printf "|---|---|---|---|---|---|---|---|---|\n"
+                last = n
+            }
+            ref1 = (k ~ /^hertz_|_hertz_/) ? med[n, "hertz_granular_np1"] : (k ~ /^big_/ ? med[n, "big_granular_np1"] : med[n, "granular_np1"])
+            ref2 = (k ~ /^big_/) ? med[n, "big_granhooke_np1"] : ((k ~ /hertz/) ? "" : med[n, "granhooke_np1"])
+            r1 = (ref1 > 0) ? sprintf("%.2f", med[n, k] / ref1) : "–"
+            r2 = (ref2 > 0) ? sprintf("%.2f", med[n, k] / ref2) : "–"
+            printf "| %s | %s | %.1f | %.3f | %.1f%% | %.2f | %s | %s | %s |\n", label(k), st[order[i]], median(secs[order[i]]), med[n, k] / 1e6, 100 * spread(rate[order[i]], med[n, k]), median(builds[order[i]]), ld[order[i]], r1, r2
+        }
+        n = full
+        if ((n, "gs_sllod_t2") in med) {
+            best = med[n, "granular_np2"]; bk = "pair granular, 2 ranks"
+            if (med[n, "granhooke_np2"] > best) { best = med[n, "granhooke_np2"]; bk = "gran/hooke, 2 ranks" }
+            if (med[n, "granhooke_omp2"] > best) { best = med[n, "granhooke_omp2"]; bk = "gran/hooke/omp, 1 rank x 2 threads" }
+            printf "\n**Targets at N = %d (lean LAMMPS):** 1 thread / pair granular 1 rank = %.2f (target ≥ 5); 1 thread / gran/hooke 1 rank = %.2f (target ≥ 3); 2 threads / best LAMMPS on 2 (%s) = %.2f (target ≥ 3); Hertz 1 thread / pair granular hertz 1 rank = %.2f (target ≥ 5); lammps integrator / sllod (1 thread) = %.2f (target ≥ 0.87); granshear 2-thread scaling %.2f, LAMMPS pair granular 2-rank scaling %.2f, gran/hooke %.2f.\n", n, med[n, "gs_sllod_t1"] / med[n, "granular_np1"], med[n, "gs_sllod_t1"] / med[n, "granhooke_np1"], bk, med[n, "gs_sllod_t2"] / best, med[n, "gs_hertz_sllod_t1"] / med[n, "hertz_granular_np1"], med[n, "gs_lammps_t1"] / med[n, "gs_sllod_t1"], med[n, "gs_sllod_t2"] / med[n, "gs_sllod_t1"], med[n, "granular_np2"] / med[n, "granular_np1"], med[n, "granhooke_np2"] / med[n, "granhooke_np1"]
+        }
+    }' "$raw"
+    echo
+    echo "### Same physics? G′ and P of the first cycle"
+    echo
+    echo "Lean LAMMPS integrates Newtonian Lees–Edwards (no SLLOD body force); granshear's lammps"
+    echo "integrator without the body force (\`lammps_body_force = false\`) integrates the same equations"
+    echo "in LAMMPS' order, and granshear sllod integrates SLLOD (G′ differs physically at these rates)."
+    echo
+    echo "| N | code | G′ | P | rel. diff G′ vs LAMMPS pair granular | rel. diff P |"
+    echo "|---|---|---|---|---|---|"
+    gp() { # cycles.csv -> "G P" of the first cycle
+        grep -v '^#' "$1" | awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) { if ($i ~ /^G_storage/) g = i; if ($i ~ /^P_mean/) p = i } }
+                                     NR == 2 { print $g, $p }'
+    }
+    for n in $SIZES; do
+        d="$work/n$n"
+        read -r g0 p0 < <(gp "$d/an_granular_np1/cycles.csv")
+        for pair in "LAMMPS lean pair granular:$d/an_granular_np1/cycles.csv" \
+            "LAMMPS lean gran/hooke:$d/an_granhooke_np1/cycles.csv" \
+            "granshear lammps integrator, no body force:$d/out_check/cycles.csv" \
+            "granshear sllod:$d/out_gs_sllod_t1/cycles.csv"; do
+            read -r g p < <(gp "${pair#*:}")
+            awk -v n="$n" -v c="${pair%%:*}" -v g="$g" -v p="$p" -v g0="$g0" -v p0="$p0" \
+                'function a(x) { return x < 0 ? -x : x }
+                 BEGIN { printf "| %d | %s | %.10g | %.10g | %.1e | %.1e |\n", n, c, g, p, a(g - g0) / a(g0), a(p - p0) / a(p0) }'
+        done
+    done
+} >"$OUT"
+cp "$raw" "${OUT%.md}.tsv"
+echo "wrote $OUT" >&2

@@ -27,6 +27,7 @@ use crate::md::contact::{
     ContactModel, ContactSpec, ContactState, DampingLaw, ModelVisitor, Normal, NormalLaw, SpecError,
 };
 use crate::md::neighbor::{code_of, NeighborList, CHUNK, MIN_TASK_CHUNKS};
+use crate::md::par;
 use crate::md::system::System;
 
 /// The force field: a contact model with its kernel coefficients.
@@ -342,6 +343,7 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
         .enumerate()
         .with_min_len(MIN_TASK_CHUNKS)
         .for_each(|(c, ((((pf, sl), cnt), part), tf))| {
+            par::mark_worker();
             let (mut wxx, mut wyy, mut wzz, mut wxy, mut wxz, mut wyz) =
                 (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
             let (mut energy, mut contacts, mut max_overlap) = (0.0, 0u64, 0.0f64);

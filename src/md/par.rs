@@ -68,6 +68,11 @@ pub fn workers_seen() -> u32 {
     WORKERS.load(Ordering::Relaxed).count_ones()
 }
 
+/// Forget the threads seen so far, so that a test can ask about one pool at a time.
+pub fn reset_workers_seen() {
+    WORKERS.store(0, Ordering::Relaxed);
+}
+
 /// Run `f` on a worker thread of the global pool (inline if already on one).
 pub fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     rayon::scope(|_| f())

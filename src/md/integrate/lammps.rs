@@ -98,64 +98,75 @@ impl LammpsVerlet {
         Ok(())
     }
 
-    fn needs_rebuild(&self, eng: &Engine) -> bool {
+    /// LAMMPS' trigger distance squared: rebuild when a grain moved more than
+    /// `max(0, (skin − 2D)/2)` from where it was at the last build.
+    fn trigger2(&self, eng: &Engine) -> f64 {
         let d = (self.tilt - self.tilt_hold).abs();
         let delta = (0.5 * (eng.nl.skin - 2.0 * d)).max(0.0);
-        let delta2 = delta * delta;
-        par::chunks(&eng.sys.pos)
-            .zip(self.xhold.par_chunks(CHUNK))
-            .any(|(p, h)| {
-                p.iter().zip(h).any(|(a, b)| {
-                    let dx = a[0] - b[0];
-                    let dy = a[1] - b[1];
-                    let dz = a[2] - b[2];
-                    dx * dx + dy * dy + dz * dz > delta2
-                })
-            })
+        delta * delta
     }
 
-    fn pair_forces_and_body_force(
-        &mut self,
-        eng: &mut Engine,
-        gamma_ddot: f64,
-    ) -> crate::md::forces::PairSums {
-        eng.sys.space.offset = self.tilt;
-        let pair = eng.compute_forces(DashpotVelocity::Lab {
-            image_vx: self.h_rate,
-        });
-        if self.body_force {
-            let m = eng.sys.mass;
-            for (f, r) in eng.force.iter_mut().zip(&eng.sys.pos) {
-                f[0] += m * gamma_ddot * r[1];
-            }
-        }
-        pair
-    }
-
-    fn half_kick(eng: &mut Engine, h: f64) {
+    /// Steps 1 and the test of 2 in one sweep: half kick `v += h f/m`, drift `x += Δt v`,
+    /// and the largest squared displacement since the last build (compared with the
+    /// trigger afterwards: `max > δ²` is `any(> δ²)`, and a maximum is exact in any
+    /// order).
+    fn kick_drift(&self, eng: &mut Engine, h: f64, dt_over_m: f64) -> f64 {
         par::chunks_mut(&mut eng.sys.mom)
+            .zip(eng.sys.pos.par_chunks_mut(CHUNK))
             .zip(eng.force.par_chunks(CHUNK))
-            .for_each(|(pc, fc)| {
-                for (p, f) in pc.iter_mut().zip(fc) {
+            .zip(self.xhold.par_chunks(CHUNK))
+            .map(|(((pc, rc), fc), hc)| {
+                par::mark_worker();
+                let mut m: f64 = 0.0;
+                for (((p, r), f), x0) in pc.iter_mut().zip(rc.iter_mut()).zip(fc).zip(hc) {
                     for c in 0..3 {
                         p[c] += h * f[c];
                     }
+                    for c in 0..3 {
+                        r[c] += dt_over_m * p[c];
+                    }
+                    let dx = r[0] - x0[0];
+                    let dy = r[1] - x0[1];
+                    let dz = r[2] - x0[2];
+                    m = m.max(dx * dx + dy * dy + dz * dz);
                 }
-            });
+                m
+            })
+            .reduce(|| 0.0, f64::max)
     }
 
-    /// Kinetic tensor of `compute temp/deform` with the current h_rate.
-    fn kinetic(&mut self, eng: &Engine) -> [f64; 6] {
-        let inv_m = 1.0 / eng.sys.mass;
+    /// Pair forces of step 3 (the virial is theirs alone, without the body force).
+    fn pair_forces(&mut self, eng: &mut Engine) -> crate::md::forces::PairSums {
+        eng.sys.space.offset = self.tilt;
+        eng.compute_forces(DashpotVelocity::Lab {
+            image_vx: self.h_rate,
+        })
+    }
+
+    /// Steps 4 and 5 and the kinetic tensor in one sweep: body force `m γ̈ y` added to the
+    /// stored force (the next step's first kick reads it), half kick `v += h f/m` (h = 0:
+    /// no kick, at setup), kinetic tensor of `compute temp/deform` with the current h_rate.
+    fn body_kick_kinetic(&mut self, eng: &mut Engine, gamma_ddot: f64, h: Option<f64>) -> [f64; 6] {
         let m = eng.sys.mass;
+        let inv_m = 1.0 / m;
         let u_per_y = self.h_rate / eng.sys.space.l;
+        let body = self.body_force;
         self.partials.resize(eng.sys.n().div_ceil(CHUNK), [0.0; 6]);
-        par::chunks(&eng.sys.mom)
+        par::chunks_mut(&mut eng.sys.mom)
+            .zip(eng.force.par_chunks_mut(CHUNK))
             .zip(eng.sys.pos.par_chunks(CHUNK))
             .zip(self.partials.par_iter_mut())
-            .for_each(|((pc, rc), out)| {
+            .for_each(|(((pc, fc), rc), out)| {
                 let mut k = [0.0; 6];
-                for (p, r) in pc.iter().zip(rc) {
+                for ((p, f), r) in pc.iter_mut().zip(fc.iter_mut()).zip(rc) {
+                    if body {
+                        f[0] += m * gamma_ddot * r[1];
+                    }
+                    if let Some(h) = h {
+                        for c in 0..3 {
+                            p[c] += h * f[c];
+                        }
+                    }
                     let v = [p[0] * inv_m - u_per_y * r[1], p[1] * inv_m, p[2] * inv_m];
                     k[0] += m * v[0] * v[0];
                     k[1] += m * v[1] * v[1];
@@ -185,37 +196,27 @@ impl LammpsVerlet {
         let dt = sched.dt();
         let l = eng.sys.space.l;
         let [g_n, rate_n, acc_n] = sched.eval(n as f64);
-        let pair = if !self.started || n == 0 {
+        let (pair, kinetic) = if !self.started || n == 0 {
             // Verlet::setup: wrap and build at xy(0), h_rate = 0, forces with v(0).
             self.tilt_start = eng.offset0;
             self.tilt = eng.offset0;
             self.h_rate = 0.0;
             self.rebuild(eng)?;
             self.started = true;
-            self.pair_forces_and_body_force(eng, acc_n)
+            let pair = self.pair_forces(eng);
+            (pair, self.body_kick_kinetic(eng, acc_n, None))
         } else {
-            Self::half_kick(eng, 0.5 * dt);
-            let inv_m = dt / eng.sys.mass;
-            par::chunks_mut(&mut eng.sys.pos)
-                .zip(eng.sys.mom.par_chunks(CHUNK))
-                .for_each(|(rc, pc)| {
-                    for (r, p) in rc.iter_mut().zip(pc) {
-                        for c in 0..3 {
-                            r[c] += inv_m * p[c];
-                        }
-                    }
-                });
-            if self.needs_rebuild(eng) {
+            let moved2 = self.kick_drift(eng, 0.5 * dt, dt / eng.sys.mass);
+            if moved2 > self.trigger2(eng) {
                 self.rebuild(eng)?;
             }
-            let pair = self.pair_forces_and_body_force(eng, acc_n);
-            Self::half_kick(eng, 0.5 * dt);
-            // fix deform, end of step n.
+            let pair = self.pair_forces(eng);
+            // fix deform, end of step n (before the kinetic tensor, which reads h_rate(t_n);
+            // the kick does not read the box).
             self.tilt = self.tilt_start + g_n * l;
             self.h_rate = rate_n * l;
-            pair
+            (pair, self.body_kick_kinetic(eng, acc_n, Some(0.5 * dt)))
         };
-        let kinetic = self.kinetic(eng);
         Ok(StepObs {
             step: n,
             t: n as f64 * dt,

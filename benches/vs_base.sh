@@ -1,0 +1,94 @@
+#!/usr/bin/env bash
+# Speed of granshear binaries built from different commits, on one packing, alternating:
+#   benches/vs_base.sh LABEL=BINARY LABEL=BINARY ...
+# e.g. base=/tmp/gs-742f740 head=target/release/granshear. Each binary shears the same
+# packing (N, phi = 0.66, Hooke, skin 0.1, cosine gamma0 = 1e-2, omega = 2 pi/(2000 dt),
+# CYCLES cycles, sllod on THREADS threads; INTEGRATOR=lammps for the LAMMPS-order mode)
+# REPEAT times, alternating; prints the median shear_s of each, its spread, the load average
+# before each run and the ratio of every median to the first. Writes benches/results/vs_base.md
+# (OUT) for BENCHMARKS.md.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+N=${N:-16000}
+CYCLES=${CYCLES:-4}
+REPEAT=${REPEAT:-5}
+THREADS=${THREADS:-1}
+INTEGRATOR=${INTEGRATOR:-sllod}
+OUT=${OUT:-benches/results/vs_base.md}
+work=${WORK:-$(mktemp -d)}
+mkdir -p "$work" "$(dirname "$OUT")"
+omega=$(awk 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (2000 * 0.2) }')
+first=${1%%=*}
+first_bin=${1#*=}
+if [[ ! -f $work/lmp/packing.data ]]; then
+    cat >"$work/prep.toml" <<TOML
+name = "bench"
+n = $N
+phi = 0.66
+seed = 1
+[preparation]
+method = "damped"
+drag = 0.01
+[neighbor]
+skin = 0.1
+[[stage]]
+gamma0 = 1e-2
+omega = $omega
+TOML
+    "$first_bin" lammps export "$work/prep.toml" --out "$work/lmp" >/dev/null
+fi
+cat >"$work/run.toml" <<TOML
+name = "bench"
+integrator = "$INTEGRATOR"
+delta = 1
+[preparation]
+method = "file"
+file = "lmp/packing.data"
+[neighbor]
+skin = 0.1
+[[stage]]
+gamma0 = 1e-2
+omega = $omega
+cycles = $CYCLES
+[output]
+sample_every = 100
+plots = false
+TOML
+declare -A t=() ld=()
+for r in $(seq "$REPEAT"); do
+    for spec in "$@"; do
+        label=${spec%%=*} bin=${spec#*=}
+        l0=$(cut -d' ' -f1 /proc/loadavg)
+        rm -rf "$work/out_$label"
+        RAYON_NUM_THREADS=$THREADS "$bin" run "$work/run.toml" --out "$work/out_$label" >/dev/null 2>&1
+        s=$(grep -m1 '"shear_s"' "$work/out_$label/summary.json" | sed -E 's/.*: *([0-9.eE+-]+),?.*/\1/')
+        t[$label]+="$s "
+        ld[$label]+="$l0 "
+        echo "  $label run $r: $s s (load $l0)" >&2
+    done
+    # the outputs must be the same bits (same results), whatever the commit
+    for spec in "${@:2}"; do
+        label=${spec%%=*}
+        cmp -s <(grep -v '^#' "$work/out_$first/trace.csv") <(grep -v '^#' "$work/out_$label/trace.csv") ||
+            echo "  note: trace.csv of $label differs from $first" >&2
+    done
+done
+median() { tr ' ' '\n' | grep . | sort -g | awk '{ a[NR] = $1 } END { print (NR % 2) ? a[(NR + 1) / 2] : (a[NR / 2] + a[NR / 2 + 1]) / 2 }'; }
+minmax() { tr ' ' '\n' | grep . | sort -g | awk 'NR == 1 { lo = $1 } { hi = $1 } END { print lo, hi }'; }
+ref=$(echo "${t[$first]}" | median)
+{
+    echo "<!-- written by benches/vs_base.sh; do not edit by hand -->"
+    echo "N = $N, $INTEGRATOR, $THREADS thread(s), $CYCLES cycles of 2000 steps, $REPEAT alternating runs each; $(date -u '+%Y-%m-%d %H:%M UTC'), $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs))."
+    echo
+    echo "| build | median shear s | min – max s | M atom-steps/s | load before each run | time / time of $first |"
+    echo "|---|---|---|---|---|---|"
+    for spec in "$@"; do
+        label=${spec%%=*}
+        m=$(echo "${t[$label]}" | median)
+        read -r lo hi < <(echo "${t[$label]}" | minmax)
+        steps=$(grep -m1 '"shear_steps"' "$work/out_$label/summary.json" | sed -E 's/.*: *([0-9]+),?.*/\1/')
+        awk -v l="$label" -v m="$m" -v lo="$lo" -v hi="$hi" -v n="$N" -v s="$steps" -v ld="${ld[$label]}" -v ref="$ref" \
+            'BEGIN { printf "| %s | %.2f | %.2f – %.2f | %.3f | %s | %.3f |\n", l, m, lo, hi, n * s / m / 1e6, ld, m / ref }'
+    done
+} >"$OUT"
+cat "$OUT"
