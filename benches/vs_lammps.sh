@@ -27,12 +27,16 @@
 #
 # usage: benches/vs_lammps.sh            (SIZES="1000 4000 16000" REPEAT=3 MIN_S=10)
 #        FULL_AT=16000: the size that gets every code (others: a subset, see below)
+#        TIMEOUT=150: a LAMMPS run still going after this many seconds is killed and recorded
+#        as a timeout (2 ranks or 2 OpenMP threads on a loaded 2-core machine can spin-wait
+#        for orders of magnitude longer than the work)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 REPEAT=${REPEAT:-3}
 MIN_S=${MIN_S:-10}
 SIZES=${SIZES:-1000 4000 16000}
 FULL_AT=${FULL_AT:-16000}
+TIMEOUT=${TIMEOUT:-150}
 OUT=${OUT:-benches/results/vs_lammps.md}
 scripts/install-lammps >/dev/null
 cargo build --release --quiet
@@ -108,11 +112,16 @@ run_one() {
             threads=${key##*omp}
             sf="-sf omp -pk omp $threads"
         fi
-        (cd "$d/lmp" && OMP_NUM_THREADS=$threads "$MPI" -np "$np" "$LMP" $sf -in in.oscillatory_shear \
+        (cd "$d/lmp" && OMP_NUM_THREADS=$threads timeout "$TIMEOUT" "$MPI" -np "$np" "$LMP" $sf -in in.oscillatory_shear \
             -var data packing.data -var coeffs "$coeffs" -var gamma0 $g0 -var omega "$omega" \
             -var steps $steps -var every 100 -var out "trace_$key.txt" -var skin 0.1 \
-            -var flip $flip -var sllod_force $body -var hook hook_none.in -log "log.$key" -screen none)
+            -var flip $flip -var sllod_force $body -var hook hook_none.in -log "log.$key" -screen none) || true
         t=$(awk '/^Loop time/ { print $4 }' "$d/lmp/log.$key")
+        if [[ -z $t ]]; then # killed by the timeout: recorded as such, not rerun
+            printf "%s\t%s\t%s\t%s\t%s\t%s\n" "$n" "$key" "$steps" "timeout>$TIMEOUT" "-" "$l0" >>"$raw"
+            echo "  N=$n $key: $steps steps, timed out after $TIMEOUT s, load $l0" >&2
+            return
+        fi
         builds=$(awk '/^Neighbor list builds/ { print $NF }' "$d/lmp/log.$key")
         ;;
     *gs_*)
@@ -123,7 +132,8 @@ run_one() {
         rm -rf "$d/out_$key"
         RAYON_NUM_THREADS=$th "$GS" run "$d/$key.toml" --out "$d/out_$key" >/dev/null
         t=$(grep -m1 '"shear_s"' "$d/out_$key/summary.json" | sed -E 's/.*: *([0-9.eE+-]+),?.*/\1/')
-        builds=$(grep -m1 '"neighbor_builds"' "$d/out_$key/summary.json" | sed -E 's/.*: *([0-9]+),?.*/\1/')
+        # the last neighbor_builds of summary.json is the shear's (the first the preparation's)
+        builds=$(grep '"neighbor_builds"' "$d/out_$key/summary.json" | tail -1 | sed -E 's/.*: *([0-9]+),?.*/\1/')
         ;;
     esac
     if awk -v t="$t" -v m="$MIN_S" 'BEGIN { exit !(t < m) }'; then
@@ -160,20 +170,29 @@ TOML
           echo "pair_style gran/hooke 1.0 0.0 2.0 0.0 0.0 0"
           echo "pair_coeff * *"; } >"$d/lmp/coeffs_granhooke.in"
     fi
-    keys="granular_np1 granhooke_np1 granhooke_omp1 gs_sllod_t1 gs_sllod_t2 gs_lammps_t1"
+    keys=${KEYS_SMALL:-granular_np1 granhooke_np1 gs_sllod_t1 gs_sllod_t2 gs_lammps_t1}
     if [[ $n == "$FULL_AT" ]]; then
-        keys="granular_np1 granular_np2 granhooke_np1 granhooke_np2 granhooke_omp1 granhooke_omp2
-              same_np1 same_np2 gs_sllod_t1 gs_sllod_t2 gs_lammps_t1 gs_lammps_t2
-              hertz_granular_np1 hertz_granular_np2 gs_hertz_sllod_t1 gs_hertz_sllod_t2
-              big_granular_np1 big_granhooke_np1 big_gs_sllod_t1 big_gs_sllod_t2 big_gs_lammps_t1"
+        keys=${KEYS_FULL:-granular_np1 granular_np2 granhooke_np1 granhooke_np2 granhooke_omp1 granhooke_omp2
+              same_np1 gs_sllod_t1 gs_sllod_t2 gs_lammps_t1
+              hertz_granular_np1 gs_hertz_sllod_t1
+              big_granular_np1 big_granhooke_np1 big_gs_sllod_t1 big_gs_lammps_t1}
     fi
     for r in $(seq "$REPEAT"); do
         for k in $keys; do run_one "$n" "$k"; done
     done
     # G' and P of the first cycle: lean LAMMPS (pair granular, gran/hooke) against granshear
     # (sllod: the timed run; lammps integrator without body force: one untimed cycle).
+    # The timed runs sample every 100 steps, too coarse for the G' integral: one untimed cycle
+    # of each lean LAMMPS style sampled every step.
     for k in granular_np1 granhooke_np1; do
-        "$GS" analyze "$d/lmp/trace_$k.txt" --out "$d/an_$k" >/dev/null
+        coeffs=coeffs.in
+        [[ $k == granhooke* ]] && coeffs=coeffs_granhooke.in
+        (cd "$d/lmp" && "$MPI" -np 1 "$LMP" -in in.oscillatory_shear -var data packing.data \
+            -var coeffs $coeffs -var gamma0 1e-2 -var omega "$omega" -var steps $cyc -var every 1 \
+            -var out "check_$k.txt" -var skin 0.1 -var flip no -var sllod_force no \
+            -var hook hook_none.in -log "log.check_$k" -screen none)
+        rm -rf "$d/an_$k"
+        "$GS" analyze "$d/lmp/check_$k.txt" --out "$d/an_$k" >/dev/null
     done
     scene "$d/check.toml" check lammps 1e-2 1 1 "lammps_body_force = false"
     rm -rf "$d/out_check"
@@ -225,15 +244,16 @@ done
     {
         id = $1 SUBSEP $2
         if (!(id in seen)) { seen[id] = 1; order[++nk] = id; ns[$1] = 1 }
+        ld[id] = ld[id] " " $6; st[id] = st[id] " " $3
+        if ($4 ~ /^timeout/) { tout[id] = tout[id] + 1; tlim = $4; next }
         # rate per run (steps may differ between repeats)
         rate[id] = rate[id] " " ($1 * $3 / $4); secs[id] = secs[id] " " $4
-        builds[id] = builds[id] " " $5 / ($3 / 1000); ld[id] = ld[id] " " $6
-        st[id] = st[id] " " $3
+        builds[id] = builds[id] " " $5 / ($3 / 1000)
     }
     END {
         for (i = 1; i <= nk; i++) {
             split(order[i], p, SUBSEP); n = p[1]; k = p[2]
-            med[n, k] = median(rate[order[i]])
+            if (rate[order[i]] != "") med[n, k] = median(rate[order[i]])
         }
         for (i = 1; i <= nk; i++) {
             split(order[i], p, SUBSEP); n = p[1]; k = p[2]
@@ -247,11 +267,16 @@ done
             ref2 = (k ~ /^big_/) ? med[n, "big_granhooke_np1"] : ((k ~ /hertz/) ? "" : med[n, "granhooke_np1"])
             r1 = (ref1 > 0) ? sprintf("%.2f", med[n, k] / ref1) : "–"
             r2 = (ref2 > 0) ? sprintf("%.2f", med[n, k] / ref2) : "–"
-            printf "| %s | %s | %.1f | %.3f | %.1f%% | %.2f | %s | %s | %s |\n", label(k), st[order[i]], median(secs[order[i]]), med[n, k] / 1e6, 100 * spread(rate[order[i]], med[n, k]), median(builds[order[i]]), ld[order[i]], r1, r2
+            if (rate[order[i]] == "") {
+                printf "| %s | %s | all %d runs %s s | – | – | – | %s | – | – |\n", label(k), st[order[i]], tout[order[i]], tlim, ld[order[i]]
+                continue
+            }
+            tnote = (order[i] in tout) ? sprintf(" (%d more runs %s s)", tout[order[i]], tlim) : ""
+            printf "| %s%s | %s | %.1f | %.3f | %.1f%% | %.2f | %s | %s | %s |\n", label(k), tnote, st[order[i]], median(secs[order[i]]), med[n, k] / 1e6, 100 * spread(rate[order[i]], med[n, k]), median(builds[order[i]]), ld[order[i]], r1, r2
         }
         n = full
         if ((n, "gs_sllod_t2") in med) {
-            best = med[n, "granular_np2"]; bk = "pair granular, 2 ranks"
+            best = med[n, "granular_np2"] + 0; bk = "pair granular, 2 ranks"
             if (med[n, "granhooke_np2"] > best) { best = med[n, "granhooke_np2"]; bk = "gran/hooke, 2 ranks" }
             if (med[n, "granhooke_omp2"] > best) { best = med[n, "granhooke_omp2"]; bk = "gran/hooke/omp, 1 rank x 2 threads" }
             printf "\n**Targets at N = %d (lean LAMMPS):** 1 thread / pair granular 1 rank = %.2f (target ≥ 5); 1 thread / gran/hooke 1 rank = %.2f (target ≥ 3); 2 threads / best LAMMPS on 2 (%s) = %.2f (target ≥ 3); Hertz 1 thread / pair granular hertz 1 rank = %.2f (target ≥ 5); lammps integrator / sllod (1 thread) = %.2f (target ≥ 0.87); granshear 2-thread scaling %.2f, LAMMPS pair granular 2-rank scaling %.2f, gran/hooke %.2f.\n", n, med[n, "gs_sllod_t1"] / med[n, "granular_np1"], med[n, "gs_sllod_t1"] / med[n, "granhooke_np1"], bk, med[n, "gs_sllod_t2"] / best, med[n, "gs_hertz_sllod_t1"] / med[n, "hertz_granular_np1"], med[n, "gs_lammps_t1"] / med[n, "gs_sllod_t1"], med[n, "gs_sllod_t2"] / med[n, "gs_sllod_t1"], med[n, "granular_np2"] / med[n, "granular_np1"], med[n, "granhooke_np2"] / med[n, "granhooke_np1"]

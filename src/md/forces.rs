@@ -305,7 +305,7 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
     force: &mut [[f64; 3]],
 ) -> PairSums {
     let n = sys.n();
-    let w = nl.width();
+    let cw = nl.chunk_width();
     // Per image code: shift of the image (x, y, z) and its extra x velocity, padded to 32
     // entries so that `code & 31` indexes without a bounds check.
     let shift = nl.shift_table(&sys.space);
@@ -319,10 +319,10 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
             ny_tab[c] * dash.image_vx,
         ];
     }
-    ws.pair_f.resize(n * w, [0.0; 3]);
-    // Sized in either detail (the zip below wants its shape), written only by a full one.
-    ws.touch.resize(n * w, false);
     let nchunks = n.div_ceil(CHUNK);
+    ws.pair_f.resize(nchunks * cw, [0.0; 3]);
+    // Sized in either detail (the zip below wants its shape), written only by a full one.
+    ws.touch.resize(nchunks * cw, false);
     ws.partials.resize(nchunks, PairSums::default());
     let pos = &sys.pos;
     let diam = &sys.diam;
@@ -335,14 +335,15 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
 
     // Pass 1: pair forces into slots, chunk partial sums.
     ws.pair_f
-        .par_chunks_mut(CHUNK * w)
-        .zip(nl.slots().par_chunks(CHUNK * w))
+        .par_chunks_mut(cw)
+        .zip(nl.slots().par_chunks(cw))
         .zip(nl.counts().par_chunks(CHUNK))
+        .zip(nl.row_starts().par_chunks(CHUNK))
         .zip(ws.partials.par_iter_mut())
-        .zip(ws.touch.par_chunks_mut(CHUNK * w))
+        .zip(ws.touch.par_chunks_mut(cw))
         .enumerate()
         .with_min_len(MIN_TASK_CHUNKS)
-        .for_each(|(c, ((((pf, sl), cnt), part), tf))| {
+        .for_each(|(c, (((((pf, sl), cnt), rs), part), tf))| {
             par::mark_worker();
             let (mut wxx, mut wyy, mut wzz, mut wxy, mut wxz, mut wyz) =
                 (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
@@ -356,7 +357,7 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
                 let pi = mom[i];
                 let di = diam[i];
                 let si = if C::PER_PAIR { species[i] } else { 0 };
-                let base = kk * w;
+                let base = rs[kk] as usize - c * cw;
                 let m = m as usize;
                 for (s, (&v, f)) in sl[base..base + m]
                     .iter()
@@ -435,6 +436,7 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
     let col_start = nl.col_start();
     let col_slot = nl.col_slots();
     let counts = nl.counts();
+    let row_start = nl.row_starts();
     force
         .par_chunks_mut(CHUNK)
         .enumerate()
@@ -449,7 +451,7 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
                     s[1] -= p[1];
                     s[2] -= p[2];
                 }
-                let base = i * w;
+                let base = row_start[i] as usize;
                 for p in &pair_f[base..base + counts[i] as usize] {
                     s[0] += p[0];
                     s[1] += p[1];
@@ -565,10 +567,9 @@ impl ForceWorkspace {
             self.touch_valid,
             "last_contacts after a lean force evaluation (Detail::Lean records no contacts)"
         );
-        let w = nl.width();
         let mut out = Vec::new();
-        for (i, &c) in nl.counts().iter().enumerate() {
-            for s in i * w..i * w + c as usize {
+        for (i, (&c, &b)) in nl.counts().iter().zip(nl.row_starts()).enumerate() {
+            for s in b as usize..b as usize + c as usize {
                 if self.touch[s] {
                     out.push((i, (nl.slots()[s] >> 5) as usize));
                 }

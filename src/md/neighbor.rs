@@ -1,8 +1,15 @@
 //! Cell list + Verlet list with a skin, under Lees–Edwards boundaries.
 //!
-//! **Layout.** A half list (each pair once, stored in the row of the smaller id), in ELL
-//! form: row `i` occupies slots `[i·w, i·w + count[i])` of one flat array, `w` the longest
-//! row of this build. Each slot is one `u32` packing the neighbour id and the image code,
+//! **Layout.** A half list (each pair once, stored in the row of the smaller id), in rows
+//! packed per chunk: the grains of chunk `c` (`CHUNK` of them) own the slots
+//! `[c·W, (c + 1)·W)` of one flat array, `W` the largest number of pairs of any chunk in
+//! this build, and within a chunk the rows follow each other with no gap: row `i` occupies
+//! `[row_start[i], row_start[i] + count[i])`. A chunk holds ~64 × 4.7 pairs with little
+//! spread, so about 90% of the slots are used, against about 30% when every row was padded
+//! to the longest row (the layout before, ELL): the pair-force array a step writes and
+//! reads is three times smaller and its rows sit next to each other, while the chunks stay
+//! of equal size for the parallel loops. The build fills rows at a padded width first
+//! (scratch) and packs them afterwards. Each slot is one `u32` packing the neighbour id and the image code,
 //! `(j << 5) | code`, code = (n_x+1) + 3(n_y+1) + 9(n_z+1) for the image of `j` at
 //! `r_j + (n_x L + n_y·offset, n_y L, n_z L)`. Rows are sorted by `j`. Storing the image
 //! means the pair loop needs no rounding: it subtracts one of 27 shift vectors, which are
@@ -65,9 +72,15 @@ pub fn code_of(n: Image) -> u32 {
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct NeighborList {
     pub skin: f64,
+    /// Row width of the padded fill (scratch), adapted from build to build.
     width: usize,
+    /// Slots per chunk of the packed layout.
+    chunk_width: usize,
     count: Vec<u32>,
+    row_start: Vec<u32>,
     slots: Vec<u32>,
+    #[serde(skip)]
+    scratch: Vec<u32>,
     col_start: Vec<u32>,
     col_slot: Vec<u32>,
     ref_pos: Vec<[f64; 3]>,
@@ -89,8 +102,11 @@ impl NeighborList {
         Self {
             skin,
             width: 0,
+            chunk_width: 1,
             count: Vec::new(),
+            row_start: Vec::new(),
             slots: Vec::new(),
+            scratch: Vec::new(),
             col_start: Vec::new(),
             col_slot: Vec::new(),
             ref_pos: Vec::new(),
@@ -106,8 +122,13 @@ impl NeighborList {
         }
     }
 
-    pub fn width(&self) -> usize {
-        self.width
+    /// Slots per chunk of [`CHUNK`] grains (module docs, layout).
+    pub fn chunk_width(&self) -> usize {
+        self.chunk_width
+    }
+    /// First slot of each grain's row.
+    pub fn row_starts(&self) -> &[u32] {
+        &self.row_start
     }
     pub fn counts(&self) -> &[u32] {
         &self.count
@@ -158,10 +179,10 @@ impl NeighborList {
 
     /// All stored pairs `(i, j, image of j)`, i < j.
     pub fn pairs(&self) -> impl Iterator<Item = (usize, usize, Image)> + '_ {
-        let w = self.width;
         (0..self.count.len()).flat_map(move |i| {
             let c = self.count[i] as usize;
-            self.slots[i * w..i * w + c]
+            let b = self.row_start[i] as usize;
+            self.slots[b..b + c]
                 .iter()
                 .map(move |&v| (i, (v >> 5) as usize, image_of(v & 31)))
         })
@@ -288,8 +309,8 @@ impl NeighborList {
             self.width
         };
         loop {
-            self.slots.resize(n * w, 0);
-            let longest = par::rows_mut(&mut self.slots, w)
+            self.scratch.resize(n * w, 0);
+            let longest = par::rows_mut(&mut self.scratch, w)
                 .zip(self.count.par_chunks_mut(CHUNK))
                 .enumerate()
                 .map(|(c, (rows, cnt))| {
@@ -317,11 +338,48 @@ impl NeighborList {
             w = longest + WIDTH_MARGIN;
         }
         self.width = w;
+        // Pack the rows chunk by chunk (module docs, layout).
+        let nchunks = n.div_ceil(CHUNK);
+        self.row_start.resize(n, 0);
+        let mut cw = 1usize;
+        for (cnt, rs) in self
+            .count
+            .chunks(CHUNK)
+            .zip(self.row_start.chunks_mut(CHUNK))
+        {
+            let mut at = 0usize;
+            for (&m, r) in cnt.iter().zip(rs.iter_mut()) {
+                *r = at as u32;
+                at += m as usize;
+            }
+            cw = cw.max(at);
+        }
+        for (c, rs) in self.row_start.chunks_mut(CHUNK).enumerate() {
+            for r in rs {
+                *r += (c * cw) as u32;
+            }
+        }
+        self.chunk_width = cw;
+        self.slots.resize(nchunks * cw, 0);
+        self.slots
+            .par_chunks_mut(cw)
+            .zip(self.scratch.par_chunks(CHUNK * w))
+            .zip(self.count.par_chunks(CHUNK))
+            .with_min_len(MIN_TASK_CHUNKS)
+            .for_each(|((out, rows), cnt)| {
+                let mut at = 0usize;
+                for (row, &m) in rows.chunks(w).zip(cnt) {
+                    let m = m as usize;
+                    out[at..at + m].copy_from_slice(&row[..m]);
+                    at += m;
+                }
+            });
         // Column (transposed) index, ascending row id within each column.
         self.col_start.clear();
         self.col_start.resize(n + 1, 0);
         for i in 0..n {
-            for &v in &self.slots[i * w..i * w + self.count[i] as usize] {
+            let b = self.row_start[i] as usize;
+            for &v in &self.slots[b..b + self.count[i] as usize] {
                 self.col_start[(v >> 5) as usize + 1] += 1;
             }
         }
@@ -332,12 +390,10 @@ impl NeighborList {
         self.col_slot.resize(total, 0);
         let mut fill: Vec<u32> = self.col_start[..n].to_vec();
         for i in 0..n {
-            for (s, &v) in self.slots[i * w..i * w + self.count[i] as usize]
-                .iter()
-                .enumerate()
-            {
+            let b = self.row_start[i] as usize;
+            for (s, &v) in self.slots[b..b + self.count[i] as usize].iter().enumerate() {
                 let j = (v >> 5) as usize;
-                self.col_slot[fill[j] as usize] = (i * w + s) as u32;
+                self.col_slot[fill[j] as usize] = (b + s) as u32;
                 fill[j] += 1;
             }
         }

@@ -235,6 +235,8 @@ impl Shear {
                 }
             }
         }
+        // Whatever reads the engine after the loop gets full evaluations again.
+        self.eng.detail = Detail::Full;
         let shear_s = self.meas.shear_s + t0.elapsed().as_secs_f64();
         let done = self.meas.next_step;
         let summary = RunSummary::new(&self, done, shear_s, failure.clone());

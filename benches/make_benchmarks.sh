@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Regenerate BENCHMARKS.md: run the measurements and paste their tables between the
+# <!-- BEGIN name --> / <!-- END name --> markers of BENCHMARKS.md (the prose around them
+# is kept). The three measurements:
+#   benches/vs_lammps.sh                   -> benches/results/vs_lammps.md   (~25 min)
+#   benches/vs_base.sh base=... head=...   -> benches/results/vs_base.md     (~5 min)
+#   benches/profile.sh  base=... head=...  -> benches/results/profile.md     (~4 min)
+# usage: benches/make_benchmarks.sh [--paste-only] BASE_BINARY [PRE_BINARY]
+#   BASE_BINARY: granshear built from 742f740 (before the contact models of issue 9),
+#   PRE_BINARY: granshear built from the commit this branch started from (9853536);
+#   e.g. git worktree add /tmp/gs-base 742f740 && (cd /tmp/gs-base && cargo build --release)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+paste_only=no
+if [[ ${1:-} == --paste-only ]]; then paste_only=yes; shift; fi
+if [[ $paste_only == no ]]; then
+    base=$1
+    pre=${2:-}
+    cargo build --release --quiet
+    head=$(pwd)/target/release/granshear
+    specs=("742f740=$base")
+    [[ -n $pre ]] && specs+=("9853536=$pre")
+    specs+=("head=$head")
+    benches/vs_lammps.sh
+    benches/vs_base.sh "${specs[@]}"
+    benches/profile.sh "${specs[@]}"
+fi
+for name in vs_lammps vs_base profile; do
+    f=benches/results/$name.md
+    [[ -f $f ]] || continue
+    awk -v name="$name" -v file="$f" '
+        $0 == "<!-- BEGIN " name " -->" { print; while ((getline line < file) > 0) print line; skip = 1; next }
+        $0 == "<!-- END " name " -->" { skip = 0 }
+        !skip' BENCHMARKS.md >BENCHMARKS.md.new
+    mv BENCHMARKS.md.new BENCHMARKS.md
+done
+echo "BENCHMARKS.md updated" >&2

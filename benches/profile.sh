@@ -1,0 +1,80 @@
+#!/usr/bin/env bash
+# Instruction counts of the step loop (callgrind, stable on a shared machine where wall
+# times are not): benches/profile.sh LABEL=BINARY ...  Each binary shears one N = 4000
+# packing (phi = 0.66, Hooke, skin 0.1, cosine gamma0 = 1e-2, one cycle of 2000 steps) on
+# one thread with both integrators under
+#   valgrind --tool=callgrind --toggle-collect='*Stepper*step*'
+# (only the step calls are counted: no preparation, no output), and the instructions per
+# atom-step are written to benches/results/profile.md (OUT), with the share of the force
+# evaluation, the neighbour builds and the rebuild test. Needs valgrind (apt install valgrind).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+N=${N:-4000}
+OUT=${OUT:-benches/results/profile.md}
+work=${WORK:-$(mktemp -d)}
+mkdir -p "$work" "$(dirname "$OUT")"
+omega=$(awk 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (2000 * 0.2) }')
+first_bin=${1#*=}
+if [[ ! -f $work/lmp/packing.data ]]; then
+    cat >"$work/prep.toml" <<TOML
+name = "bench"
+n = $N
+phi = 0.66
+seed = 1
+[preparation]
+method = "damped"
+drag = 0.01
+[neighbor]
+skin = 0.1
+[[stage]]
+gamma0 = 1e-2
+omega = $omega
+TOML
+    "$first_bin" lammps export "$work/prep.toml" --out "$work/lmp" >/dev/null
+fi
+for integ in sllod lammps; do
+    cat >"$work/$integ.toml" <<TOML
+name = "profile"
+integrator = "$integ"
+delta = 1
+[preparation]
+method = "file"
+file = "lmp/packing.data"
+[neighbor]
+skin = 0.1
+[[stage]]
+gamma0 = 1e-2
+omega = $omega
+cycles = 1
+[output]
+sample_every = 100
+plots = false
+TOML
+done
+{
+    echo "<!-- written by benches/profile.sh; do not edit by hand -->"
+    echo "callgrind $(valgrind --version | sed 's/valgrind-//'), N = $N, one thread, 2000 steps (one cycle, samples every 100), instructions inside \`Stepper::step\` only."
+    echo
+    echo "| build | integrator | instructions / atom-step | force evaluation | neighbour builds | rebuild test | builds |"
+    echo "|---|---|---|---|---|---|---|"
+    for spec in "$@"; do
+        label=${spec%%=*} bin=${spec#*=}
+        for integ in sllod lammps; do
+            f="$work/cg.$label.$integ"
+            rm -rf "$work/out.$label.$integ"
+            RAYON_NUM_THREADS=1 valgrind --tool=callgrind --callgrind-out-file="$f" \
+                --toggle-collect='*Stepper*step*' "$bin" run "$work/$integ.toml" \
+                --out "$work/out.$label.$integ" >/dev/null 2>"$f.log"
+            total=$(awk '/Collected/ { print $NF }' "$f.log")
+            steps=$(grep -m1 '"shear_steps"' "$work/out.$label.$integ/summary.json" | sed -E 's/.*: *([0-9]+),?.*/\1/')
+            builds=$(grep '"neighbor_builds"' "$work/out.$label.$integ/summary.json" | tail -1 | sed -E 's/.*: *([0-9]+),?.*/\1/')
+            incl() { callgrind_annotate --inclusive=yes "$f" 2>/dev/null | grep -m1 "$1" | awk '{ gsub(",", "", $1); print $1 }'; }
+            fv=$(incl 'ContactModel::visit \[')
+            nb=$(incl 'NeighborList::build \[')
+            nr=$(incl 'needs_rebuild \[')
+            awk -v l="$label" -v i="$integ" -v t="$total" -v s="$steps" -v n="$N" -v fv="${fv:-0}" -v nb="${nb:-0}" -v nr="${nr:-0}" -v b="$builds" \
+                'BEGIN { printf "| %s | %s | %.1f | %.1f%% | %.1f%% | %.1f%% | %s |\n", l, i, t / (s * n), 100 * fv / t, 100 * nb / t, 100 * nr / t, b }'
+        done
+    done
+} >"$OUT"
+cat "$OUT"
