@@ -25,7 +25,7 @@ if [[ $paste_only == no ]]; then
     benches/vs_base.sh "${specs[@]}"
     benches/profile.sh "${specs[@]}"
 fi
-for name in vs_lammps vs_base profile; do
+for name in vs_lammps vs_lammps_16000_rerun vs_base profile; do
     f=benches/results/$name.md
     [[ -f $f ]] || continue
     awk -v name="$name" -v file="$f" '

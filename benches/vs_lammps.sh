@@ -47,7 +47,9 @@ HERTZ_COEFFS=$(pwd)/lammps_inputs/coeffs/hertz_4species.in
 work=${WORK:-$(mktemp -d)}
 mkdir -p "$work" "$(dirname "$OUT")"
 raw="$work/raw.tsv"
-: >"$raw"
+# REPORT_ONLY=1: no timed runs, only the checks still missing and the report, from the
+# raw.tsv already in WORK (to finish a run that was stopped).
+[[ -z ${REPORT_ONLY:-} ]] && : >"$raw"
 cyc=2000
 omega=$(awk -v s="$cyc" 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (s * 0.2) }')
 load() { cut -d' ' -f1 /proc/loadavg; }
@@ -177,9 +179,12 @@ TOML
               hertz_granular_np1 gs_hertz_sllod_t1
               big_granular_np1 big_granhooke_np1 big_gs_sllod_t1 big_gs_lammps_t1}
     fi
-    for r in $(seq "$REPEAT"); do
-        for k in $keys; do run_one "$n" "$k"; done
-    done
+    if [[ -z ${REPORT_ONLY:-} ]]; then
+        for r in $(seq "$REPEAT"); do
+            for k in $keys; do run_one "$n" "$k"; done
+        done
+    fi
+    [[ -f $d/an_granhooke_np1/cycles.csv && -f $d/out_check/cycles.csv ]] && continue
     # G' and P of the first cycle: lean LAMMPS (pair granular, gran/hooke) against granshear
     # (sllod: the timed run; lammps integrator without body force: one untimed cycle).
     # The timed runs sample every 100 steps, too coarse for the G' integral: one untimed cycle
@@ -204,7 +209,7 @@ done
     echo "<!-- written by benches/vs_lammps.sh; do not edit by hand -->"
     echo "Measured $(date -u '+%Y-%m-%d %H:%M UTC') on $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)),"
     echo "$(head -1 "$work/n$(echo $SIZES | awk '{print $1}')/lmp/log.granular_np1" | sed 's/^LAMMPS/LAMMPS/'), granshear $("$GS" --version | awk '{print $2}') ($(git rev-parse --short HEAD)$(git diff --quiet || echo ', uncommitted changes'))."
-    echo "Median of $REPEAT alternating runs, each ≥ $MIN_S s; spread = (max − min)/median; load = 1-min load average before each run (2 cores, shared)."
+    echo "Median of the alternating runs (the steps column lists each run), each ≥ $MIN_S s; spread = (max − min)/median; load = 1-min load average before each run (2 cores, shared)."
     echo
     awk -F'\t' -v full="$FULL_AT" '
     function label(k) {

@@ -4,11 +4,11 @@
 //! packed per chunk: the grains of chunk `c` (`CHUNK` of them) own the slots
 //! `[c·W, (c + 1)·W)` of one flat array, `W` the largest number of pairs of any chunk in
 //! this build, and within a chunk the rows follow each other with no gap: row `i` occupies
-//! `[row_start[i], row_start[i] + count[i])`. A chunk holds ~64 × 4.7 pairs with little
-//! spread, so about 90% of the slots are used, against about 30% when every row was padded
-//! to the longest row (the layout before, ELL): the pair-force array a step writes and
-//! reads is three times smaller and its rows sit next to each other, while the chunks stay
-//! of equal size for the parallel loops. The build fills rows at a padded width first
+//! `[row_start[i], row_start[i] + count[i])`. A chunk holds ~64 × 4.7 pairs (φ = 0.66,
+//! skin 0.1) and chunks differ little, so few slots stay unused, where padding every row
+//! to the longest row (the layout before, ELL) left about two thirds unused: the
+//! pair-force array a step writes and reads is smaller and its rows sit next to each
+//! other, while the chunks stay of equal size for the parallel loops. The build fills rows at a padded width first
 //! (scratch) and packs them afterwards. Each slot is one `u32` packing the neighbour id and the image code,
 //! `(j << 5) | code`, code = (n_x+1) + 3(n_y+1) + 9(n_z+1) for the image of `j` at
 //! `r_j + (n_x L + n_y·offset, n_y L, n_z L)`. Rows are sorted by `j`. Storing the image
