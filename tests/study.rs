@@ -64,6 +64,59 @@ fn small_studies_measure_order_and_stable_dt() {
         }
     }
 
+    // LAMMPS itself against granshear's LAMMPS-order integrator on the same packing:
+    // measured G′ ≤ 1.8e-9, G″ ≤ 5.1e-11, P ≤ 4.1e-12 relative.
+    let q = |m: &str, dt: f64, k: &str| {
+        pts.iter()
+            .find(|p| p["method"] == m && (p["dt"].as_f64().unwrap() - dt).abs() < 1e-12)
+            .unwrap_or_else(|| panic!("no {m} point at dt {dt}"))[k]
+            .as_f64()
+            .unwrap()
+    };
+    for dt in [0.025, 0.05, 0.1, 0.2] {
+        for (k, tol) in [("g_storage", 2e-7), ("g_loss", 5e-9), ("pressure", 4e-10)] {
+            let (a, b) = (q("lammps", dt, k), q("LAMMPS", dt, k));
+            assert!(
+                ((a - b) / b).abs() < tol,
+                "{k} at dt {dt}: granshear lammps {a}, LAMMPS {b}"
+            );
+        }
+        assert!(q("LAMMPS", dt, "wall_per_cycle") > 0.0);
+    }
+    // Hertz at v0 = 10: sllod's phase-averaged e approaches the converged one at first
+    // order (measured 0.0469, 0.0532 at dt 0.05, 0.025 against 0.05945: order 1.01).
+    let he = acc["hertz_reference"].as_f64().unwrap();
+    let hr = acc["hertz_restitution"].as_array().unwrap();
+    let hm = |m: &str, dt: f64| {
+        hr.iter()
+            .find(|r| r["method"] == m && (r["dt"].as_f64().unwrap() - dt).abs() < 1e-12)
+            .unwrap()["mean"]
+            .as_f64()
+            .unwrap()
+    };
+    let o = ((he - hm("sllod", 0.05)) / (he - hm("sllod", 0.025))).log2();
+    assert!((0.8..1.2).contains(&o), "Hertz e order {o}");
+    for c in acc["creep"].as_array().unwrap() {
+        // Measured 1.0040–1.0050: the inertia left at t = 200 … 400.
+        let r = c["slope_ratio"].as_f64().unwrap();
+        assert!((r - 1.0).abs() < 1e-2, "creep slope ratio {r}");
+    }
+    // The plastic amplitude over 3 seeds: every method at each dt, and sllod against
+    // LAMMPS at dt 0.2 (measured |Δ| = 0.004, 0.47, 0.05 combined s.e. for G′, G″, P).
+    let pl = acc["plastic"].as_array().unwrap();
+    assert_eq!(pl.len(), 4 * 2, "4 methods x 2 dt");
+    let at = |m: &str| {
+        pl.iter()
+            .find(|p| p["method"] == m && p["dt"].as_f64() == Some(0.2))
+            .unwrap()
+    };
+    for k in ["g_storage", "g_loss", "pressure"] {
+        let (g, l) = (&at("sllod")[k], &at("LAMMPS")[k]);
+        let d = (g["mean"].as_f64().unwrap() - l["mean"].as_f64().unwrap()).abs();
+        let se = (g["se"].as_f64().unwrap().powi(2) + l["se"].as_f64().unwrap().powi(2)).sqrt();
+        assert!(d < 3.0 * se, "{k}: sllod {g} LAMMPS {l}");
+    }
+
     let st: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("stability.json")).unwrap())
             .unwrap();
@@ -91,6 +144,23 @@ fn small_studies_measure_order_and_stable_dt() {
         }
     }
     assert_eq!(seen, 6);
+    // The sheared criterion through the run pipeline: every scheme stops by a failure
+    // flag (the energy balance here), at 0.95–1.48 x the at-rest limit (measured).
+    for p in st["points"].as_array().unwrap() {
+        let (c, s) = (
+            p["dt_completes"].as_f64().unwrap(),
+            p["dt_stable"].as_f64().unwrap(),
+        );
+        assert!((0.9..1.6).contains(&(c / s)), "{p}");
+        assert!(
+            p["completes_fail_reason"]
+                .as_str()
+                .unwrap()
+                .starts_with("failure flag: "),
+            "{p}"
+        );
+        assert!(p["dt_sheared"].as_f64().unwrap() <= c * 1.0001, "{p}");
+    }
     let md = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     assert!(md.contains("## Error against cost") && md.contains("## Stability"));
     assert!(md.contains("commit ") && md.contains("CPU "));
@@ -98,7 +168,10 @@ fn small_studies_measure_order_and_stable_dt() {
         out.join("figures/accuracy.png").exists()
             && out.join("figures/restitution.png").exists()
             && out.join("figures/stability.png").exists()
+            && out.join("figures/creep.png").exists()
+            && out.join("figures/plastic.png").exists()
     );
+    assert!(md.contains("## The plastic amplitude") && md.contains("sllod` against LAMMPS"));
 }
 
 #[test]

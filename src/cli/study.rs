@@ -43,6 +43,15 @@ pub struct StudyArgs {
     /// Accuracy: override the angular frequency ω τ (1e-5..1).
     #[arg(long)]
     pub omega: Option<f64>,
+    /// Accuracy: leave out LAMMPS itself (the fourth method; needs the pinned LAMMPS).
+    #[arg(long)]
+    pub no_lammps: bool,
+    /// Accuracy: packings per (Delta, phi) at the plastic amplitude gamma0 = 0.1 (0 to 100; 0 skips it).
+    #[arg(long)]
+    pub plastic_seeds: Option<u64>,
+    /// Accuracy: override the time steps at the plastic amplitude (comma list, each in 0.001..1).
+    #[arg(long, value_delimiter = ',')]
+    pub plastic_dt: Option<Vec<f64>>,
     /// Stability: override the dashpot coefficients (comma list, each in 0.001..1000).
     #[arg(long, value_delimiter = ',')]
     pub eta: Option<Vec<f64>>,
@@ -68,6 +77,12 @@ fn validate(a: &StudyArgs) -> Result<()> {
     }
     check("phi", a.phi.as_deref().unwrap_or(&[]), 0.5, 0.9)?;
     check("dt", a.dt.as_deref().unwrap_or(&[]), 0.001, 1.0)?;
+    check("plastic-dt", a.plastic_dt.as_deref().unwrap_or(&[]), 0.001, 1.0)?;
+    if let Some(s) = a.plastic_seeds {
+        if s > 100 {
+            bail!("--plastic-seeds {s}: allowed range 0..100");
+        }
+    }
     check("omega", a.omega.as_slice(), 1e-5, 1.0)?;
     check("eta", a.eta.as_deref().unwrap_or(&[]), 0.001, 1000.0)?;
     for &d in a.delta.as_deref().unwrap_or(&[]) {
@@ -98,6 +113,9 @@ pub fn run(c: StudyCmd) -> Result<()> {
             cfg.laws = a.delta.clone().unwrap_or(cfg.laws);
             cfg.dts = a.dt.clone().unwrap_or(cfg.dts);
             cfg.omega = a.omega.unwrap_or(cfg.omega);
+            cfg.lammps &= !a.no_lammps;
+            cfg.plastic_seeds = a.plastic_seeds.unwrap_or(cfg.plastic_seeds);
+            cfg.plastic_dts = a.plastic_dt.clone().unwrap_or(cfg.plastic_dts);
             let r = granshear::md::par::on_pool(|| study::accuracy(&cfg, log))
                 .context("accuracy study")?;
             report::save(&a.out, "accuracy.json", &r)?;

@@ -14,7 +14,14 @@
 //! packing's ω²_max and γ_max: `γΔt < 2`, `ω²Δt² + 2γΔt < 4` for the lagged schemes, and
 //! `ω²Δt² < 4` for the time-centred one.
 
+pub mod lammps;
+pub mod plastic;
 pub mod report;
+pub mod sheared;
+pub mod two_grain;
+
+pub use plastic::PlasticPoint;
+pub use two_grain::{Creep, Restitution};
 
 use std::time::Instant;
 
@@ -24,8 +31,6 @@ use crate::md::contact::Normal;
 use crate::md::engine::Engine;
 use crate::md::forces::ForceField;
 use crate::md::integrate::{AtRest, LammpsVerlet, SllodLeapfrog, Stepper, TrapezoidLeapfrog};
-use crate::md::space::LeBox;
-use crate::md::system::System;
 use crate::prep::{random_system, relax};
 use crate::run::scene::{IntegratorKind, Preparation};
 use crate::shear::cycles::CycleAccumulator;
@@ -55,6 +60,8 @@ pub enum StudyError {
     Plot(#[from] crate::plot::PlotError),
     #[error("reading {path}: {msg}")]
     Parse { path: String, msg: String },
+    #[error("LAMMPS: {0}")]
+    Lammps(String),
 }
 
 pub const METHODS: [IntegratorKind; 3] = [
@@ -71,7 +78,7 @@ pub fn method_name(m: IntegratorKind) -> &'static str {
     }
 }
 
-fn stepper(m: IntegratorKind) -> Stepper {
+pub(crate) fn stepper(m: IntegratorKind) -> Stepper {
     match m {
         IntegratorKind::Sllod => Stepper::Sllod(SllodLeapfrog::new()),
         IntegratorKind::Lammps => Stepper::Lammps(LammpsVerlet::new(true)),
@@ -89,7 +96,21 @@ pub struct AccuracyCfg {
     pub gamma0: f64,
     pub dts: Vec<f64>,
     pub seed: u64,
+    /// Also run the pinned LAMMPS on each packing and Δt (the fourth method, [`LAMMPS`]).
+    #[serde(default)]
+    pub lammps: bool,
+    /// The plastic amplitude (γ0 = 0.1): its time steps, and packings per (Δ, φ) (0: skip).
+    #[serde(default)]
+    pub plastic_gamma0: f64,
+    #[serde(default)]
+    pub plastic_dts: Vec<f64>,
+    #[serde(default)]
+    pub plastic_seeds: u64,
 }
+
+/// The method name of LAMMPS itself on the charts (granshear's `lammps` integrator is
+/// LAMMPS' step order inside granshear).
+pub const LAMMPS: &str = "LAMMPS";
 
 impl AccuracyCfg {
     /// The full study (N = 1000, ωτ = 1e-3; about 2 hours here).
@@ -102,6 +123,10 @@ impl AccuracyCfg {
             gamma0: 1e-4,
             dts: vec![0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3],
             seed: 1,
+            lammps: true,
+            plastic_gamma0: 0.1,
+            plastic_dts: vec![0.02, 0.05, 0.1, 0.2, 0.25],
+            plastic_seeds: 8,
         }
     }
     /// The version the test suite runs (well under 2 minutes).
@@ -114,6 +139,10 @@ impl AccuracyCfg {
             gamma0: 1e-4,
             dts: vec![0.025, 0.05, 0.1, 0.2],
             seed: 1,
+            lammps: true,
+            plastic_gamma0: 0.1,
+            plastic_dts: vec![0.05, 0.2],
+            plastic_seeds: 3,
         }
     }
 }
@@ -140,22 +169,25 @@ pub struct AccuracyPoint {
     pub cg_per_step: f64,
 }
 
-/// Two-grain restitution of one scheme at one Δt.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Restitution {
-    pub method: String,
-    pub dt: f64,
-    pub mean: f64,
-    pub min: f64,
-    pub max: f64,
-}
-
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct AccuracyResult {
     pub cfg: AccuracyCfg,
     pub reference_dt: f64,
     pub points: Vec<AccuracyPoint>,
     pub restitution: Vec<Restitution>,
+    /// Hertz (η = 1, v0 = 10) restitution per scheme and Δt, and its converged value.
+    #[serde(default)]
+    pub hertz_restitution: Vec<Restitution>,
+    #[serde(default)]
+    pub hertz_reference: f64,
+    /// A stuck Hertz pair (v0 = 1) per scheme at Δt = 0.2 and 0.05: the overlap decay.
+    #[serde(default)]
+    pub creep: Vec<Creep>,
+    /// The plastic amplitude: the reference means per (Δ, φ), then every (method, Δt).
+    #[serde(default)]
+    pub plastic_reference: Vec<PlasticPoint>,
+    #[serde(default)]
+    pub plastic: Vec<PlasticPoint>,
     pub wall_s: f64,
     /// Commit, versions, CPU and threads of the run (`report::provenance`).
     #[serde(default)]
@@ -230,60 +262,6 @@ pub fn measure_cycle(
     })
 }
 
-/// Two grains of diameter 1 approaching head-on at relative speed v0 from `gap` apart.
-fn two_grains(eta: f64, gap: f64, v0: f64) -> Engine {
-    let sys = System {
-        space: LeBox::new(10.0),
-        pos: vec![
-            [5.0 - 0.5 - gap / 2.0, 5.0, 5.0],
-            [5.0 + 0.5 + gap / 2.0, 5.0, 5.0],
-        ],
-        mom: vec![[0.5 * v0, 0.0, 0.0], [-0.5 * v0, 0.0, 0.0]],
-        frame: crate::md::system::MomentumFrame::Peculiar,
-        diam: vec![1.0, 1.0],
-        species: vec![0, 0],
-        species_diameters: vec![1.0],
-        mass: 1.0,
-    };
-    Engine::new(sys, ForceField::paper(Normal::Hooke, 1.0, eta), 0.2)
-}
-
-/// Hooke restitution (η = 1, v0 = 0.1) over `phases` onset phases spread over one step.
-pub fn restitution(m: IntegratorKind, dt: f64, phases: usize) -> Result<Restitution, StudyError> {
-    let v0 = 0.1;
-    let mut es = Vec::with_capacity(phases);
-    for k in 0..phases {
-        let gap = 0.01 + v0 * dt * (k as f64 + 0.5) / phases as f64;
-        let mut eng = two_grains(1.0, gap, v0);
-        let sched = AtRest { dt };
-        let mut st = stepper(m);
-        if let Stepper::Lammps(_) = st {
-            LammpsVerlet::to_lab_frame(&mut eng, &sched);
-        }
-        let mut touched = false;
-        let max = ((gap / v0 + 20.0) / dt) as u64;
-        let mut e = f64::NAN;
-        for n in 0..max {
-            let o = st.step(&mut eng, &sched, n)?;
-            if o.pair.contacts > 0 {
-                touched = true;
-            } else if touched {
-                e = (eng.sys.mom[1][0] - eng.sys.mom[0][0]) / eng.sys.mass / v0;
-                break;
-            }
-        }
-        es.push(e);
-    }
-    let mean = es.iter().sum::<f64>() / phases as f64;
-    Ok(Restitution {
-        method: method_name(m).into(),
-        dt,
-        mean,
-        min: es.iter().cloned().fold(f64::INFINITY, f64::min),
-        max: es.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-    })
-}
-
 /// Run the accuracy study; `log` gets one line per run.
 pub fn accuracy(
     cfg: &AccuracyCfg,
@@ -292,6 +270,13 @@ pub fn accuracy(
     let t0 = Instant::now();
     let dt_ref = cfg.dts.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
     let mut points = Vec::new();
+    // LAMMPS is looked up before the first run, so that a missing one fails at once.
+    let lmp = if cfg.lammps {
+        Some(crate::lammps::deck::find_lmp().map_err(|e| StudyError::Lammps(e.to_string()))?)
+    } else {
+        None
+    };
+    let work = std::env::temp_dir().join(format!("granshear-study-{}", std::process::id()));
     for &delta in &cfg.laws {
         for &phi in &cfg.phis {
             let packed = packing(cfg.n, phi, delta, 1.0, cfg.seed)?;
@@ -333,19 +318,100 @@ pub fn accuracy(
                     points.push(pt);
                 }
             }
+            if let Some(lmp) = &lmp {
+                let law = Normal::from_delta(delta)
+                    .ok_or_else(|| StudyError::Prep(format!("Delta {delta}")))?;
+                let lp = lammps::LammpsPacking::write(
+                    &packed,
+                    law,
+                    1.0,
+                    &work.join(format!("d{delta}_phi{phi}")),
+                )?;
+                for &dt in &cfg.dts {
+                    let (g1, g2, p, wall) =
+                        lammps::measure_cycle(&lp, lmp, dt, cfg.gamma0, cfg.omega)?;
+                    let rel = |a: f64, b: f64| ((a - b) / b).abs();
+                    let pt = AccuracyPoint {
+                        method: LAMMPS.into(),
+                        delta,
+                        phi,
+                        dt,
+                        g_storage: g1,
+                        g_loss: g2,
+                        pressure: p,
+                        err_g_storage: rel(g1, rg1),
+                        err_g_loss: rel(g2, rg2),
+                        err_pressure: rel(p, rp),
+                        wall_per_cycle: wall,
+                        finite: g1.is_finite(),
+                        cg_per_step: 0.0,
+                    };
+                    log(format!(
+                        "  {LAMMPS} dt {dt}: G' {g1:.6e} ({:.2e}) G'' {g2:.6e} ({:.2e}) P {p:.6e} ({:.2e}), {wall:.3} s/cycle (loop time)",
+                        pt.err_g_storage, pt.err_g_loss, pt.err_pressure
+                    ));
+                    points.push(pt);
+                }
+            }
         }
+    }
+    let (mut plastic_reference, mut plastic) = (Vec::new(), Vec::new());
+    if cfg.plastic_seeds > 0 {
+        for &delta in &cfg.laws {
+            for &phi in &cfg.phis {
+                let (r, pts) = plastic::plastic(
+                    cfg.n,
+                    delta,
+                    phi,
+                    cfg.plastic_gamma0,
+                    cfg.omega,
+                    &cfg.plastic_dts,
+                    cfg.seed..cfg.seed + cfg.plastic_seeds,
+                    lmp.as_deref(),
+                    &work,
+                    log,
+                )?;
+                for p in &pts {
+                    log(format!(
+                        "  plastic {} dt {}: G' {:.5e} +- {:.1e} (err {:.2e}, floor {:.2e}), {} seeds",
+                        p.method, p.dt, p.g_storage.mean, p.g_storage.se, p.err[0], p.floor[0], p.seeds
+                    ));
+                }
+                plastic_reference.push(r);
+                plastic.extend(pts);
+            }
+        }
+    }
+    if cfg.lammps {
+        let _ = std::fs::remove_dir_all(&work);
     }
     let mut rest = Vec::new();
+    let mut hertz = Vec::new();
+    let mut creep = Vec::new();
     for m in METHODS {
         for dt in [0.3, 0.25, 0.2, 0.1, 0.05, 0.025] {
-            rest.push(restitution(m, dt, 40)?);
+            rest.push(two_grain::restitution(m, dt, 40)?);
+            hertz.push(two_grain::hertz_restitution(m, dt, 20)?);
+        }
+        for dt in [0.2, 0.05] {
+            creep.push(two_grain::hertz_creep(m, dt, 1.0, 400.0)?);
         }
     }
+    let hertz_reference = two_grain::hertz_reference()?;
+    log(format!(
+        "two grains: Hertz v0 = {} converged e = {hertz_reference:.6}",
+        two_grain::HERTZ_V0
+    ));
     Ok(AccuracyResult {
         cfg: cfg.clone(),
         reference_dt: dt_ref,
         points,
         restitution: rest,
+        hertz_restitution: hertz,
+        hertz_reference,
+        creep,
+        plastic_reference,
+        plastic,
         wall_s: t0.elapsed().as_secs_f64(),
         provenance: report::provenance(),
     })
@@ -361,6 +427,15 @@ pub struct StabilityCfg {
     /// Steps of the at-rest test.
     pub steps: u64,
     pub seed: u64,
+    /// The sheared criterion: one cosine cycle at this γ0 and ω through the run pipeline
+    /// (its failure checks), G′ and P within `shear_tolerance` of the reference; ω = 0
+    /// leaves it out.
+    #[serde(default)]
+    pub shear_gamma0: f64,
+    #[serde(default)]
+    pub shear_omega: f64,
+    #[serde(default)]
+    pub shear_tolerance: f64,
 }
 
 impl StabilityCfg {
@@ -374,6 +449,9 @@ impl StabilityCfg {
             etas: vec![0.1, 1.0, 10.0],
             steps: 100_000,
             seed: 1,
+            shear_gamma0: 0.1,
+            shear_omega: 1e-2,
+            shear_tolerance: 0.05,
         }
     }
     pub fn small() -> Self {
@@ -384,6 +462,9 @@ impl StabilityCfg {
             etas: vec![0.1, 1.0, 10.0],
             steps: 2000,
             seed: 1,
+            shear_gamma0: 0.1,
+            shear_omega: 0.05,
+            shear_tolerance: 0.05,
         }
     }
 }
@@ -401,6 +482,26 @@ pub struct StabilityPoint {
     /// Largest stable Δt found (bisection to 2 %), and the smallest unstable one.
     pub dt_stable: f64,
     pub dt_unstable: f64,
+    /// The sheared criterion (NaN when not run): largest Δt whose shear run completed
+    /// with G′ and P within the tolerance, the smallest that did not, and why it did not.
+    #[serde(default = "nan")]
+    pub dt_sheared: f64,
+    #[serde(default = "nan")]
+    pub dt_sheared_fail: f64,
+    #[serde(default)]
+    pub sheared_fail_reason: String,
+    /// The failure flags alone (completes, whatever G′ and P): largest passing, smallest
+    /// failing, and why.
+    #[serde(default = "nan")]
+    pub dt_completes: f64,
+    #[serde(default = "nan")]
+    pub dt_completes_fail: f64,
+    #[serde(default)]
+    pub completes_fail_reason: String,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -454,11 +555,20 @@ pub fn largest_stable_dt(
     guess: f64,
     steps: u64,
 ) -> Result<(f64, f64), StudyError> {
+    bisect(guess, |dt| stays_at_rest(packed, m, dt, steps))
+}
+
+/// Bracket the largest Δt that passes `ok` to 2 %, from `guess` (×1.25 steps outwards,
+/// then bisection): (passing, failing).
+pub fn bisect(
+    guess: f64,
+    mut ok: impl FnMut(f64) -> Result<bool, StudyError>,
+) -> Result<(f64, f64), StudyError> {
     let (mut lo, mut hi) = (guess, guess);
-    if stays_at_rest(packed, m, guess, steps)? {
+    if ok(guess)? {
         loop {
             hi *= 1.25;
-            if hi > 20.0 || !stays_at_rest(packed, m, hi, steps)? {
+            if hi > 20.0 || !ok(hi)? {
                 break;
             }
             lo = hi;
@@ -466,7 +576,7 @@ pub fn largest_stable_dt(
     } else {
         loop {
             lo /= 1.25;
-            if lo < 1e-4 || stays_at_rest(packed, m, lo, steps)? {
+            if lo < 1e-4 || ok(lo)? {
                 break;
             }
             hi = lo;
@@ -474,7 +584,7 @@ pub fn largest_stable_dt(
     }
     while (hi - lo) / lo > 0.02 {
         let mid = 0.5 * (lo + hi);
-        if stays_at_rest(packed, m, mid, steps)? {
+        if ok(mid)? {
             lo = mid;
         } else {
             hi = mid;
@@ -494,6 +604,29 @@ pub fn stability(
         for &phi in &cfg.phis {
             for &eta in &cfg.etas {
                 let mut packed = packing(cfg.n, phi, delta, eta, cfg.seed)?;
+                // The sheared criterion starts from the packing at rest (before the kick).
+                let sheared = if cfg.shear_omega > 0.0 {
+                    Some(sheared::Sheared::new(
+                        &packed,
+                        delta,
+                        eta,
+                        cfg.shear_gamma0,
+                        cfg.shear_omega,
+                        cfg.shear_tolerance,
+                        &std::env::temp_dir().join(format!(
+                            "granshear-sheared-{}-d{delta}-phi{phi}-eta{eta}",
+                            std::process::id()
+                        )),
+                    )?)
+                } else {
+                    None
+                };
+                if let Some(sh) = &sheared {
+                    log(format!(
+                        "Delta {delta} phi {phi} eta {eta}: sheared reference (trapezoid, dt {}) G' {:.6e} P {:.6e}",
+                        sheared::REFERENCE_DT, sh.reference.0, sh.reference.1
+                    ));
+                }
                 // A small deterministic kick (zero net momentum is not needed: the test
                 // only asks whether the kinetic energy grows).
                 for (i, p) in packed.sys.mom.iter_mut().enumerate() {
@@ -511,10 +644,25 @@ pub fn stability(
                         crate::modulus::stability::dt_from_rates(w2, if centred { 0.0 } else { g })
                             .unwrap_or(f64::NAN);
                     let (s, u) = largest_stable_dt(&packed, m, bound, cfg.steps)?;
+                    let none = || (f64::NAN, f64::NAN, String::new());
+                    let (cs, cu, cwhy) = match &sheared {
+                        Some(sh) => sh.largest(m, s, false)?,
+                        None => none(),
+                    };
+                    let (ss, su, why) = match &sheared {
+                        Some(sh) => sh.largest(m, cs.min(s), true)?,
+                        None => none(),
+                    };
                     log(format!(
                         "Delta {delta} phi {phi} eta {eta} {}: stable dt {s:.4} (unstable {u:.4}), bound {bound:.4} (w2_max {w2:.3}, gamma_max {g:.3})",
                         method_name(m)
                     ));
+                    if ss.is_finite() {
+                        log(format!(
+                            "  sheared (gamma0 {}): completes up to dt {cs:.4} (fails at {cu:.4}: {cwhy}); within {:.0} % up to {ss:.4} (fails at {su:.4}: {why})",
+                            cfg.shear_gamma0, 100.0 * cfg.shear_tolerance
+                        ));
+                    }
                     points.push(StabilityPoint {
                         method: method_name(m).into(),
                         delta,
@@ -525,6 +673,12 @@ pub fn stability(
                         dt_bound: bound,
                         dt_stable: s,
                         dt_unstable: u,
+                        dt_sheared: ss,
+                        dt_sheared_fail: su,
+                        sheared_fail_reason: why,
+                        dt_completes: cs,
+                        dt_completes_fail: cu,
+                        completes_fail_reason: cwhy,
                     });
                 }
             }

@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::{method_name, AccuracyResult, StabilityResult, StudyError, METHODS};
+use super::{method_name, AccuracyResult, StabilityResult, StudyError, LAMMPS, METHODS};
 use crate::plot::{write_figure, Panel, Series, Style};
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StudyError + '_ {
@@ -104,9 +104,8 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
          study: accuracy at N = 1000, ωτ = 1e-3, Δt ∈ {{0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3}}, Δ ∈ {{1, 3/2}}, \
          φ ∈ {{0.66, 0.70}}; stability at N = 1000 over the whole (Δ, φ, η) grid with 1e5 steps at rest. `--small` is the \
          test suite's version; each section below names the command that produced it.\n\n\
-         Not in this report yet (issue 12): LAMMPS itself as a fourth method, the plastic amplitude γ0 = 0.1 over \
-         seeds, Hertz restitution at v0 = 10, G′ against N and ω, skin against time, FIRE against damped \
-         preparation, and the sheared stability criterion.\n"
+         Not in this report yet (issue 12): G′ against N and ω, skin against time, FIRE against damped \
+         preparation.\n"
     );
     if let Some(a) = &acc {
         accuracy_section(dir, a, &mut md)?;
@@ -118,6 +117,15 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
     let tmp = crate::io::atomic::partial_path(&path);
     std::fs::write(&tmp, md).map_err(io(&path))?;
     std::fs::rename(&tmp, &path).map_err(io(&path))
+}
+
+/// The methods of an accuracy result: granshear's integrators, then LAMMPS if it ran.
+fn method_names(a: &AccuracyResult) -> Vec<&'static str> {
+    let mut v: Vec<&'static str> = METHODS.iter().map(|m| method_name(*m)).collect();
+    if a.points.iter().any(|p| p.method == LAMMPS) {
+        v.push(LAMMPS);
+    }
+    v
 }
 
 fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(), StudyError> {
@@ -223,6 +231,7 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
 
     // Figure: error against cost, one row per (Δ, φ), one column per quantity, colour =
     // method. Runs with an error above 50 % (blown up) are in the table only.
+    let names = method_names(a);
     let mut panels = Vec::new();
     for &delta in &c.laws {
         for &phi in &c.phis {
@@ -243,20 +252,25 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
                         p.delta == delta && p.phi == phi && p.finite && err(p) < 0.5 && err(p) > 0.0
                     })
                     .collect();
-                for (k, m) in METHODS.iter().enumerate() {
+                for (k, m) in names.iter().enumerate() {
                     let pts: Vec<(f64, f64)> = here
                         .iter()
-                        .filter(|p| p.method == method_name(*m))
+                        .filter(|p| p.method == *m)
                         .map(|p| (p.wall_per_cycle, err(p)))
                         .collect();
-                    pan.push(Series::new(method_name(*m), pts, Style::LinePoints).with_color(k));
+                    let label = if *m == LAMMPS {
+                        "LAMMPS itself (loop time)"
+                    } else {
+                        m
+                    };
+                    pan.push(Series::new(label, pts, Style::LinePoints).with_color(k));
                 }
                 let paper: Vec<(f64, f64)> = here
                     .iter()
                     .filter(|p| p.method == "sllod" && (p.dt - 0.2).abs() < 1e-12)
                     .map(|p| (p.wall_per_cycle, err(p)))
                     .collect();
-                pan.push(Series::points("paper: sllod, dt = 0.2", paper).with_color(3));
+                pan.push(Series::points("paper: sllod, dt = 0.2", paper).with_color(names.len()));
                 let (lo, hi) = here
                     .iter()
                     .map(|p| err(p))
@@ -313,12 +327,294 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
     let top = a.restitution.iter().map(|r| r.max).fold(exact, f64::max);
     pe.y_range = Some((0.0, 1.6 * top));
     panels.push(pe);
+    if !a.hertz_restitution.is_empty() {
+        panels.push(hertz_panel(a));
+    }
     write_figure(
         &dir.join("figures").join("restitution.png"),
         &panels,
-        1,
+        panels.len(),
         (720, 520),
     )?;
+    if !a.hertz_restitution.is_empty() {
+        hertz_section(dir, a, md)?;
+    }
+    if !a.plastic.is_empty() {
+        plastic_section(dir, a, md)?;
+    }
+    Ok(())
+}
+
+fn hertz_panel(a: &AccuracyResult) -> Panel {
+    let v0 = super::two_grain::HERTZ_V0;
+    let mut pe = Panel::new(
+        format!("Hertz two-grain restitution, v0 = {v0}"),
+        "dt [tau]",
+        "e",
+    )
+    .log_x();
+    for (k, m) in METHODS.iter().enumerate() {
+        let rs: Vec<_> = a
+            .hertz_restitution
+            .iter()
+            .filter(|r| r.method == method_name(*m) && r.mean.is_finite())
+            .collect();
+        pe.push(
+            Series::new(
+                format!("{} mean", method_name(*m)),
+                rs.iter().map(|r| (r.dt, r.mean)).collect(),
+                Style::LinePoints,
+            )
+            .with_color(k),
+        );
+        pe.push(
+            Series::new(
+                format!("{} band", method_name(*m)),
+                rs.iter().map(|r| (r.dt, 0.5 * (r.min + r.max))).collect(),
+                Style::Points,
+            )
+            .with_errors(rs.iter().map(|r| 0.5 * (r.max - r.min)).collect())
+            .with_color(k),
+        );
+    }
+    let (lo, hi) = a
+        .hertz_restitution
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(l, h), r| (l.min(r.dt), h.max(r.dt)));
+    let e = a.hertz_reference;
+    pe.push(Series::guide(
+        "converged (dt = 1e-3)",
+        vec![(lo, e), (hi, e)],
+    ));
+    let top = a
+        .hertz_restitution
+        .iter()
+        .map(|r| r.max)
+        .filter(|x| x.is_finite())
+        .fold(e, f64::max);
+    pe.y_range = Some((0.0, 1.6 * top));
+    pe
+}
+
+fn hertz_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(), StudyError> {
+    let v0 = super::two_grain::HERTZ_V0;
+    let _ = writeln!(
+        md,
+        "### Hertz restitution and the stuck pair\n\n\
+         Hertz (force δ^(3/2) + η δ̇, η = 1) separates only above an impact speed of about 4.4 d0/τ. At v0 = {v0} \
+         (grains of diameter 10, so that the overlap of about 3 d0 keeps the centres apart; the paper's force does not \
+         depend on the diameter), 20 onset phases per Δt; converged e = {:.6} (trapezoid, Δt = 1e-3, checked against an \
+         RK4 solution of the pair's ODE in the unit tests). \"stuck\": phases whose pair was still touching 40 τ after \
+         contact (the lagged dashpot removed so much energy that the grains never separated).\n",
+        a.hertz_reference
+    );
+    let _ = writeln!(
+        md,
+        "| method | Δt | mean e | min e | max e | stuck | (mean − converged)/converged |\n|---|---|---|---|---|---|---|"
+    );
+    for r in &a.hertz_restitution {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.6} | {:.6} | {:.6} | {} | {:+.2e} |",
+            r.method,
+            r.dt,
+            r.mean,
+            r.min,
+            r.max,
+            r.stuck,
+            (r.mean - a.hertz_reference) / a.hertz_reference
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\n![restitution](figures/restitution.png)\n\n\
+         Below the threshold (v0 = 1, diameter 1) the pair sticks and the overlap creeps out overdamped: \
+         η δ̇ = −k δ^(3/2), so d(δ^(−1/2))/dt = k/(2η) and δ → (2η/(k t))². The slope of δ^(−1/2) over \
+         t = 200 … 400 τ against k/(2η) (the remainder above 1 is the pair's inertia, which decays as 1/t; \
+         what a scheme changes is the difference from the small-Δt value):\n"
+    );
+    let _ = writeln!(md, "| method | Δt | slope / (k/2η) |\n|---|---|---|");
+    for c in &a.creep {
+        let _ = writeln!(md, "| {} | {} | {:.6} |", c.method, c.dt, c.slope_ratio);
+    }
+    let _ = writeln!(md, "\n![creep](figures/creep.png)\n");
+    let mut pan = Panel::new(
+        "stuck Hertz pair, v0 = 1: overlap against time",
+        "t [tau]",
+        "overlap delta [d0]",
+    )
+    .log_x()
+    .log_y();
+    let mut k = 0;
+    for c in &a.creep {
+        pan.push(
+            Series::new(
+                format!("{} dt = {}", c.method, c.dt),
+                c.samples.clone(),
+                Style::Line,
+            )
+            .with_color(k),
+        );
+        k += 1;
+    }
+    let (t0, t1) = a
+        .creep
+        .iter()
+        .flat_map(|c| c.samples.iter())
+        .fold((f64::INFINITY, 0.0f64), |(l, h), p| (l.min(p.0), h.max(p.0)));
+    if t1 > 0.0 {
+        let g: Vec<(f64, f64)> = (0..=40)
+            .map(|i| {
+                let t = (t0.max(5.0)) * (t1 / t0.max(5.0)).powf(i as f64 / 40.0);
+                (t, (2.0 / t).powi(2))
+            })
+            .collect();
+        pan.push(Series::guide("(2 eta / k t)^2", g));
+    }
+    write_figure(&dir.join("figures").join("creep.png"), &[pan], 1, (720, 520))?;
+    Ok(())
+}
+
+fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(), StudyError> {
+    let c = &a.cfg;
+    let _ = writeln!(
+        md,
+        "## The plastic amplitude\n\n\
+         γ0 = {}, ωτ = {:e}, N = {}: rearrangements are chaotic, so each (method, Δt) runs on the same {} FIRE packings \
+         (seeds {} …) as the reference (trapezoid at Δt = {}), and the error is that of the mean over packings; its \
+         floor is the combined standard error of the two means: an error below its floor is no measured difference. \
+         LAMMPS runs the same packings (the project's deck, pinned LAMMPS).\n",
+        c.plastic_gamma0,
+        c.omega,
+        c.n,
+        c.plastic_seeds,
+        c.seed,
+        a.reference_dt
+    );
+    let _ = writeln!(
+        md,
+        "| Δ | φ | method | Δt | seeds | G′ | err G′ (floor) | G″ | err G″ (floor) | P | err P (floor) | s/cycle |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for p in a.plastic_reference.iter().chain(a.plastic.iter()) {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {}{} | {} | {} | {:.5e} ± {:.1e} | {:.2e} ({:.1e}) | {:.5e} ± {:.1e} | {:.2e} ({:.1e}) | {:.5e} ± {:.1e} | {:.2e} ({:.1e}) | {:.3} |",
+            p.delta,
+            p.phi,
+            p.method,
+            if p.err == [0.0; 3] && p.floor == [0.0; 3] { " (reference)" } else { "" },
+            p.dt,
+            p.seeds,
+            p.g_storage.mean,
+            p.g_storage.se,
+            p.err[0],
+            p.floor[0],
+            p.g_loss.mean,
+            p.g_loss.se,
+            p.err[1],
+            p.floor[1],
+            p.pressure.mean,
+            p.pressure.se,
+            p.err[2],
+            p.floor[2],
+            p.wall_per_cycle
+        );
+    }
+    // granshear's sllod against LAMMPS at Δt = 0.2, statistically.
+    let _ = writeln!(md, "\n### granshear `sllod` against LAMMPS at Δt = 0.2\n");
+    for &delta in &c.laws {
+        for &phi in &c.phis {
+            let find = |m: &str| {
+                a.plastic.iter().find(|p| {
+                    p.method == m && p.delta == delta && p.phi == phi && (p.dt - 0.2).abs() < 1e-12
+                })
+            };
+            if let (Some(g), Some(l)) = (find("sllod"), find(LAMMPS)) {
+                let line: Vec<String> = [
+                    ("G′", g.g_storage, l.g_storage),
+                    ("G″", g.g_loss, l.g_loss),
+                    ("P", g.pressure, l.pressure),
+                ]
+                .iter()
+                .map(|(n, x, y)| {
+                    let d = (x.mean - y.mean).abs();
+                    let se = (x.se.powi(2) + y.se.powi(2)).sqrt();
+                    format!(
+                        "{n}: {:.5e} ± {:.1e} against {:.5e} ± {:.1e}, |Δ| = {:.2} combined s.e. ({})",
+                        x.mean,
+                        x.se,
+                        y.mean,
+                        y.se,
+                        d / se,
+                        if d <= se { "within" } else if d <= 2.0 * se { "within 2" } else { "outside 2" }
+                    )
+                })
+                .collect();
+                let _ = writeln!(
+                    md,
+                    "- Δ = {delta}, φ = {phi} ({} and {} seeds): {}",
+                    g.seeds,
+                    l.seeds,
+                    line.join("; ")
+                );
+            }
+        }
+    }
+    let _ = writeln!(md, "\n![plastic amplitude](figures/plastic.png)\n");
+    let names = method_names(a);
+    let mut panels = Vec::new();
+    for &delta in &c.laws {
+        for &phi in &c.phis {
+            for (q, name) in [(0, "G'"), (1, "G''"), (2, "P")] {
+                let mut pan = Panel::new(
+                    format!("gamma0 = {}: {name}, Delta = {delta}, phi = {phi}", c.plastic_gamma0),
+                    "wall time per cycle [s]",
+                    format!("|<{name}> - <{name}>_ref| / <{name}>_ref"),
+                )
+                .log_x()
+                .log_y();
+                let here: Vec<&super::PlasticPoint> = a
+                    .plastic
+                    .iter()
+                    .filter(|p| p.delta == delta && p.phi == phi && p.err[q] > 0.0 && p.err[q] < 0.5)
+                    .collect();
+                for (k, m) in names.iter().enumerate() {
+                    let ps: Vec<_> = here.iter().filter(|p| p.method == *m).collect();
+                    pan.push(
+                        Series::new(
+                            *m,
+                            ps.iter().map(|p| (p.wall_per_cycle, p.err[q])).collect(),
+                            Style::LinePoints,
+                        )
+                        .with_color(k),
+                    );
+                    pan.push(
+                        Series::new(
+                            if k == 0 { "floor (combined s.e.)" } else { "" },
+                            ps.iter().map(|p| (p.wall_per_cycle, p.floor[q])).collect(),
+                            Style::Points,
+                        )
+                        .with_color(k),
+                    );
+                }
+                let vals: Vec<f64> = here
+                    .iter()
+                    .flat_map(|p| [p.err[q], p.floor[q]])
+                    .filter(|x| *x > 0.0 && x.is_finite())
+                    .collect();
+                if !vals.is_empty() {
+                    let lo = vals.iter().cloned().fold(f64::INFINITY, f64::min);
+                    let hi = vals.iter().cloned().fold(0.0, f64::max);
+                    pan.y_range = Some((
+                        10f64.powf(lo.log10().floor()) * 0.999_999,
+                        10f64.powf(hi.log10().ceil() + 2.0) * 1.000_001,
+                    ));
+                }
+                panels.push(pan);
+            }
+        }
+    }
+    write_figure(&dir.join("figures").join("plastic.png"), &panels, 3, (560, 420))?;
     Ok(())
 }
 
@@ -331,10 +627,25 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
         "N = {}, Δ ∈ {:?}, φ ∈ {:?}, η ∈ {:?}. Criterion: a FIRE packing at rest, kicked with momenta of size 1e-4, \
          keeps its kinetic energy after {} steps finite and at most 10× its start; bisection to 2 %. \
          Bound: `γΔt < 2` and `ω²Δt² + 2γΔt < 4` (lagged dashpot: sllod, lammps), `ω²Δt² < 4` (trapezoid), \
-         from ω²_max and γ_max by power iteration (`modulus::stability`). Study wall time {:.0} s. \
-         Not run: the sheared criterion (γ0 = 0.1, G′ and P within 5 %).\n",
+         from ω²_max and γ_max by power iteration (`modulus::stability`). Study wall time {:.0} s.\n",
         c.n, c.laws, c.phis, c.etas, c.steps, s.wall_s
     );
+    if c.shear_omega > 0.0 {
+        let _ = writeln!(
+            md,
+            "Sheared criterion: one cosine cycle at γ0 = {}, ωτ = {:e} from the same packing at rest, run through the \
+             run pipeline (`granshear run --force`: its failure checks for non-finite values, overlaps and the energy \
+             balance); it passes if the run completes and G′ and P are within {:.0} % of the trapezoidal scheme at \
+             Δt = {}. Two bisections: the failure flags alone (\"completes to\", drawn as points in the figure), and \
+             the issue's full criterion (completes and within the tolerance). The run is chaotic at this amplitude, so \
+             the deviation of one run is not monotone in Δt and the second bisection can stop at a Δt where a single \
+             run happened to deviate: the reason at the failing Δt is in the table.\n",
+            c.shear_gamma0,
+            c.shear_omega,
+            100.0 * c.shear_tolerance,
+            super::sheared::REFERENCE_DT
+        );
+    }
     let list = |v: &[f64]| {
         v.iter()
             .map(|x| x.to_string())
@@ -351,12 +662,12 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
         list(&c.etas)
     );
     let _ = writeln!(md, "![stable dt](figures/stability.png)\n");
-    let _ = writeln!(md, "| Δ | φ | η | method | ω²_max | γ_max | bound Δt | stable Δt | unstable Δt | stable/bound |");
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "| Δ | φ | η | method | ω²_max | γ_max | bound Δt | stable Δt | unstable Δt | stable/bound | sheared: completes to | fails at | why | sheared: within tolerance to | fails at | why |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for p in &s.points {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.4} | {:.4} | {:.4} | {:.3} |",
+            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.4} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} | {} | {:.4} | {:.4} | {} |",
             p.delta,
             p.phi,
             p.eta,
@@ -366,7 +677,13 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
             p.dt_bound,
             p.dt_stable,
             p.dt_unstable,
-            p.dt_stable / p.dt_bound
+            p.dt_stable / p.dt_bound,
+            p.dt_completes,
+            p.dt_completes_fail,
+            p.completes_fail_reason.replace('|', "/"),
+            p.dt_sheared,
+            p.dt_sheared_fail,
+            p.sheared_fail_reason.replace('|', "/")
         );
     }
     md.push('\n');
@@ -399,6 +716,21 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
                     if col == 0 { "bound" } else { "" },
                     ps.iter().map(|p| (p.eta, p.dt_bound)).collect(),
                 ));
+                let sh: Vec<(f64, f64)> = ps
+                    .iter()
+                    .filter(|p| p.dt_completes.is_finite())
+                    .map(|p| (p.eta, p.dt_completes))
+                    .collect();
+                if !sh.is_empty() {
+                    pan.push(
+                        Series::new(
+                            format!("sheared, completes D={delta} phi={phi}"),
+                            sh,
+                            Style::Points,
+                        )
+                        .with_color(col),
+                    );
+                }
                 col += 1;
             }
         }

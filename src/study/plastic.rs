@@ -1,0 +1,176 @@
+//! The plastic amplitude: at γ0 = 0.1 a run rearranges, and rearrangements are chaotic, so
+//! two runs that differ by round-off give different G′ after a cycle. A single run's error
+//! against a reference is then meaningless; what a method must reproduce is the mean over
+//! packings. Each (method, Δt) is run on the same `seeds` packings as the reference (the
+//! trapezoidal scheme at the smallest Δt halved); the error of the mean carries the combined
+//! standard error of the two means as its floor: below it, no difference is measurable.
+//!
+//! LAMMPS itself runs the same packings at each Δt too, which is also the statistical
+//! comparison of granshear's `sllod` with LAMMPS at the plastic amplitude (means within
+//! their combined standard error, or not).
+
+use serde::{Deserialize, Serialize};
+
+use super::{lammps, measure_cycle, method_name, packing, StudyError, LAMMPS, METHODS};
+use crate::md::contact::Normal;
+use crate::run::scene::IntegratorKind;
+
+/// Mean and standard error of the mean.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct MeanSe {
+    pub mean: f64,
+    pub se: f64,
+}
+
+impl MeanSe {
+    pub fn of(v: &[f64]) -> Self {
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let var = if v.len() > 1 {
+            v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+        } else {
+            f64::NAN
+        };
+        Self {
+            mean,
+            se: (var / n).sqrt(),
+        }
+    }
+    /// |self − reference| / reference, and the floor √(se² + se_ref²) / reference.
+    pub fn rel_err(&self, r: &MeanSe) -> (f64, f64) {
+        (
+            ((self.mean - r.mean) / r.mean).abs(),
+            (self.se.powi(2) + r.se.powi(2)).sqrt() / r.mean.abs(),
+        )
+    }
+}
+
+/// One (method, Δt) at the plastic amplitude, over the seeds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PlasticPoint {
+    pub method: String,
+    pub delta: f64,
+    pub phi: f64,
+    pub dt: f64,
+    /// Seeds whose run stayed finite (the means are over these).
+    pub seeds: usize,
+    pub g_storage: MeanSe,
+    pub g_loss: MeanSe,
+    pub pressure: MeanSe,
+    /// Relative error of each mean against the reference's, and its floor.
+    pub err: [f64; 3],
+    pub floor: [f64; 3],
+    pub wall_per_cycle: f64,
+}
+
+/// Run every method (and LAMMPS when `lmp` is given) at each Δt on `seeds` packings.
+#[allow(clippy::too_many_arguments)]
+pub fn plastic(
+    n: usize,
+    delta: f64,
+    phi: f64,
+    gamma0: f64,
+    omega: f64,
+    dts: &[f64],
+    seeds: std::ops::Range<u64>,
+    lmp: Option<&std::path::Path>,
+    work: &std::path::Path,
+    log: &mut dyn FnMut(String),
+) -> Result<(PlasticPoint, Vec<PlasticPoint>), StudyError> {
+    let dt_ref = dts.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
+    let law = Normal::from_delta(delta).ok_or_else(|| StudyError::Prep(format!("Delta {delta}")))?;
+    // runs[method index][dt index] = per-seed (G′, G″, P, wall); the last method is LAMMPS.
+    let nm = METHODS.len() + 1;
+    let mut runs = vec![vec![Vec::new(); dts.len()]; nm];
+    let mut reference = Vec::new();
+    for seed in seeds {
+        let packed = packing(n, phi, delta, 1.0, seed)?;
+        reference.push(measure_cycle(
+            &packed,
+            IntegratorKind::Trapezoid,
+            dt_ref,
+            gamma0,
+            omega,
+        )?);
+        for (k, m) in METHODS.iter().enumerate() {
+            for (j, &dt) in dts.iter().enumerate() {
+                runs[k][j].push(measure_cycle(&packed, *m, dt, gamma0, omega)?);
+            }
+        }
+        if let Some(lmp) = lmp {
+            let lp = lammps::LammpsPacking::write(
+                &packed,
+                law,
+                1.0,
+                &work.join(format!("plastic_d{delta}_phi{phi}_s{seed}")),
+            )?;
+            for (j, &dt) in dts.iter().enumerate() {
+                runs[nm - 1][j].push(lammps::measure_cycle(&lp, lmp, dt, gamma0, omega)?);
+            }
+        }
+        log(format!(
+            "plastic Delta {delta} phi {phi} seed {seed}: reference G' {:.6e}",
+            reference.last().map_or(f64::NAN, |r| r.0)
+        ));
+    }
+    let summarise = |method: &str, dt: f64, rs: &[(f64, f64, f64, f64)], r: Option<&PlasticPoint>| {
+        let ok: Vec<_> = rs.iter().filter(|x| x.0.is_finite()).collect();
+        let q = |f: fn(&(f64, f64, f64, f64)) -> f64| {
+            MeanSe::of(&ok.iter().map(|x| f(x)).collect::<Vec<_>>())
+        };
+        let (g1, g2, p) = (q(|x| x.0), q(|x| x.1), q(|x| x.2));
+        let (mut err, mut floor) = ([0.0; 3], [0.0; 3]);
+        if let Some(r) = r {
+            for (i, (a, b)) in [(g1, r.g_storage), (g2, r.g_loss), (p, r.pressure)]
+                .iter()
+                .enumerate()
+            {
+                (err[i], floor[i]) = a.rel_err(b);
+            }
+        }
+        PlasticPoint {
+            method: method.into(),
+            delta,
+            phi,
+            dt,
+            seeds: ok.len(),
+            g_storage: g1,
+            g_loss: g2,
+            pressure: p,
+            err,
+            floor,
+            wall_per_cycle: rs.iter().map(|x| x.3).sum::<f64>() / rs.len() as f64,
+        }
+    };
+    let refp = summarise("trapezoid", dt_ref, &reference, None);
+    let mut out = Vec::new();
+    for (k, per_dt) in runs.iter().enumerate() {
+        let name = if k < METHODS.len() {
+            method_name(METHODS[k])
+        } else {
+            LAMMPS
+        };
+        for (j, rs) in per_dt.iter().enumerate() {
+            if rs.is_empty() {
+                continue;
+            }
+            out.push(summarise(name, dts[j], rs, Some(&refp)));
+        }
+    }
+    Ok((refp, out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_and_standard_error() {
+        let m = MeanSe::of(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(m.mean, 2.5);
+        // s² = 5/3, se = sqrt(5/12).
+        assert!((m.se - (5.0f64 / 12.0).sqrt()).abs() < 1e-15);
+        let (e, f) = MeanSe { mean: 2.0, se: 0.3 }.rel_err(&MeanSe { mean: 2.5, se: 0.4 });
+        assert!((e - 0.2).abs() < 1e-15 && (f - 0.2).abs() < 1e-15);
+    }
+}
