@@ -52,6 +52,12 @@ pub struct StudyArgs {
     /// Accuracy: override the time steps at the plastic amplitude (comma list, each in 0.001..1).
     #[arg(long, value_delimiter = ',')]
     pub plastic_dt: Option<Vec<f64>>,
+    /// Accuracy: only these packing fractions at the plastic amplitude (default: all of --phi).
+    #[arg(long, value_delimiter = ',')]
+    pub plastic_phi: Option<Vec<f64>>,
+    /// Accuracy: only these contact exponents at the plastic amplitude (default: all of --delta).
+    #[arg(long, value_delimiter = ',')]
+    pub plastic_delta: Option<Vec<f64>>,
     /// Stability: override the dashpot coefficients (comma list, each in 0.001..1000).
     #[arg(long, value_delimiter = ',')]
     pub eta: Option<Vec<f64>>,
@@ -77,7 +83,23 @@ fn validate(a: &StudyArgs) -> Result<()> {
     }
     check("phi", a.phi.as_deref().unwrap_or(&[]), 0.5, 0.9)?;
     check("dt", a.dt.as_deref().unwrap_or(&[]), 0.001, 1.0)?;
-    check("plastic-dt", a.plastic_dt.as_deref().unwrap_or(&[]), 0.001, 1.0)?;
+    check(
+        "plastic-phi",
+        a.plastic_phi.as_deref().unwrap_or(&[]),
+        0.5,
+        0.9,
+    )?;
+    for &d in a.plastic_delta.as_deref().unwrap_or(&[]) {
+        if d != 1.0 && d != 1.5 {
+            bail!("--plastic-delta {d}: allowed values 1 and 1.5");
+        }
+    }
+    check(
+        "plastic-dt",
+        a.plastic_dt.as_deref().unwrap_or(&[]),
+        0.001,
+        1.0,
+    )?;
     if let Some(s) = a.plastic_seeds {
         if s > 100 {
             bail!("--plastic-seeds {s}: allowed range 0..100");
@@ -116,6 +138,8 @@ pub fn run(c: StudyCmd) -> Result<()> {
             cfg.lammps &= !a.no_lammps;
             cfg.plastic_seeds = a.plastic_seeds.unwrap_or(cfg.plastic_seeds);
             cfg.plastic_dts = a.plastic_dt.clone().unwrap_or(cfg.plastic_dts);
+            cfg.plastic_phis = a.plastic_phi.clone().unwrap_or_default();
+            cfg.plastic_laws = a.plastic_delta.clone().unwrap_or_default();
             let r = granshear::md::par::on_pool(|| study::accuracy(&cfg, log))
                 .context("accuracy study")?;
             report::save(&a.out, "accuracy.json", &r)?;

@@ -106,6 +106,11 @@ pub struct AccuracyCfg {
     pub plastic_dts: Vec<f64>,
     #[serde(default)]
     pub plastic_seeds: u64,
+    /// The (Δ, φ) of the plastic runs (empty: all of `laws` × `phis`).
+    #[serde(default)]
+    pub plastic_laws: Vec<f64>,
+    #[serde(default)]
+    pub plastic_phis: Vec<f64>,
 }
 
 /// The method name of LAMMPS itself on the charts (granshear's `lammps` integrator is
@@ -127,6 +132,8 @@ impl AccuracyCfg {
             plastic_gamma0: 0.1,
             plastic_dts: vec![0.02, 0.05, 0.1, 0.2, 0.25],
             plastic_seeds: 8,
+            plastic_laws: Vec::new(),
+            plastic_phis: Vec::new(),
         }
     }
     /// The version the test suite runs (well under 2 minutes).
@@ -143,6 +150,8 @@ impl AccuracyCfg {
             plastic_gamma0: 0.1,
             plastic_dts: vec![0.05, 0.2],
             plastic_seeds: 3,
+            plastic_laws: Vec::new(),
+            plastic_phis: Vec::new(),
         }
     }
 }
@@ -357,8 +366,9 @@ pub fn accuracy(
     }
     let (mut plastic_reference, mut plastic) = (Vec::new(), Vec::new());
     if cfg.plastic_seeds > 0 {
-        for &delta in &cfg.laws {
-            for &phi in &cfg.phis {
+        let or = |v: &Vec<f64>, all: &Vec<f64>| if v.is_empty() { all.clone() } else { v.clone() };
+        for &delta in &or(&cfg.plastic_laws, &cfg.laws) {
+            for &phi in &or(&cfg.plastic_phis, &cfg.phis) {
                 let (r, pts) = plastic::plastic(
                     cfg.n,
                     delta,

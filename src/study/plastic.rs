@@ -78,7 +78,8 @@ pub fn plastic(
     log: &mut dyn FnMut(String),
 ) -> Result<(PlasticPoint, Vec<PlasticPoint>), StudyError> {
     let dt_ref = dts.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
-    let law = Normal::from_delta(delta).ok_or_else(|| StudyError::Prep(format!("Delta {delta}")))?;
+    let law =
+        Normal::from_delta(delta).ok_or_else(|| StudyError::Prep(format!("Delta {delta}")))?;
     // runs[method index][dt index] = per-seed (G′, G″, P, wall); the last method is LAMMPS.
     let nm = METHODS.len() + 1;
     let mut runs = vec![vec![Vec::new(); dts.len()]; nm];
@@ -113,35 +114,36 @@ pub fn plastic(
             reference.last().map_or(f64::NAN, |r| r.0)
         ));
     }
-    let summarise = |method: &str, dt: f64, rs: &[(f64, f64, f64, f64)], r: Option<&PlasticPoint>| {
-        let ok: Vec<_> = rs.iter().filter(|x| x.0.is_finite()).collect();
-        let q = |f: fn(&(f64, f64, f64, f64)) -> f64| {
-            MeanSe::of(&ok.iter().map(|x| f(x)).collect::<Vec<_>>())
-        };
-        let (g1, g2, p) = (q(|x| x.0), q(|x| x.1), q(|x| x.2));
-        let (mut err, mut floor) = ([0.0; 3], [0.0; 3]);
-        if let Some(r) = r {
-            for (i, (a, b)) in [(g1, r.g_storage), (g2, r.g_loss), (p, r.pressure)]
-                .iter()
-                .enumerate()
-            {
-                (err[i], floor[i]) = a.rel_err(b);
+    let summarise =
+        |method: &str, dt: f64, rs: &[(f64, f64, f64, f64)], r: Option<&PlasticPoint>| {
+            let ok: Vec<_> = rs.iter().filter(|x| x.0.is_finite()).collect();
+            let q = |f: fn(&(f64, f64, f64, f64)) -> f64| {
+                MeanSe::of(&ok.iter().map(|x| f(x)).collect::<Vec<_>>())
+            };
+            let (g1, g2, p) = (q(|x| x.0), q(|x| x.1), q(|x| x.2));
+            let (mut err, mut floor) = ([0.0; 3], [0.0; 3]);
+            if let Some(r) = r {
+                for (i, (a, b)) in [(g1, r.g_storage), (g2, r.g_loss), (p, r.pressure)]
+                    .iter()
+                    .enumerate()
+                {
+                    (err[i], floor[i]) = a.rel_err(b);
+                }
             }
-        }
-        PlasticPoint {
-            method: method.into(),
-            delta,
-            phi,
-            dt,
-            seeds: ok.len(),
-            g_storage: g1,
-            g_loss: g2,
-            pressure: p,
-            err,
-            floor,
-            wall_per_cycle: rs.iter().map(|x| x.3).sum::<f64>() / rs.len() as f64,
-        }
-    };
+            PlasticPoint {
+                method: method.into(),
+                delta,
+                phi,
+                dt,
+                seeds: ok.len(),
+                g_storage: g1,
+                g_loss: g2,
+                pressure: p,
+                err,
+                floor,
+                wall_per_cycle: rs.iter().map(|x| x.3).sum::<f64>() / rs.len() as f64,
+            }
+        };
     let refp = summarise("trapezoid", dt_ref, &reference, None);
     let mut out = Vec::new();
     for (k, per_dt) in runs.iter().enumerate() {

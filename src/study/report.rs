@@ -146,12 +146,32 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
     };
     let _ = writeln!(
         md,
-        "Command: `granshear study accuracy --n {} --omega {} --phi {} --delta {} --dt {}`.\n",
+        "Command: `granshear study accuracy --n {} --omega {} --phi {} --delta {} --dt {}{}{}`.\n",
         c.n,
         c.omega,
         list(&c.phis),
         list(&c.laws),
-        list(&c.dts)
+        list(&c.dts),
+        if c.lammps { "" } else { " --no-lammps" },
+        if c.plastic_seeds > 0 {
+            format!(
+                " --plastic-seeds {} --plastic-dt {}{}{}",
+                c.plastic_seeds,
+                list(&c.plastic_dts),
+                if c.plastic_phis.is_empty() {
+                    String::new()
+                } else {
+                    format!(" --plastic-phi {}", list(&c.plastic_phis))
+                },
+                if c.plastic_laws.is_empty() {
+                    String::new()
+                } else {
+                    format!(" --plastic-delta {}", list(&c.plastic_laws))
+                }
+            )
+        } else {
+            " --plastic-seeds 0".into()
+        }
     );
     let _ = writeln!(
         md,
@@ -380,7 +400,9 @@ fn hertz_panel(a: &AccuracyResult) -> Panel {
     let (lo, hi) = a
         .hertz_restitution
         .iter()
-        .fold((f64::INFINITY, 0.0f64), |(l, h), r| (l.min(r.dt), h.max(r.dt)));
+        .fold((f64::INFINITY, 0.0f64), |(l, h), r| {
+            (l.min(r.dt), h.max(r.dt))
+        });
     let e = a.hertz_reference;
     pe.push(Series::guide(
         "converged (dt = 1e-3)",
@@ -445,8 +467,7 @@ fn hertz_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(), 
     )
     .log_x()
     .log_y();
-    let mut k = 0;
-    for c in &a.creep {
+    for (k, c) in a.creep.iter().enumerate() {
         pan.push(
             Series::new(
                 format!("{} dt = {}", c.method, c.dt),
@@ -455,13 +476,14 @@ fn hertz_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(), 
             )
             .with_color(k),
         );
-        k += 1;
     }
     let (t0, t1) = a
         .creep
         .iter()
         .flat_map(|c| c.samples.iter())
-        .fold((f64::INFINITY, 0.0f64), |(l, h), p| (l.min(p.0), h.max(p.0)));
+        .fold((f64::INFINITY, 0.0f64), |(l, h), p| {
+            (l.min(p.0), h.max(p.0))
+        });
     if t1 > 0.0 {
         let g: Vec<(f64, f64)> = (0..=40)
             .map(|i| {
@@ -471,7 +493,12 @@ fn hertz_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(), 
             .collect();
         pan.push(Series::guide("(2 eta / k t)^2", g));
     }
-    write_figure(&dir.join("figures").join("creep.png"), &[pan], 1, (720, 520))?;
+    write_figure(
+        &dir.join("figures").join("creep.png"),
+        &[pan],
+        1,
+        (720, 520),
+    )?;
     Ok(())
 }
 
@@ -567,7 +594,10 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
         for &phi in &c.phis {
             for (q, name) in [(0, "G'"), (1, "G''"), (2, "P")] {
                 let mut pan = Panel::new(
-                    format!("gamma0 = {}: {name}, Delta = {delta}, phi = {phi}", c.plastic_gamma0),
+                    format!(
+                        "gamma0 = {}: {name}, Delta = {delta}, phi = {phi}",
+                        c.plastic_gamma0
+                    ),
                     "wall time per cycle [s]",
                     format!("|<{name}> - <{name}>_ref| / <{name}>_ref"),
                 )
@@ -576,7 +606,9 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
                 let here: Vec<&super::PlasticPoint> = a
                     .plastic
                     .iter()
-                    .filter(|p| p.delta == delta && p.phi == phi && p.err[q] > 0.0 && p.err[q] < 0.5)
+                    .filter(|p| {
+                        p.delta == delta && p.phi == phi && p.err[q] > 0.0 && p.err[q] < 0.5
+                    })
                     .collect();
                 for (k, m) in names.iter().enumerate() {
                     let ps: Vec<_> = here.iter().filter(|p| p.method == *m).collect();
@@ -614,7 +646,12 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
             }
         }
     }
-    write_figure(&dir.join("figures").join("plastic.png"), &panels, 3, (560, 420))?;
+    write_figure(
+        &dir.join("figures").join("plastic.png"),
+        &panels,
+        3,
+        (560, 420),
+    )?;
     Ok(())
 }
 
@@ -663,7 +700,10 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
     );
     let _ = writeln!(md, "![stable dt](figures/stability.png)\n");
     let _ = writeln!(md, "| Δ | φ | η | method | ω²_max | γ_max | bound Δt | stable Δt | unstable Δt | stable/bound | sheared: completes to | fails at | why | sheared: within tolerance to | fails at | why |");
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        md,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for p in &s.points {
         let _ = writeln!(
             md,

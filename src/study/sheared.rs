@@ -84,7 +84,8 @@ impl Sheared {
             self.omega
         );
         let path = self.dir.join("scene.toml");
-        let scene = Scene::from_toml(&text, &path).map_err(|e| StudyError::Prep(format!("sheared scene: {e}")))?;
+        let scene = Scene::from_toml(&text, &path)
+            .map_err(|e| StudyError::Prep(format!("sheared scene: {e}")))?;
         let out = self.dir.join(format!("{}_dt{dt}", method_name(m)));
         let opts = RunOptions {
             stop: None,

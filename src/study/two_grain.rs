@@ -248,6 +248,9 @@ mod tests {
     fn creep_follows_the_overdamped_law() {
         let c = hertz_creep(IntegratorKind::Sllod, 0.1, 1.0, 400.0).unwrap();
         assert!((c.slope_ratio - 1.0).abs() < 1e-2, "{}", c.slope_ratio);
-        assert!(c.samples.windows(2).all(|w| w[1].1 < w[0].1 || w[0].0 < 10.0));
+        assert!(c
+            .samples
+            .windows(2)
+            .all(|w| w[1].1 < w[0].1 || w[0].0 < 10.0));
     }
 }
