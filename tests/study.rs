@@ -184,3 +184,40 @@ fn bad_study_options_are_refused() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("--dt 0") && e.contains("allowed range"), "{e}");
 }
+
+/// `study cost --small`: the skin changes the cost, not the answer (measured |ΔG′|/G′ =
+/// 5.0e-15, |ΔP|/P = 1.5e-15 between skins 0.1 and 0.3 at γ0 = 0.1; builds 42 → 12.5 per
+/// cycle), and MD's G′ at the smallest ω meets the Hessian G_lr of the same packings
+/// (measured (G′ − G_lr)/G_lr = 0.030 ± 0.036, i.e. 0.85 s.e.).
+#[test]
+fn small_cost_study() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cost");
+    let o = Command::new(env!("CARGO_BIN_EXE_granshear"))
+        .args(["study", "cost", "--small", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cost.json")).unwrap()).unwrap();
+    let sk = c["skins"].as_array().unwrap();
+    let f = |i: usize, k: &str| sk[i][k].as_f64().unwrap();
+    assert!(((f(0, "g_storage") - f(1, "g_storage")) / f(1, "g_storage")).abs() < 5e-13);
+    assert!(((f(0, "pressure") - f(1, "pressure")) / f(1, "pressure")).abs() < 2e-13);
+    assert!(f(0, "builds_per_cycle") > 2.0 * f(1, "builds_per_cycle"));
+    let om = c["omegas"].as_array().unwrap();
+    let last = &om[om.len() - 1]["rel_diff"];
+    let (m, se) = (last["mean"].as_f64().unwrap(), last["se"].as_f64().unwrap());
+    assert!(
+        m.abs() < 3.0 * se && se < 0.1,
+        "(G' - G_lr)/G_lr = {m} +- {se}"
+    );
+    assert_eq!(c["prep"].as_array().unwrap().len(), 2);
+    for p in c["prep"].as_array().unwrap() {
+        assert!(p["z"]["mean"].as_f64().unwrap() > 6.0, "{p}");
+    }
+    let md = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    assert!(
+        md.contains("## Other axes of cost") && out.join("figures/cost_size_omega.png").exists()
+    );
+}

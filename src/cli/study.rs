@@ -1,11 +1,11 @@
-//! `granshear study accuracy|stability`: the speed–accuracy chart and the stability map
+//! `granshear study accuracy|stability|cost`: the speed–accuracy chart and the stability map
 //! (docs/accuracy/REPORT.md).
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 
-use granshear::study::{self, report, AccuracyCfg, StabilityCfg};
+use granshear::study::{self, cost::CostCfg, report, AccuracyCfg, StabilityCfg};
 
 #[derive(Subcommand)]
 pub enum StudyCmd {
@@ -13,6 +13,8 @@ pub enum StudyCmd {
     Accuracy(StudyArgs),
     /// Largest stable dt per integrator by bisection, against the bound.
     Stability(StudyArgs),
+    /// G' against N and omega beside the Hessian G_lr, skin against time, FIRE against damped preparation.
+    Cost(StudyArgs),
     /// Rewrite REPORT.md and the figures from the JSON results already in the folder.
     Report {
         #[arg(long, default_value = "docs/accuracy")]
@@ -160,6 +162,26 @@ pub fn run(c: StudyCmd) -> Result<()> {
             let r = granshear::md::par::on_pool(|| study::stability(&cfg, log))
                 .context("stability study")?;
             report::save(&a.out, "stability.json", &r)?;
+            a.out
+        }
+        StudyCmd::Cost(a) => {
+            validate(&a)?;
+            let mut cfg = if a.small {
+                CostCfg::small()
+            } else {
+                CostCfg::full()
+            };
+            cfg.n = a.n.unwrap_or(cfg.n);
+            if let Some(p) = a.phi.as_deref() {
+                cfg.phi = p[0];
+            }
+            if let Some(d) = a.delta.as_deref() {
+                cfg.delta = d[0];
+            }
+            cfg.omega = a.omega.unwrap_or(cfg.omega);
+            let r = granshear::md::par::on_pool(|| study::cost::cost(&cfg, log))
+                .context("cost study")?;
+            report::save(&a.out, "cost.json", &r)?;
             a.out
         }
         StudyCmd::Report { out } => out,

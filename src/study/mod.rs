@@ -14,6 +14,7 @@
 //! packing's ω²_max and γ_max: `γΔt < 2`, `ω²Δt² + 2γΔt < 4` for the lagged schemes, and
 //! `ω²Δt² < 4` for the time-centred one.
 
+pub mod cost;
 pub mod lammps;
 pub mod plastic;
 pub mod report;
@@ -42,7 +43,7 @@ thread_local! {
 }
 
 /// The default four-species mix of the scenes.
-const MIX: [f64; 4] = [0.7, 0.8, 0.9, 1.0];
+pub(crate) const MIX: [f64; 4] = [0.7, 0.8, 0.9, 1.0];
 
 #[derive(Debug, thiserror::Error)]
 pub enum StudyError {
@@ -229,7 +230,19 @@ pub fn measure_cycle(
     gamma0: f64,
     omega: f64,
 ) -> Result<(f64, f64, f64, f64), StudyError> {
+    measure_cycles(packed, m, dt, gamma0, omega).map(|(a, b, c, d, _)| (a, b, c, d))
+}
+
+/// [`measure_cycle`] and the neighbour-list builds per cycle.
+pub fn measure_cycles(
+    packed: &Engine,
+    m: IntegratorKind,
+    dt: f64,
+    gamma0: f64,
+    omega: f64,
+) -> Result<(f64, f64, f64, f64, f64), StudyError> {
     let mut eng = packed.clone();
+    let builds0 = eng.nl.builds;
     let sched = Schedule::new(
         dt,
         &[StageSpec {
@@ -255,6 +268,7 @@ pub fn measure_cycle(
                 f64::NAN,
                 f64::NAN,
                 t0.elapsed().as_secs_f64() / 2.0,
+                f64::NAN,
             ));
         }
         if let Some(c) = acc.push_obs(&o) {
@@ -265,9 +279,10 @@ pub fn measure_cycle(
     if let Stepper::Trapezoid(t) = &st {
         CG_PER_STEP.with(|c| c.set(t.mean_cg_iterations()));
     }
+    let builds = (eng.nl.builds - builds0) as f64 / 2.0;
     Ok(match last {
-        Some(c) => (c.g_storage, c.g_loss, c.p_mean, wall),
-        None => (f64::NAN, f64::NAN, f64::NAN, wall),
+        Some(c) => (c.g_storage, c.g_loss, c.p_mean, wall, builds),
+        None => (f64::NAN, f64::NAN, f64::NAN, wall, builds),
     })
 }
 

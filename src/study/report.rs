@@ -62,11 +62,17 @@ pub fn provenance() -> String {
                 .map(|(_, v)| v.trim().to_string())
         })
         .unwrap_or_else(|| "unknown".into());
+    // The machine is shared: wall times mean little without the load they were taken at.
+    let load = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|| "unknown".into());
     format!(
-        "granshear {} (commit {commit}{}), rustc-built release profile; CPU {cpu}; {} rayon threads",
+        "granshear {} (commit {commit}{}), rustc-built release profile; CPU {cpu}; {} rayon threads; load average at the end {load} on {} cores",
         crate::run::ENGINE_VERSION,
         if dirty { ", uncommitted changes" } else { "" },
-        rayon::current_num_threads()
+        rayon::current_num_threads(),
+        std::thread::available_parallelism().map_or(1, |n| n.get())
     )
 }
 
@@ -82,6 +88,7 @@ fn or_unrecorded(s: &str) -> &str {
 pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
     let acc: Option<AccuracyResult> = load(&dir.join("accuracy.json"))?;
     let stab: Option<StabilityResult> = load(&dir.join("stability.json"))?;
+    let cost: Option<super::cost::CostResult> = load(&dir.join("cost.json"))?;
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -104,14 +111,17 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
          study: accuracy at N = 1000, ωτ = 1e-3, Δt ∈ {{0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3}}, Δ ∈ {{1, 3/2}}, \
          φ ∈ {{0.66, 0.70}}; stability at N = 1000 over the whole (Δ, φ, η) grid with 1e5 steps at rest. `--small` is the \
          test suite's version; each section below names the command that produced it.\n\n\
-         Not in this report yet (issue 12): G′ against N and ω, skin against time, FIRE against damped \
-         preparation.\n"
+         `granshear study cost` adds G′ against N and ω beside the Hessian G_lr, the skin against time and FIRE \
+         against damped preparation.\n"
     );
     if let Some(a) = &acc {
         accuracy_section(dir, a, &mut md)?;
     }
     if let Some(s) = &stab {
         stability_section(dir, s, &mut md)?;
+    }
+    if let Some(c) = &cost {
+        cost_section(dir, c, &mut md)?;
     }
     let path = dir.join("REPORT.md");
     let tmp = crate::io::atomic::partial_path(&path);
@@ -797,6 +807,204 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
         &panels,
         3,
         (560, 460),
+    )?;
+    Ok(())
+}
+
+fn cost_section(
+    dir: &Path,
+    r: &super::cost::CostResult,
+    md: &mut String,
+) -> Result<(), StudyError> {
+    let c = &r.cfg;
+    let _ = writeln!(md, "## Other axes of cost\n");
+    let _ = writeln!(md, "Run on: {}.\n", or_unrecorded(&r.provenance));
+    let _ = writeln!(
+        md,
+        "Δ = {}, φ = {}, `sllod` at Δt = {}, γ0 = {:e} (one warm-up and one measured cosine cycle), {} FIRE packings \
+         per point; G_lr is the Hessian linear-response modulus of the same packing (`granshear modulus`), the \
+         ω → 0, γ0 → 0 limit of G′. Errors are standard errors over the packings; \"(G′ − G_lr)/G_lr\" is the mean \
+         of the paired per-packing difference. Study wall time {:.0} s.\n",
+        c.delta, c.phi, c.dt, c.gamma0, c.seeds, r.wall_s
+    );
+    let _ = writeln!(
+        md,
+        "Command: `granshear study cost --n {} --phi {} --delta {} --omega {}`.\n",
+        c.n, c.phi, c.delta, c.omega
+    );
+    let row = |md: &mut String, p: &super::cost::SizePoint| {
+        let within = p.rel_diff.mean.abs() <= 2.0 * p.rel_diff.se;
+        let _ = writeln!(
+            md,
+            "| {} | {:e} | {:.5e} ± {:.1e} | {:.5e} ± {:.1e} | {:+.2e} ± {:.1e} | {} | {:.3} | {:.3} |",
+            p.n,
+            p.omega,
+            p.g_storage.mean,
+            p.g_storage.se,
+            p.g_lr.mean,
+            p.g_lr.se,
+            p.rel_diff.mean,
+            p.rel_diff.se,
+            if within { "yes" } else { "no" },
+            p.md_s,
+            p.hessian_s
+        );
+    };
+    let head = "| N | ωτ | G′ (MD) | G_lr (Hessian) | (G′ − G_lr)/G_lr | G_lr within 2 s.e. | MD s | Hessian s |\n|---|---|---|---|---|---|---|---|";
+    let _ = writeln!(md, "### G′ against N (ωτ = {:e})\n\n{head}", c.omega);
+    for p in &r.sizes {
+        row(md, p);
+    }
+    let _ = writeln!(md, "\n### G′ against ω (N = {})\n\n{head}", c.n);
+    for p in &r.omegas {
+        row(md, p);
+    }
+    let _ = writeln!(
+        md,
+        "\n![G' against N and omega](figures/cost_size_omega.png)\n\n### Neighbour skin at γ0 = 0.1 (N = {}, ωτ = {:e})\n\n\
+         The list holds every pair within the cut-off plus the skin, so G′ and P change only through the order of \
+         summation (the run is chaotic at this amplitude, so round-off differences grow over a cycle).\n\n\
+         | skin [d0] | s/cycle | builds/cycle | G′ | P |\n|---|---|---|---|---|",
+        c.n, c.omega
+    );
+    for s in &r.skins {
+        let _ = writeln!(
+            md,
+            "| {} | {:.3} | {:.1} | {:.6e} | {:.6e} |",
+            s.skin, s.wall_per_cycle, s.builds_per_cycle, s.g_storage, s.pressure
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\n### FIRE against damped MD (N = {}, {} seeds, damped with drag 0.01 as the scenes)\n\n\
+         | preparation | s | steps | P | Z (no rattlers) | G′ (γ0 = {:e}) |\n|---|---|---|---|---|---|",
+        c.n, c.seeds, c.gamma0
+    );
+    for p in &r.prep {
+        let _ = writeln!(
+            md,
+            "| {} | {:.2} ± {:.2} | {:.0} ± {:.0} | {:.5e} ± {:.1e} | {:.4} ± {:.3} | {:.5e} ± {:.1e} |",
+            p.method,
+            p.wall_s.mean,
+            p.wall_s.se,
+            p.steps.mean,
+            p.steps.se,
+            p.pressure.mean,
+            p.pressure.se,
+            p.z.mean,
+            p.z.se,
+            p.g_storage.mean,
+            p.g_storage.se
+        );
+    }
+    md.push('\n');
+    let mut a = Panel::new(
+        format!("G' against N, omega tau = {:e}", c.omega),
+        "N",
+        "G' [k d0^(Delta-2)]",
+    )
+    .log_x();
+    a.push(
+        Series::new(
+            "MD G'",
+            r.sizes
+                .iter()
+                .map(|p| (p.n as f64, p.g_storage.mean))
+                .collect(),
+            Style::LinePoints,
+        )
+        .with_color(0),
+    );
+    a.push(
+        Series::new(
+            "",
+            r.sizes
+                .iter()
+                .map(|p| (p.n as f64, p.g_storage.mean))
+                .collect(),
+            Style::Points,
+        )
+        .with_errors(r.sizes.iter().map(|p| p.g_storage.se).collect())
+        .with_color(0),
+    );
+    a.push(
+        Series::new(
+            "Hessian G_lr",
+            r.sizes.iter().map(|p| (p.n as f64, p.g_lr.mean)).collect(),
+            Style::LinePoints,
+        )
+        .with_color(1),
+    );
+    a.push(
+        Series::new(
+            "",
+            r.sizes.iter().map(|p| (p.n as f64, p.g_lr.mean)).collect(),
+            Style::Points,
+        )
+        .with_errors(r.sizes.iter().map(|p| p.g_lr.se).collect())
+        .with_color(1),
+    );
+    let top = r
+        .sizes
+        .iter()
+        .map(|p| p.g_storage.mean + p.g_storage.se)
+        .fold(0.0, f64::max);
+    let bot = r
+        .sizes
+        .iter()
+        .map(|p| p.g_storage.mean - p.g_storage.se)
+        .fold(f64::INFINITY, f64::min);
+    if top > 0.0 {
+        a.y_range = Some((0.0f64.max(bot - 0.3 * (top - bot)), top + 0.8 * (top - bot)));
+    }
+    let mut b = Panel::new(
+        format!("(G' - G_lr)/G_lr against omega, N = {}", c.n),
+        "omega [1/tau]",
+        "(G' - G_lr) / G_lr",
+    )
+    .log_x();
+    b.push(
+        Series::new(
+            "paired mean +- s.e.",
+            r.omegas
+                .iter()
+                .map(|p| (p.omega, p.rel_diff.mean))
+                .collect(),
+            Style::LinePoints,
+        )
+        .with_color(0),
+    );
+    b.push(
+        Series::new(
+            "",
+            r.omegas
+                .iter()
+                .map(|p| (p.omega, p.rel_diff.mean))
+                .collect(),
+            Style::Points,
+        )
+        .with_errors(r.omegas.iter().map(|p| p.rel_diff.se).collect())
+        .with_color(0),
+    );
+    if let (Some(lo), Some(hi)) = (
+        r.omegas.iter().map(|p| p.omega).reduce(f64::min),
+        r.omegas.iter().map(|p| p.omega).reduce(f64::max),
+    ) {
+        b.push(Series::guide("G' = G_lr", vec![(lo, 0.0), (hi, 0.0)]));
+    }
+    let ext = r
+        .omegas
+        .iter()
+        .map(|p| p.rel_diff.mean.abs() + p.rel_diff.se)
+        .fold(0.0, f64::max);
+    if ext > 0.0 {
+        b.y_range = Some((-1.2 * ext, 2.0 * ext));
+    }
+    write_figure(
+        &dir.join("figures").join("cost_size_omega.png"),
+        &[a, b],
+        2,
+        (640, 460),
     )?;
     Ok(())
 }
