@@ -1,11 +1,11 @@
-//! `granshear study accuracy|stability`: the speed–accuracy chart and the stability map
+//! `granshear study accuracy|stability|cost`: the speed–accuracy chart and the stability map
 //! (docs/accuracy/REPORT.md).
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 
-use granshear::study::{self, report, AccuracyCfg, StabilityCfg};
+use granshear::study::{self, cost::CostCfg, report, AccuracyCfg, StabilityCfg};
 
 #[derive(Subcommand)]
 pub enum StudyCmd {
@@ -13,6 +13,8 @@ pub enum StudyCmd {
     Accuracy(StudyArgs),
     /// Largest stable dt per integrator by bisection, against the bound.
     Stability(StudyArgs),
+    /// G' against N and omega beside the Hessian G_lr, skin against time, FIRE against damped preparation.
+    Cost(StudyArgs),
     /// Rewrite REPORT.md and the figures from the JSON results already in the folder.
     Report {
         #[arg(long, default_value = "docs/accuracy")]
@@ -43,6 +45,21 @@ pub struct StudyArgs {
     /// Accuracy: override the angular frequency ω τ (1e-5..1).
     #[arg(long)]
     pub omega: Option<f64>,
+    /// Accuracy: leave out LAMMPS itself (the fourth method; needs the pinned LAMMPS).
+    #[arg(long)]
+    pub no_lammps: bool,
+    /// Accuracy: packings per (Delta, phi) at the plastic amplitude gamma0 = 0.1 (0 to 100; 0 skips it).
+    #[arg(long)]
+    pub plastic_seeds: Option<u64>,
+    /// Accuracy: override the time steps at the plastic amplitude (comma list, each in 0.001..1).
+    #[arg(long, value_delimiter = ',')]
+    pub plastic_dt: Option<Vec<f64>>,
+    /// Accuracy: only these packing fractions at the plastic amplitude (default: all of --phi).
+    #[arg(long, value_delimiter = ',')]
+    pub plastic_phi: Option<Vec<f64>>,
+    /// Accuracy: only these contact exponents at the plastic amplitude (default: all of --delta).
+    #[arg(long, value_delimiter = ',')]
+    pub plastic_delta: Option<Vec<f64>>,
     /// Stability: override the dashpot coefficients (comma list, each in 0.001..1000).
     #[arg(long, value_delimiter = ',')]
     pub eta: Option<Vec<f64>>,
@@ -68,6 +85,28 @@ fn validate(a: &StudyArgs) -> Result<()> {
     }
     check("phi", a.phi.as_deref().unwrap_or(&[]), 0.5, 0.9)?;
     check("dt", a.dt.as_deref().unwrap_or(&[]), 0.001, 1.0)?;
+    check(
+        "plastic-phi",
+        a.plastic_phi.as_deref().unwrap_or(&[]),
+        0.5,
+        0.9,
+    )?;
+    for &d in a.plastic_delta.as_deref().unwrap_or(&[]) {
+        if d != 1.0 && d != 1.5 {
+            bail!("--plastic-delta {d}: allowed values 1 and 1.5");
+        }
+    }
+    check(
+        "plastic-dt",
+        a.plastic_dt.as_deref().unwrap_or(&[]),
+        0.001,
+        1.0,
+    )?;
+    if let Some(s) = a.plastic_seeds {
+        if s > 100 {
+            bail!("--plastic-seeds {s}: allowed range 0..100");
+        }
+    }
     check("omega", a.omega.as_slice(), 1e-5, 1.0)?;
     check("eta", a.eta.as_deref().unwrap_or(&[]), 0.001, 1000.0)?;
     for &d in a.delta.as_deref().unwrap_or(&[]) {
@@ -98,6 +137,11 @@ pub fn run(c: StudyCmd) -> Result<()> {
             cfg.laws = a.delta.clone().unwrap_or(cfg.laws);
             cfg.dts = a.dt.clone().unwrap_or(cfg.dts);
             cfg.omega = a.omega.unwrap_or(cfg.omega);
+            cfg.lammps &= !a.no_lammps;
+            cfg.plastic_seeds = a.plastic_seeds.unwrap_or(cfg.plastic_seeds);
+            cfg.plastic_dts = a.plastic_dt.clone().unwrap_or(cfg.plastic_dts);
+            cfg.plastic_phis = a.plastic_phi.clone().unwrap_or_default();
+            cfg.plastic_laws = a.plastic_delta.clone().unwrap_or_default();
             let r = granshear::md::par::on_pool(|| study::accuracy(&cfg, log))
                 .context("accuracy study")?;
             report::save(&a.out, "accuracy.json", &r)?;
@@ -118,6 +162,26 @@ pub fn run(c: StudyCmd) -> Result<()> {
             let r = granshear::md::par::on_pool(|| study::stability(&cfg, log))
                 .context("stability study")?;
             report::save(&a.out, "stability.json", &r)?;
+            a.out
+        }
+        StudyCmd::Cost(a) => {
+            validate(&a)?;
+            let mut cfg = if a.small {
+                CostCfg::small()
+            } else {
+                CostCfg::full()
+            };
+            cfg.n = a.n.unwrap_or(cfg.n);
+            if let Some(p) = a.phi.as_deref() {
+                cfg.phi = p[0];
+            }
+            if let Some(d) = a.delta.as_deref() {
+                cfg.delta = d[0];
+            }
+            cfg.omega = a.omega.unwrap_or(cfg.omega);
+            let r = granshear::md::par::on_pool(|| study::cost::cost(&cfg, log))
+                .context("cost study")?;
+            report::save(&a.out, "cost.json", &r)?;
             a.out
         }
         StudyCmd::Report { out } => out,
