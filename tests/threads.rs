@@ -93,12 +93,22 @@ fn one_to_four_threads_give_identical_bits_and_lean_equals_full() {
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            let (bits, seen) = pool.install(|| fingerprint(mk));
-            println!("{name}, {threads} threads: {seen} pool threads ran chunks");
+            let (mut bits, mut seen) = pool.install(|| fingerprint(mk));
+            // On a loaded machine a pool thread may not be scheduled during a whole
+            // (short) run, so that another one steals every task: such a run proves
+            // nothing about the split, and is repeated (its bits are checked too).
+            let mut tries = 1;
+            while threads > 1 && seen < 2 && tries < 10 {
+                let (b, s) = pool.install(|| fingerprint(mk));
+                assert!(b == bits, "{name}: {threads} threads, two runs differ");
+                (bits, seen) = (b, s);
+                tries += 1;
+            }
+            println!("{name}, {threads} threads: {seen} pool threads ran chunks ({tries} runs)");
             if threads > 1 {
                 assert!(
                     seen >= 2,
-                    "{name}: {threads} threads, only {seen} ran chunks"
+                    "{name}: {threads} threads, only {seen} ran chunks in {tries} runs"
                 );
             } else {
                 assert_eq!(seen, 1, "{name}: one thread, but {seen} ran chunks");
