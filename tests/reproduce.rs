@@ -37,7 +37,22 @@ fn tiny_preset_end_to_end() {
     ] {
         assert!(report.contains(needle), "REPORT.md lacks {needle:?}");
     }
-    for png in ["f_hooke.png", "G_scale_hooke.png", "G_large_hooke.png"] {
+    for png in [
+        "f_hooke.png",
+        "G_scale_hooke.png",
+        "G_large_hooke.png",
+        "loss_hooke.png",
+        "conf_hooke.png",
+        "conf_fraction_hooke.png",
+        "st_ga_hooke.png",
+        "hist_hooke.png",
+        "elastoplastic.png",
+        "meanfield.png",
+        "omega_hooke.png",
+        "size_hooke.png",
+        "cycles_hooke.png",
+        "hessian_hooke.png",
+    ] {
         let p = out.join(png);
         assert!(
             std::fs::metadata(&p)
@@ -61,7 +76,33 @@ fn tiny_preset_end_to_end() {
             assert!(v.is_some_and(f64::is_finite), "non-finite row {r:?}");
         }
     }
-    // Measured 0.6411 ± 0.0027 from these packings (FIRE).
+    // The side sweeps, each figure path from the preset's own runs.
+    let x = l.extras.as_ref().expect("Delta = 1 has the side sweeps");
+    assert!(x.missing.is_empty(), "{:?}", x.missing);
+    // Broken gamma = 0 contacts grow along the loading branch (measured 0, 2, 6 of 967).
+    let c = x.conf.as_ref().expect("Fig. conf");
+    let broken: Vec<usize> = c.picks.iter().map(|p| c.rows[p.2].broken).collect();
+    assert!(
+        broken.windows(2).all(|w| w[1] >= w[0]) && broken[2] > 0,
+        "{broken:?}"
+    );
+    // One loop of 315 samples (a cycle of 31416 steps sampled every 100).
+    let (_, _, _, loop_pts) = x.st_ga.as_ref().expect("Fig. st_ga");
+    assert!(loop_pts.len() > 300, "{}", loop_pts.len());
+    // Measured 232 events in one cycle sampled every step.
+    let h = x.hist.as_ref().expect("Fig. hist");
+    assert!(h.events.len() > 50, "{} events", h.events.len());
+    assert!(x.ep.is_ok() && x.mf.as_ref().is_ok_and(|m| m.len() == 3));
+    // Two cycles per gamma0; two omegas; two sizes; one Hessian per grid phi.
+    assert_eq!(x.cycles.len(), 2);
+    assert_eq!(x.omega.len(), 2);
+    assert_eq!(x.size.len(), 2);
+    assert_eq!(x.hessian.len(), 3);
+    for hs in &x.hessian {
+        assert!(hs.2.is_finite() && hs.3 > 0.0, "{hs:?}");
+    }
+    // Measured 0.6438 ± 0.0034 from the relaxed packings (FIRE), 0.6411 ± 0.0027 from the
+    // sheared P.
     let (pj, _) = l.phi_j().expect("a phi_J measurement");
     assert!((0.63..=0.67).contains(&pj), "phi_J = {pj}");
     // G' rises with phi at every gamma0 between the grid's ends, and step by step at the

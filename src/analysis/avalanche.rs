@@ -696,6 +696,16 @@ impl AvalancheAnalysis {
     }
 
     pub fn figure(&self, path: &Path) -> Result<(), AnalysisError> {
+        self.figure_with_reference(path, None)
+    }
+
+    /// [`Self::figure`] with a reference curve A s^(−τ) exp(−s/s_c) drawn over the same
+    /// range (label, A, τ, s_c): the paper's Eq. (rhos) beside our fits.
+    pub fn figure_with_reference(
+        &self,
+        path: &Path,
+        reference: Option<(&str, f64, f64, f64)>,
+    ) -> Result<(), AnalysisError> {
         let mut panel = Panel::new(
             "stress-drop size density",
             "s [k d0^(Delta-2)]",
@@ -743,6 +753,18 @@ impl AvalancheAnalysis {
                     .with_color(c),
                 );
             }
+        }
+        if let Some((name, a, tau, sc)) = reference {
+            panel.push(
+                Series::line(
+                    name,
+                    grid.iter()
+                        .map(|&s| (s, a * s.powf(-tau) * (-s / sc).exp()))
+                        .filter(|p| p.1 > ymin)
+                        .collect(),
+                )
+                .with_color(4),
+            );
         }
         let h = &d.hist;
         if let Some(k) =

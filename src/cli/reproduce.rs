@@ -35,6 +35,9 @@ pub struct ReproduceArgs {
     /// Seeds per cell of the collapse grid only (a documented reduction, >= 1).
     #[arg(long)]
     grid_seeds: Option<u64>,
+    /// Seeds per cell of the Delta = 3/2 collapse grid only (a documented reduction, >= 1).
+    #[arg(long)]
+    hertz_grid_seeds: Option<u64>,
     /// Only these contact laws (comma-separated hooke, hertz; a documented reduction).
     #[arg(long, value_delimiter = ',')]
     laws: Option<Vec<String>>,
@@ -78,6 +81,9 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     if let Some(k) = a.grid_seeds {
         preset = preset.with_grid_seeds(k)?;
     }
+    if let Some(k) = a.hertz_grid_seeds {
+        preset = preset.with_hertz_grid_seeds(k)?;
+    }
     if let Some(l) = &a.laws {
         preset = preset.with_laws(l)?;
     }
@@ -91,8 +97,14 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     }
     let atom = preset.atom_steps()?;
     let runs: usize = preset.manifests()?.iter().map(|(_, m)| m.runs.len()).sum();
+    let load_now = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|t| t.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "?".into());
+    let mut speed_now = f64::NAN;
     if !a.report_only {
         let speed = measured_speed()?;
+        speed_now = speed;
         let hours = atom as f64 / (speed * workers as f64) / 3600.0;
         println!(
             "preset {}: {runs} runs, {:.3e} shear atom-steps; at the measured {:.2e} atom-steps/s per core x {workers} workers: {:.2} h (preparation not included)",
@@ -184,23 +196,55 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     if let Some(k) = a.grid_seeds {
         cmd += &format!(" --grid-seeds {k}");
     }
+    if let Some(k) = a.hertz_grid_seeds {
+        cmd += &format!(" --hertz-grid-seeds {k}");
+    }
     if let Some(l) = &a.laws {
         cmd += &format!(" --laws {}", l.join(","));
     }
-    // The sweeps' wall time, kept so that a report regenerated with --report-only still
-    // states what the runs cost.
+    // Every invocation's wall time, its command, its measured speed and the load average at
+    // its start, one line each: a preset resumed over several invocations states what all of
+    // them cost, and a report regenerated with --report-only still does.
     let wall_file = out.join("wall_s.txt");
-    let wall = if a.report_only {
-        std::fs::read_to_string(&wall_file)
-            .ok()
-            .and_then(|t| t.trim().parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    } else {
+    if !a.report_only {
         let w = t0.elapsed().as_secs_f64();
-        std::fs::write(&wall_file, format!("{w}\n"))?;
-        w
-    };
-    let prov = Provenance::gather(workers, 1, wall, cmd);
+        let mut t = std::fs::read_to_string(&wall_file).unwrap_or_default();
+        if !t.is_empty() && !t.contains('\t') {
+            // An older single-number file: keep its value as one invocation.
+            t = format!("{}\tearlier invocation\tnan\tnan\n", t.trim());
+        }
+        t += &format!("{w}\t{cmd}\t{speed_now}\t{load_now}\n");
+        std::fs::write(&wall_file, t)?;
+    }
+    let lines: Vec<Vec<String>> = std::fs::read_to_string(&wall_file)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| l.split('\t').map(str::to_string).collect())
+        .collect();
+    let wall: f64 = lines
+        .iter()
+        .filter_map(|l| l.first().and_then(|v| v.parse::<f64>().ok()))
+        .sum();
+    let wall = if lines.is_empty() { f64::NAN } else { wall };
+    let detail: Vec<String> = lines
+        .iter()
+        .map(|l| {
+            format!(
+                "{} s (`{}`, {} atom-steps/s per core measured at its start, load average {})",
+                l.first()
+                    .map_or("?", |v| v.as_str())
+                    .parse::<f64>()
+                    .map_or("?".into(), |v| format!("{v:.0}")),
+                l.get(1).map_or("?", |v| v.as_str()),
+                l.get(2)
+                    .and_then(|v| v.parse::<f64>().ok())
+                    .map_or("?".into(), |v| format!("{v:.2e}")),
+                l.get(3).map_or("?", |v| v.as_str()),
+            )
+        })
+        .collect();
+    let mut prov = Provenance::gather(workers, 1, wall, cmd);
+    prov.wall_detail = detail;
     let p = reproduce::write_report(&preset, &laws, &prov, &out)?;
     println!(
         "report: {} ({:.1} s)",

@@ -19,6 +19,10 @@ use crate::io::table::{read_run_table, RunRow};
 use crate::plot::{write_figure, Panel, Series};
 use crate::run::sweep::{self, Manifest, OnEvent, SweepError};
 
+/// Shear speed of one idle core [atom-steps/s] behind the quick preset's budget (an earlier
+/// measurement, N = 1000, quoted in the report beside the measured times).
+pub const IDLE_SPEED: f64 = 7e6;
+
 /// The appendix's threshold on P after the amplitude sequence [k d0^(Δ−2)] (App. A).
 pub const P_TH: f64 = 1e-6;
 
@@ -43,6 +47,8 @@ pub enum ReproduceError {
     Analysis(#[from] AnalysisError),
     #[error(transparent)]
     Table(#[from] crate::io::table::TableError),
+    #[error("final relaxation of {path}: {msg}")]
+    Relax { path: String, msg: String },
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -78,6 +84,36 @@ pub struct GridPlan {
     pub cycles: u64,
 }
 
+/// The side sweeps of Δ = 1 behind the figures that are not the collapse (Figs. conf,
+/// st_ga, hist) and the checks beyond the paper (G′ against ω, N and cycle). Their runs
+/// use the grid's N, ω and preparation unless the scan varies them.
+#[derive(Debug, Clone)]
+pub struct ExtraPlan {
+    /// φ of the ω, N and cycle scans; one of the grid's φ, whose cells are the baseline.
+    pub phi: f64,
+    pub gamma0: Vec<f64>,
+    /// ω of the ω scan besides the grid's [1/τ].
+    pub omegas: Vec<f64>,
+    /// N of the size scan besides the grid's.
+    pub sizes: Vec<u64>,
+    pub seeds: u64,
+    /// Cycles of the first-against-later-cycle runs (>= 2).
+    pub cycles: u64,
+    /// (φ, γ0) of Fig. conf (the paper: φ = 0.660; its strains 1.2e-4 … 7.5e-4 need γ0 ≥ 3.75e-4).
+    pub conf: (f64, f64),
+    /// Strains of Fig. conf's three snapshots.
+    pub conf_strains: [f64; 3],
+    /// Steps between dump frames of the conf run.
+    pub snapshot_every: u64,
+    /// (φ, γ0) of Fig. hist (the paper: φ = 0.670, γ0 = 1e-2), sampled every step.
+    pub hist: (f64, f64),
+    pub hist_cycles: u64,
+    /// Avalanches per C of the mean-field model (Appendix B).
+    pub mf_avalanches: usize,
+    /// Seeds of the grid's smallest-γ0 cells whose packings get the Hessian G_lr.
+    pub hessian_seeds: u64,
+}
+
 /// A preset: what is run, for which laws, prepared how.
 #[derive(Debug, Clone)]
 pub struct Preset {
@@ -90,6 +126,9 @@ pub struct Preset {
     pub p_th: f64,
     pub fss: FssPlan,
     pub grid: GridPlan,
+    pub extra: ExtraPlan,
+    /// Seeds per grid cell for Δ = 3/2 when it differs from the grid's (a documented reduction).
+    pub grid_seeds_hertz: Option<u64>,
     /// How this preset differs from the paper, one line each (the report's top).
     pub differences: Vec<String>,
 }
@@ -140,11 +179,28 @@ impl Preset {
                 omega: 1e-3,
                 cycles: 1,
             },
+            grid_seeds_hertz: None,
+            extra: ExtraPlan {
+                phi: 0.68,
+                gamma0: vec![1e-2],
+                omegas: vec![1e-2],
+                sizes: vec![128],
+                seeds: 2,
+                cycles: 2,
+                conf: (0.68, 1e-3),
+                conf_strains: [1.2e-4, 4.8e-4, 7.5e-4],
+                snapshot_every: 1000,
+                hist: (0.68, 1e-2),
+                hist_cycles: 1,
+                mf_avalanches: 3000,
+                hessian_seeds: 1,
+            },
             differences: vec![
                 "Delta = 1 only (the paper: Delta = 1 and 3/2)".into(),
                 "N = 64, 256 for the finite-size scaling, 6 seeds per (N, phi) (paper: 1000, 4000, 16000); N = 256 for the collapse grid (paper: 16000)".into(),
                 "omega tau = 1e-2 for the appendix's sequence, 1e-3 for the grid (paper: 1e-4)".into(),
                 "FIRE packings (paper: damped MD)".into(),
+                RELAX_DIFFERENCE.into(),
                 "phi grid 0.66 ... 0.70, gamma0 1e-3 ... 1e-1, 2 seeds per cell (paper: phi 0.650 ... 0.670, gamma0 1e-5 ... 1)".into(),
             ],
         }
@@ -161,7 +217,9 @@ impl Preset {
             p_th: P_TH,
             fss: FssPlan {
                 n: vec![256, 1000, 2000],
-                phi: vec![0.63, 0.635, 0.6375, 0.64, 0.6425, 0.645, 0.65, 0.655],
+                // Dense where the relaxed packings of the reduced quick run changed from all
+                // unjammed (0.6425) to all jammed (0.645) at N = 1000, 2000.
+                phi: vec![0.636, 0.639, 0.641, 0.642, 0.643, 0.644, 0.645, 0.648],
                 seeds: 6,
                 omega: 1e-2,
             },
@@ -173,10 +231,27 @@ impl Preset {
                 omega: 1e-3,
                 cycles: 1,
             },
+            grid_seeds_hertz: None,
+            extra: ExtraPlan {
+                phi: 0.66,
+                gamma0: vec![1e-3, 1e-2, 1e-1],
+                omegas: vec![3e-4, 1e-2],
+                sizes: vec![256, 2000],
+                seeds: 2,
+                cycles: 2,
+                conf: (0.66, 1e-3),
+                conf_strains: [1.2e-4, 4.8e-4, 7.5e-4],
+                snapshot_every: 100,
+                hist: (0.67, 1e-2),
+                hist_cycles: 2,
+                mf_avalanches: 100_000,
+                hessian_seeds: 3,
+            },
             differences: vec![
                 "N = 256, 1000, 2000 for the finite-size scaling, 6 seeds per (N, phi) cell (paper: 1000, 4000, 16000); N = 1000 for the collapse grid (paper: 16000)".into(),
                 "omega tau = 1e-2 for the appendix's amplitude sequence, 1e-3 for the collapse grid (paper: 1e-4 for both; the paper says G depends little on omega for gamma0 <= 1e-2)".into(),
                 "FIRE packings (paper: damped MD)".into(),
+                RELAX_DIFFERENCE.into(),
                 "phi grid 0.647 ... 0.69 (chosen above the phi_J near 0.641 that FIRE packings gave in the tiny preset), gamma0 1e-4 ... 1e-1 (7 log points), 3 seeds per cell (paper: phi 0.650 ... 0.670, gamma0 1e-5 ... 1)".into(),
             ],
         }
@@ -204,8 +279,25 @@ impl Preset {
                 omega: 1e-4,
                 cycles: 1,
             },
+            grid_seeds_hertz: None,
+            extra: ExtraPlan {
+                phi: 0.66,
+                gamma0: vec![1e-3, 1e-2, 1e-1],
+                omegas: vec![1e-3, 1e-2],
+                sizes: vec![1000, 4000],
+                seeds: 4,
+                cycles: 2,
+                conf: (0.66, 1e-3),
+                conf_strains: [1.2e-4, 4.8e-4, 7.5e-4],
+                snapshot_every: 1000,
+                hist: (0.67, 1e-2),
+                hist_cycles: 2,
+                mf_avalanches: 300_000,
+                hessian_seeds: 4,
+            },
             differences: vec![
-                "none intended: N = 16000, FSS at N = 1000, 4000, 16000, omega tau = 1e-4, damped MD; the number of seeds (8 per FSS cell, 4 per grid cell) is this preset's choice".into(),
+                RELAX_DIFFERENCE.into(),
+                "otherwise none intended: N = 16000, FSS at N = 1000, 4000, 16000, omega tau = 1e-4, damped MD; the number of seeds (8 per FSS cell, 4 per grid cell) is this preset's choice".into(),
             ],
         }
     }
@@ -238,6 +330,21 @@ impl Preset {
             ));
         }
         self.grid.seeds = k;
+        Ok(self)
+    }
+
+    /// Only `k` seeds per grid cell for Δ = 3/2 (a documented reduction, k >= 1).
+    pub fn with_hertz_grid_seeds(mut self, k: u64) -> Result<Self, ReproduceError> {
+        if k < 1 {
+            return Err(ReproduceError::GridSeeds(k));
+        }
+        if k != self.grid.seeds {
+            self.differences.push(format!(
+                "--hertz-grid-seeds {k}: {k} seed(s) per (phi, gamma0) cell of the Delta = 3/2 collapse grid (Delta = 1: {})",
+                self.grid.seeds
+            ));
+            self.grid_seeds_hertz = Some(k);
+        }
         Ok(self)
     }
 
@@ -278,6 +385,10 @@ impl Preset {
     }
 
     fn scene_table(&self, delta: f64, n: u64, phi: f64) -> String {
+        self.scene_table_with(delta, n, phi, "sample_every = 100\n")
+    }
+
+    fn scene_table_with(&self, delta: f64, n: u64, phi: f64, output: &str) -> String {
         let prep = match self.preparation {
             "damped" => {
                 "method = \"damped\"\nke_threshold = 1e-14\ndrag = 0.01\nmax_steps = 2000000\n"
@@ -285,7 +396,7 @@ impl Preset {
             _ => "method = \"fire\"\nke_threshold = 1e-14\nforce_tolerance = 1e-12\n",
         };
         format!(
-            "[scene]\nname = \"{}\"\nn = {n}\nphi = {phi}\ndelta = {delta}\nk = 1.0\neta = 1.0\ndt = {}\nseed = 1\n\n[scene.preparation]\n{prep}\n[scene.output]\nsample_every = 100\n\n",
+            "[scene]\nname = \"{}\"\nn = {n}\nphi = {phi}\ndelta = {delta}\nk = 1.0\neta = 1.0\ndt = {}\nseed = 1\n\n[scene.preparation]\n{prep}\n[scene.output]\n{output}\n",
             self.name, self.dt
         )
     }
@@ -337,9 +448,72 @@ impl Preset {
             "[axes]\nphi = {}\ngamma0 = {}\nseeds = {{ from = 1, count = {} }}\n",
             Self::list(&g.phi),
             Self::list(&g.gamma0),
-            g.seeds
+            match self.grid_seeds_hertz {
+                Some(k) if delta != 1.0 => k,
+                _ => g.seeds,
+            }
         );
         t
+    }
+
+    /// The side sweeps of Δ = 1 (folder label, sweep text): conf, hist, cycles, omega, size.
+    pub fn extra_sweeps(&self) -> Vec<(String, String)> {
+        let (e, g) = (&self.extra, &self.grid);
+        let d = 1.0;
+        let stage = |g0: f64, om: f64, cyc: u64| {
+            format!("[[scene.stage]]\nprotocol = \"cosine\"\ngamma0 = {g0:e}\nomega = {om:e}\ncycles = {cyc}\n\n")
+        };
+        let seeds = |k: u64| format!("seeds = {{ from = 1, count = {k} }}\n");
+        let mut out = Vec::new();
+        let mut t = format!("name = \"{}_conf_hooke\"\n\n", self.name);
+        t += &self.scene_table_with(
+            d,
+            g.n,
+            e.conf.0,
+            &format!(
+                "sample_every = 100\nsnapshot_every = {}\n",
+                e.snapshot_every
+            ),
+        );
+        t += &stage(e.conf.1, g.omega, 1);
+        t += &format!("[axes]\n{}", seeds(1));
+        out.push(("conf_hooke".to_string(), t));
+        let mut t = format!("name = \"{}_hist_hooke\"\n\n", self.name);
+        t += &self.scene_table_with(d, g.n, e.hist.0, "sample_every = 1\nplots = false\n");
+        t += &stage(e.hist.1, g.omega, e.hist_cycles);
+        t += &format!("[axes]\n{}", seeds(1));
+        out.push(("hist_hooke".to_string(), t));
+        let mut t = format!("name = \"{}_cycles_hooke\"\n\n", self.name);
+        t += &self.scene_table(d, g.n, e.phi);
+        t += &stage(e.gamma0[0], g.omega, e.cycles);
+        t += &format!(
+            "[axes]\ngamma0 = {}\n{}",
+            Self::list(&e.gamma0),
+            seeds(e.seeds)
+        );
+        out.push(("cycles_hooke".to_string(), t));
+        let mut t = format!("name = \"{}_omega_hooke\"\n\n", self.name);
+        t += &self.scene_table(d, g.n, e.phi);
+        t += &stage(e.gamma0[0], e.omegas[0], 1);
+        t += &format!(
+            "[axes]\ngamma0 = {}\nomega = {}\n{}",
+            Self::list(&e.gamma0),
+            Self::list(&e.omegas),
+            seeds(e.seeds)
+        );
+        out.push(("omega_hooke".to_string(), t));
+        let mut t = format!("name = \"{}_size_hooke\"\n\n", self.name);
+        t += &self.scene_table(d, e.sizes[0], e.phi);
+        t += &stage(e.gamma0[0], g.omega, 1);
+        let ns: Vec<String> = e.sizes.iter().map(u64::to_string).collect();
+        t += &format!(
+            "[axes]\ngamma0 = {}\nn = [{}]\n{}",
+            Self::list(&e.gamma0),
+            ns.join(", "),
+            seeds(e.seeds)
+        );
+        out.push(("size_hooke".to_string(), t));
+        out
     }
 
     /// Every sweep of the preset: (folder name, manifest), FSS before grid, law by law.
@@ -350,6 +524,14 @@ impl Preset {
                 let label = format!("{kind}_{}", law(d));
                 let origin = PathBuf::from(format!("<preset {}>/{label}.toml", self.name));
                 out.push((label, sweep::parse_sweep(&text, &origin)?));
+            }
+            // Δ = 1's side sweeps right after its grid: a preset stopped during the other
+            // law still has every figure of Δ = 1.
+            if d == 1.0 {
+                for (label, text) in self.extra_sweeps() {
+                    let origin = PathBuf::from(format!("<preset {}>/{label}.toml", self.name));
+                    out.push((label, sweep::parse_sweep(&text, &origin)?));
+                }
             }
         }
         Ok(out)
@@ -411,6 +593,13 @@ pub struct LawResult {
     pub scaling: Option<Result<ScalingAnalysis, String>>,
     /// Sweeps of this law without a collected table (not run, or not finished).
     pub missing: Vec<String>,
+    /// The jamming fit on App. A's literal P (the mean over the sheared last stage), beside
+    /// the fit on the relaxed P that decides "jammed" here.
+    pub jam_sheared: Result<JamFit, String>,
+    /// FSS runs whose final relaxation ran out of steps (their P is the last one reached).
+    pub relax_unconverged: usize,
+    /// The side sweeps (Δ = 1 only).
+    pub extras: Option<Extras>,
 }
 
 impl LawResult {
@@ -428,6 +617,14 @@ impl LawResult {
         match q {
             "phi_J" => self.phi_j(),
             "alpha" => self.jam.as_ref().ok()?.fit.get("alpha"),
+            "A (rho(s))" | "s_c (rho(s))" => {
+                let h = self.extras.as_ref()?.hist.as_ref().ok()?;
+                let f = h.corrected.fixed_tau.as_ref().ok()?;
+                if f.failure.is_some() {
+                    return None;
+                }
+                f.fit.get(if q.starts_with('A') { "A" } else { "s_c" })
+            }
             _ => {
                 let s = self.scaling.as_ref()?.as_ref().ok()?;
                 match q {
@@ -516,12 +713,108 @@ fn mean_se(v: &[f64]) -> (f64, f64) {
     (m, (var / n).sqrt())
 }
 
+/// Residual force below which a shaken packing counts as relaxed [k d0^Δ]: four decades
+/// below the contact forces ≈ P d0² ≈ 1e-6 of a packing at the threshold (an unjammed one
+/// reaches zero force exactly once its last overlap opens).
+pub const RELAX_FORCE_TOL: f64 = 1e-10;
+
+/// FIRE steps allowed for one final relaxation; a packing still above P_th when they run
+/// out is jammed whatever the remaining force (recorded as not converged).
+pub const RELAX_MAX_STEPS: u64 = 200_000;
+
+/// The report's line on the final relaxation (every preset uses it).
+pub const RELAX_DIFFERENCE: &str = "jammed if P > P_th after a FIRE relaxation (|F| <= 1e-10 k d0^Delta, fixed box) of the configuration that ends the appendix's sequence (App. A: P averaged over the sheared gamma0 = 1e-4 cycle at omega tau = 1e-4); at omega tau = 1e-2 unjammed packings still carry a collisional P of 0.5-1e-6 there, at P_th itself; the fit on the sheared P is shown beside";
+
+/// P of a sequence run's final configuration after a FIRE relaxation at fixed box (the
+/// cosine cycle ends at γ = 0): the quasistatic limit of App. A's "P under sufficiently
+/// small and slow shear" (the appendix averages P over the γ0 = 1e-4 cycle at ωτ = 1e-4).
+/// After the sequence at ωτ = 1e-2, an unjammed packing is still a cooling granular gas
+/// whose collisions keep P at 0.5–1e-6 k d0^(Δ−2) for the whole last cycle (measured in
+/// the reduced quick run), right at P_th = 1e-6; the relaxation removes that dynamic part,
+/// so that P is 0 below jamming (no overlap left) and the static pressure above.
+/// Returns (P [k d0^(Δ−2)], FIRE steps, converged).
+pub fn relaxed_pressure(data: &Path, delta: f64) -> Result<(f64, u64, bool), ReproduceError> {
+    let mut eng = static_engine(data, delta)?;
+    let bad = |m: String| ReproduceError::Relax {
+        path: data.display().to_string(),
+        msg: m,
+    };
+    let out = crate::prep::fire::fire(
+        &mut eng,
+        &crate::prep::fire::FireParams::for_dt(0.2),
+        RELAX_FORCE_TOL,
+        f64::INFINITY,
+        RELAX_MAX_STEPS,
+        |_, _| {},
+    )
+    .map_err(|e| bad(e.to_string()))?;
+    let rep = crate::prep::static_report(&mut eng).map_err(|e| bad(e.to_string()))?;
+    Ok((rep.pressure, out.steps, out.converged))
+}
+
 /// The appendix's last stage (γ0 = 1e-4) of every sequence run: P there decides "jammed".
 fn last_stage(rows: Vec<RunRow>) -> Vec<RunRow> {
     let last = SEQUENCE[SEQUENCE.len() - 1];
     rows.into_iter()
         .filter(|r| (r.gamma0 - last).abs() <= 1e-9 * last)
         .collect()
+}
+
+/// The last-stage rows of an FSS sweep with P replaced by the relaxed P of each run's final
+/// configuration ([`relaxed_pressure`]), cached in `relaxed.csv` of the sweep folder (run id,
+/// sheared P, relaxed P, FIRE steps, converged). Returns the rows and how many relaxations
+/// ran out of steps.
+pub fn relaxed_rows(dir: &Path, delta: f64) -> Result<(Vec<RunRow>, usize), ReproduceError> {
+    let cache = dir.join("relaxed.csv");
+    let mut known: std::collections::HashMap<String, (f64, u64, bool)> = Default::default();
+    if let Ok(t) = fs::read_to_string(&cache) {
+        for l in t
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.starts_with("run_id"))
+        {
+            let f: Vec<&str> = l.split(',').collect();
+            if let (Some(id), Some(p), Some(st), Some(c)) =
+                (f.first(), f.get(2), f.get(3), f.get(4))
+            {
+                if let (Ok(p), Ok(st)) = (p.parse(), st.parse()) {
+                    known.insert(id.to_string(), (p, st, *c == "true"));
+                }
+            }
+        }
+    }
+    let m = sweep::load_manifest(dir)?;
+    let mut rows = Vec::new();
+    let mut text = format!(
+        "# P of each sequence run's final configuration after FIRE at fixed box, |F| <= {RELAX_FORCE_TOL:e} k d0^Delta or {RELAX_MAX_STEPS} steps; units: P in k d0^(Delta-2)\nrun_id,p_sheared,p_relaxed,fire_steps,converged\n"
+    );
+    let mut unconverged = 0;
+    for r in &m.runs {
+        let rd = sweep::run_dir(dir, &r.id);
+        let p = rd.join("runs.csv");
+        if !p.exists() {
+            continue;
+        }
+        let Some(mut row) = last_stage(read_run_table(&p)?).pop() else {
+            continue;
+        };
+        let (pr, st, conv) = match known.get(&r.id) {
+            Some(&v) => v,
+            None => relaxed_pressure(&rd.join("final.data"), delta)?,
+        };
+        if !conv {
+            unconverged += 1;
+        }
+        let _ = writeln!(
+            text,
+            "{},{:e},{pr:e},{st},{conv}",
+            r.id,
+            row.pressure.unwrap_or(f64::NAN)
+        );
+        row.pressure = Some(pr);
+        rows.push(row);
+    }
+    write_string_atomic(&cache, &text).map_err(io_err(&cache))?;
+    Ok((rows, unconverged))
 }
 
 /// Options of [`run`].
@@ -571,9 +864,17 @@ pub fn analyse(
             }
             Ok(read_run_table(&p)?)
         };
-        let fss_rows = last_stage(table("fss")?);
+        let sheared_rows = last_stage(table("fss")?);
         let grid_rows = table("grid")?;
+        let sd = out.join(format!("fss_{}", law(d)));
+        let (fss_rows, relax_unconverged) = if sheared_rows.is_empty() {
+            (Vec::new(), 0)
+        } else {
+            relaxed_rows(&sd, d)?
+        };
         let jam = jamming::fit_table(&fss_rows, preset.p_th).map_err(|e| e.to_string());
+        let jam_sheared = jamming::fit_table(&sheared_rows, preset.p_th).map_err(|e| e.to_string());
+        let extras = (d == 1.0).then(|| analyse_extras(preset, out, &grid_rows));
         let mut lr = LawResult {
             delta: d,
             fss_rows,
@@ -581,6 +882,9 @@ pub fn analyse(
             jam,
             scaling: None,
             missing,
+            jam_sheared,
+            relax_unconverged,
+            extras,
         };
         if let Some((pj, _)) = lr.phi_j() {
             let opts = ScalingOptions {
@@ -596,6 +900,404 @@ pub fn analyse(
     Ok(res)
 }
 
+/// Mean ± s.e. of G′ per key over rows.
+fn cell_means<K: PartialOrd + Copy>(rows: &[(K, f64)]) -> Vec<(K, f64, f64, usize)> {
+    let mut keys: Vec<K> = rows.iter().map(|r| r.0).collect();
+    keys.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+    keys.dedup_by(|a, b| a == b);
+    keys.into_iter()
+        .map(|k| {
+            let v: Vec<f64> = rows.iter().filter(|r| r.0 == k).map(|r| r.1).collect();
+            let (m, se) = mean_se(&v);
+            (k, m, se, v.len())
+        })
+        .collect()
+}
+
+/// Whether two nominal grid values are the same point (they pass through decimal text).
+fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
+}
+
+/// Per-cycle (cycle index, G′) of one run, from its `cycles.csv`.
+pub fn read_cycles(path: &Path) -> Result<Vec<(u64, f64)>, ReproduceError> {
+    let text = fs::read_to_string(path).map_err(io_err(path))?;
+    let bad = |msg: String| ReproduceError::Relax {
+        path: path.display().to_string(),
+        msg,
+    };
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+    let head: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| bad("no header".into()))?
+        .split(',')
+        .collect();
+    let col = |name: &str| {
+        head.iter()
+            .position(|h| h.starts_with(name))
+            .ok_or_else(|| bad(format!("no column {name}")))
+    };
+    let (ic, ig) = (col("cycle")?, col("G_storage")?);
+    let mut out = Vec::new();
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let c = f.get(ic).and_then(|v| v.parse().ok());
+        let g = f.get(ig).and_then(|v| v.parse().ok());
+        match (c, g) {
+            (Some(c), Some(g)) => out.push((c, g)),
+            _ => return Err(bad(format!("unreadable row {l:?}"))),
+        }
+    }
+    Ok(out)
+}
+
+/// A static engine (no dashpot, k = 1) on the configuration of a LAMMPS data file.
+fn static_engine(data: &Path, delta: f64) -> Result<crate::md::engine::Engine, ReproduceError> {
+    use crate::md::contact::{ContactModel, ContactSpec, Damping, Normal};
+    let bad = |m: String| ReproduceError::Relax {
+        path: data.display().to_string(),
+        msg: m,
+    };
+    let law = Normal::from_delta(delta)
+        .ok_or_else(|| bad(format!("no contact law with Delta = {delta}")))?;
+    let d = crate::io::data::read_data(data).map_err(|e| bad(e.to_string()))?;
+    let mut spec = ContactSpec::with_defaults(ContactModel::new(law, Damping::None));
+    spec.normal_coeffs[0] = 1.0;
+    let nsp = d.system.species_diameters.len();
+    let ff =
+        crate::md::forces::ForceField::from_spec(&spec, nsp).map_err(|e| bad(e.to_string()))?;
+    Ok(crate::md::engine::Engine::new(d.system, ff, 0.2))
+}
+
+/// Every run of a collected sweep folder: (run dir, its rows of `runs.csv`).
+fn sweep_runs(dir: &Path) -> Result<Vec<(PathBuf, Vec<RunRow>)>, ReproduceError> {
+    let m = sweep::load_manifest(dir)?;
+    let mut out = Vec::new();
+    for r in &m.runs {
+        let rd = sweep::run_dir(dir, &r.id);
+        let p = rd.join("runs.csv");
+        if p.exists() {
+            out.push((rd, read_run_table(&p)?));
+        }
+    }
+    Ok(out)
+}
+
+/// (x, y) points of a figure.
+pub type Points = Vec<(f64, f64)>;
+
+/// Fig. st_ga: (φ, γ0, G′, the (γ, S) loop).
+pub type Loop = (f64, f64, f64, Points);
+
+/// Points with error bars (x, y, s.e.) under a legend label.
+type Labelled = Vec<(String, Vec<(f64, f64, f64)>)>;
+
+/// Fig. conf: the γ = 0 contacts broken along the loading branch, and the grains that lost
+/// one at the three strains of the paper's snapshots.
+pub struct ConfResult {
+    pub rows: Vec<crate::analysis::contacts::Breakdown>,
+    /// (requested strain, strain of the nearest frame on the first loading branch, index into rows).
+    pub picks: Vec<(f64, f64, usize)>,
+    /// Positions (x, y) of every grain and of those that lost a contact, per pick.
+    pub frames: Vec<(Points, Points)>,
+    pub box_l: f64,
+}
+
+/// Smallest lower cut of the ρ(s) fit [k d0^(Δ−2)]: the paper's Eq. (rhos) holds for s > 1e-8.
+pub const HIST_S0_MIN: f64 = 1e-8;
+
+/// What the side sweeps of Δ = 1 gave.
+pub struct Extras {
+    pub conf: Result<ConfResult, String>,
+    /// (φ, γ0, G′) of the run and its (γ, S) loop (Fig. st_ga).
+    pub st_ga: Result<Loop, String>,
+    pub hist: Result<crate::analysis::avalanche::AvalancheAnalysis, String>,
+    /// The model with (source of A and s_c, report).
+    pub ep: Result<(String, crate::analysis::elastoplastic::EpReport), String>,
+    pub mf: Result<Vec<crate::analysis::meanfield::MfResult>, String>,
+    /// (γ0, cycle, mean G′, s.e., samples).
+    pub cycles: Vec<(f64, u64, f64, f64, usize)>,
+    /// (ω, γ0, mean G′, s.e., samples), the grid's ω included.
+    pub omega: Vec<(f64, f64, f64, f64, usize)>,
+    /// (N, γ0, mean G′, s.e., samples), the grid's N included.
+    pub size: Vec<(u64, f64, f64, f64, usize)>,
+    /// (φ, seed, G′ at the smallest γ0, G_lr of its packing, γ0).
+    pub hessian: Vec<(f64, u64, f64, f64, f64)>,
+    pub missing: Vec<String>,
+}
+
+fn conf_result(dir: &Path, strains: &[f64; 3]) -> Result<ConfResult, String> {
+    use crate::analysis::contacts;
+    let runs = sweep_runs(dir).map_err(|e| e.to_string())?;
+    let (rd, _) = runs.first().ok_or("no finished run")?;
+    let frames = contacts::read_dump(&rd.join("snapshots.lammpstrj")).map_err(|e| e.to_string())?;
+    if frames.len() < 3 {
+        return Err(format!("{} dump frames: too few", frames.len()));
+    }
+    let rows = contacts::analyse_frames(&frames[0], &frames[1..]).map_err(|e| e.to_string())?;
+    let branches = contacts::strain_branches(&rows);
+    let (a, b, _) = *branches
+        .iter()
+        .find(|br| br.2 > 0)
+        .ok_or("no loading branch")?;
+    let mut picks = Vec::new();
+    let mut pos = Vec::new();
+    for &g in strains {
+        let k = (a..=b)
+            .min_by(|&i, &j| {
+                (rows[i].gamma - g)
+                    .abs()
+                    .total_cmp(&(rows[j].gamma - g).abs())
+            })
+            .expect("a branch");
+        picks.push((g, rows[k].gamma, k));
+        let fr = &frames[k + 1];
+        let all: Vec<(f64, f64)> = fr.pos.iter().map(|p| (p[0], p[1])).collect();
+        let lost: Vec<(f64, f64)> = fr
+            .ids
+            .iter()
+            .zip(&fr.pos)
+            .filter(|(id, _)| rows[k].lost.contains_key(id))
+            .map(|(_, p)| (p[0], p[1]))
+            .collect();
+        pos.push((all, lost));
+    }
+    Ok(ConfResult {
+        rows,
+        picks,
+        frames: pos,
+        box_l: frames[0].sim_box.widths()[0],
+    })
+}
+
+/// Analyse the side sweeps of Δ = 1 under `out` (those collected), with the grid's rows as
+/// the baseline of the scans.
+pub fn analyse_extras(preset: &Preset, out: &Path, grid_rows: &[RunRow]) -> Extras {
+    use crate::analysis::{avalanche, elastoplastic, meanfield, trace};
+    let e = &preset.extra;
+    let mut missing = Vec::new();
+    let folder = |label: &str, missing: &mut Vec<String>| -> Option<PathBuf> {
+        let d = out.join(label);
+        if d.join("table.csv").exists() {
+            Some(d)
+        } else {
+            missing.push(format!("{label}: no collected table"));
+            None
+        }
+    };
+    let conf = match folder("conf_hooke", &mut missing) {
+        Some(d) => conf_result(&d, &e.conf_strains),
+        None => Err("sweep conf_hooke not run".into()),
+    };
+    // Fig. st_ga from the grid: the run at the φ and γ0 nearest 0.652 and 0.1.
+    let st_ga = (|| -> Result<Loop, String> {
+        let gd = out.join("grid_hooke");
+        let runs = sweep_runs(&gd).map_err(|e| e.to_string())?;
+        let phi = *preset
+            .grid
+            .phi
+            .iter()
+            .min_by(|a, b| (*a - 0.652).abs().total_cmp(&(*b - 0.652).abs()))
+            .ok_or("empty grid")?;
+        let g0 = *preset
+            .grid
+            .gamma0
+            .iter()
+            .min_by(|a, b| (a.log10() + 1.0).abs().total_cmp(&(b.log10() + 1.0).abs()))
+            .ok_or("empty grid")?;
+        let (rd, rows) = runs
+            .iter()
+            .find(|(_, rows)| {
+                rows.first()
+                    .is_some_and(|r| same(r.phi_group(), phi) && same(r.gamma0, g0))
+            })
+            .ok_or(format!("no grid run at phi = {phi}, gamma0 = {g0}"))?;
+        let tr =
+            trace::read_trace(&rd.join("trace.csv"), None, false).map_err(|e| e.to_string())?;
+        let gam = tr.gamma.clone().ok_or("trace without gamma")?;
+        let pts = gam.iter().copied().zip(tr.stress.iter().copied()).collect();
+        Ok((phi, g0, rows[0].g_storage.unwrap_or(f64::NAN), pts))
+    })();
+    let hist = match folder("hist_hooke", &mut missing) {
+        Some(d) => (|| {
+            let runs = sweep_runs(&d).map_err(|e| e.to_string())?;
+            let (rd, _) = runs.first().ok_or("no finished run")?;
+            let tr =
+                trace::read_trace(&rd.join("trace.csv"), None, false).map_err(|e| e.to_string())?;
+            // The fit starts where a drop beats the loading per sample tenfold (and not
+            // below the paper's 1e-8, where it says Eq. (rhos) holds).
+            let first = avalanche::analyse(&tr, &avalanche::AvalancheOptions::default())
+                .map_err(|e| e.to_string())?;
+            let s0 = (10.0 * first.loading_per_sample).max(HIST_S0_MIN);
+            avalanche::analyse(
+                &tr,
+                &avalanche::AvalancheOptions {
+                    s0: Some(s0),
+                    ..Default::default()
+                },
+            )
+            .map_err(|e| e.to_string())
+        })(),
+        None => Err("sweep hist_hooke not run".into()),
+    };
+    // The model of Sec. c with our A and s_c where the fit is a measurement, else the paper's;
+    // G0 = our smallest-γ0 G′ at Fig. hist's φ.
+    let ours = hist
+        .as_ref()
+        .ok()
+        .and_then(|h| match &h.corrected.fixed_tau {
+            Ok(f) if f.failure.is_none() => Some((f.fit.value("A"), f.fit.value("s_c"))),
+            _ => None,
+        });
+    let g0_min = preset
+        .grid
+        .gamma0
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    let g0 = cell_means(
+        &grid_rows
+            .iter()
+            .filter(|r| same(r.phi_group(), e.hist.0) && same(r.gamma0, g0_min))
+            .filter_map(|r| r.g_storage.map(|g| ((), g)))
+            .collect::<Vec<_>>(),
+    )
+    .first()
+    .map_or(1.0, |c| c.1)
+    .max(1e-12);
+    let ep = (|| {
+        let (src, a, sc) = match ours {
+            Some((a, sc)) => ("this run's rho(s) fit", a, sc),
+            None => (
+                "the paper's (our rho(s) fit is no measurement)",
+                2.0e-5,
+                1.4e-6,
+            ),
+        };
+        let m = elastoplastic::EpModel::from_amplitude(g0, a, sc, elastoplastic::FVariant::Direct)
+            .map_err(|e| e.to_string())?;
+        let r =
+            elastoplastic::report(m, m.s0 / g0 / 10.0, 1.0, 10, 0.02).map_err(|e| e.to_string())?;
+        Ok((
+            format!("A = {a:.3e}, s_c = {sc:.3e} from {src}; G0 = {g0:.4e} (G' at gamma0 = {g0_min:e}, phi = {})", e.hist.0),
+            r,
+        ))
+    })();
+    let mf = (|| {
+        let mut v = Vec::new();
+        for c in [0.9, 0.95, 0.99] {
+            let o = meanfield::MfOptions {
+                avalanches: e.mf_avalanches,
+                ..Default::default()
+            };
+            v.push(meanfield::run(c, &o).map_err(|e| e.to_string())?);
+        }
+        Ok(v)
+    })();
+    let mut cycles = Vec::new();
+    if let Some(d) = folder("cycles_hooke", &mut missing) {
+        match sweep_runs(&d) {
+            Ok(runs) => {
+                let mut pts = Vec::new();
+                for (rd, rows) in &runs {
+                    let Some(r) = rows.first() else { continue };
+                    if let Ok(c) = read_cycles(&rd.join("cycles.csv")) {
+                        for (k, g) in c {
+                            pts.push(((r.gamma0, k), g));
+                        }
+                    }
+                }
+                cycles = cell_means(&pts)
+                    .into_iter()
+                    .map(|((g0, k), m, se, n)| (g0, k, m, se, n))
+                    .collect();
+            }
+            Err(err) => missing.push(format!("cycles_hooke: {err}")),
+        }
+    }
+    let at_phi: Vec<&RunRow> = grid_rows
+        .iter()
+        .filter(|r| same(r.phi_group(), e.phi) && e.gamma0.iter().any(|&g| same(g, r.gamma0)))
+        .collect();
+    let table_rows = |label: &str, missing: &mut Vec<String>| -> Vec<RunRow> {
+        folder(label, missing)
+            .and_then(|d| read_run_table(&d.join("table.csv")).ok())
+            .unwrap_or_default()
+    };
+    let om_rows = table_rows("omega_hooke", &mut missing);
+    let mut pts: Vec<((f64, f64), f64)> = Vec::new();
+    for r in om_rows.iter().chain(at_phi.iter().copied()) {
+        if let Some(g) = r.g_storage {
+            // The nominal ω: the run's ω is snapped to a whole number of steps per cycle.
+            let om = e
+                .omegas
+                .iter()
+                .chain(std::iter::once(&preset.grid.omega))
+                .copied()
+                .min_by(|a, b| {
+                    (a / r.omega)
+                        .ln()
+                        .abs()
+                        .total_cmp(&(b / r.omega).ln().abs())
+                })
+                .unwrap_or(r.omega);
+            pts.push(((om, r.gamma0), g));
+        }
+    }
+    let omega = cell_means(&pts)
+        .into_iter()
+        .map(|((o, g0), m, se, n)| (o, g0, m, se, n))
+        .collect();
+    let sz_rows = table_rows("size_hooke", &mut missing);
+    let pts: Vec<((u64, f64), f64)> = sz_rows
+        .iter()
+        .chain(at_phi.iter().copied())
+        .filter_map(|r| r.g_storage.map(|g| ((r.n, r.gamma0), g)))
+        .collect();
+    let size = cell_means(&pts)
+        .into_iter()
+        .map(|((n, g0), m, se, k)| (n, g0, m, se, k))
+        .collect();
+    // G_lr of the packings of the smallest-γ0 grid cells (the same packing the run sheared).
+    let mut hessian = Vec::new();
+    if let Ok(runs) = sweep_runs(&out.join("grid_hooke")) {
+        let mut taken: Vec<f64> = Vec::new();
+        for (rd, rows) in &runs {
+            let Some(r) = rows.first() else { continue };
+            let k = taken.iter().filter(|&&p| same(p, r.phi_group())).count() as u64;
+            if !same(r.gamma0, g0_min) || k >= e.hessian_seeds {
+                continue;
+            }
+            taken.push(r.phi_group());
+            let Some(g) = r.g_storage else { continue };
+            let lr = static_engine(&rd.join("packing.data"), 1.0).and_then(|mut eng| {
+                crate::modulus::linear_response(&mut eng, &crate::modulus::ModulusParams::default())
+                    .map_err(|err| ReproduceError::Relax {
+                        path: rd.display().to_string(),
+                        msg: err.to_string(),
+                    })
+            });
+            match lr {
+                Ok((m, _)) => hessian.push((r.phi_group(), r.seed, g, m.g_lr, r.gamma0)),
+                Err(err) => missing.push(format!("G_lr of {}: {err}", rd.display())),
+            }
+        }
+    }
+    hessian.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    Extras {
+        conf,
+        st_ga,
+        hist,
+        ep,
+        mf,
+        cycles,
+        omega,
+        size,
+        hessian,
+        missing,
+    }
+}
+
 /// Provenance of a report.
 pub struct Provenance {
     pub commit: String,
@@ -604,6 +1306,8 @@ pub struct Provenance {
     pub cpu: String,
     pub threads: String,
     pub wall_s: f64,
+    /// One line per invocation that ran sweeps (wall time, command, speed, load).
+    pub wall_detail: Vec<String>,
     pub command: String,
 }
 
@@ -638,6 +1342,7 @@ impl Provenance {
             cpu: format!("{cpu} ({cores} logical cores visible)"),
             threads: format!("{workers} workers x {threads} engine thread(s)"),
             wall_s,
+            wall_detail: Vec::new(),
             command,
         }
     }
@@ -701,9 +1406,27 @@ pub fn write_report(
     let _ = writeln!(r, "| LAMMPS (`scripts/lmp -h`) | {} |", prov.lammps);
     let _ = writeln!(r, "| CPU | {} |", prov.cpu);
     let _ = writeln!(r, "| threads | {} |", prov.threads);
-    let _ = writeln!(r, "| wall time | {:.1} s |", prov.wall_s);
     let atom: u64 = preset.atom_steps()?;
-    let _ = writeln!(r, "| shear atom-steps | {atom:.3e} |", atom = atom as f64);
+    let _ = writeln!(
+        r,
+        "| wall time | {:.1} s = {:.1} min, the sum over the invocations that ran sweeps into this folder (below); {} the quick preset's target of 30 min on 2 cores |",
+        prov.wall_s,
+        prov.wall_s / 60.0,
+        if prov.wall_s <= 1800.0 { "within" } else { "over" }
+    );
+    let _ = writeln!(
+        r,
+        "| shear atom-steps | {atom:.3e} (preparation not included) |",
+        atom = atom as f64
+    );
+    let _ = writeln!(
+        r,
+        "| idle estimate | {:.1} min of shear on 2 cores at {IDLE_SPEED:.0e} atom-steps/s per core (an earlier measurement on an idle core of this machine, not measured in this run) |",
+        atom as f64 / (2.0 * IDLE_SPEED) / 60.0
+    );
+    for (k, d) in prov.wall_detail.iter().enumerate() {
+        let _ = writeln!(r, "| invocation {} | {d} |", k + 1);
+    }
     let _ = writeln!(r, "\n## Preparation protocol\n");
     let _ = writeln!(
         r,
@@ -733,13 +1456,7 @@ pub fn write_report(
         "| quantity | Δ | paper | ours | agree |\n|---|---|---|---|---|"
     );
     for (q, d, pv, pe) in paper_values() {
-        let ours = laws.iter().find(|l| l.delta == d).and_then(|l| {
-            if q.contains("rho(s)") {
-                None
-            } else {
-                l.ours(q)
-            }
-        });
+        let ours = laws.iter().find(|l| l.delta == d).and_then(|l| l.ours(q));
         let failed = laws.iter().find(|l| l.delta == d).and_then(|l| l.failed(q));
         let verdict = match ours {
             Some(_) if failed.is_some() => "no (fit degenerate, see below)",
@@ -752,8 +1469,17 @@ pub fn write_report(
             }
             _ => "—",
         };
-        let our_s = if q.contains("rho(s)") {
-            "not measured by this command (needs every-step avalanche runs)".to_string()
+        let our_s = if q.contains("rho(s)") && ours.is_none() {
+            laws.iter()
+                .find(|l| l.delta == d)
+                .and_then(|l| l.extras.as_ref())
+                .map_or("not in this preset".to_string(), |x| match &x.hist {
+                    Ok(h) => match &h.corrected.fixed_tau {
+                        Ok(f) => format!("fit failed: {}", f.failure.clone().unwrap_or_default()),
+                        Err(e) => format!("fit failed: {e}"),
+                    },
+                    Err(e) => format!("not measured: {e}"),
+                })
         } else if !laws.iter().any(|l| l.delta == d) {
             "not in this preset".to_string()
         } else {
@@ -796,6 +1522,21 @@ pub fn write_report(
                 let _ = writeln!(r, "Jamming fit FAILED: {e}\n");
             }
         }
+        let _ = writeln!(
+            r,
+            "\"Jammed\" above: P > P_th after a FIRE relaxation of each run's final configuration ({} of {} relaxations ran out of steps; P there is the last reached). With App. A's literal P, the mean over the sheared last stage, the same fit gives: {}\n",
+            l.relax_unconverged,
+            l.fss_rows.len(),
+            match &l.jam_sheared {
+                Ok(j) => format!(
+                    "φ_J = {}, α = {}{}",
+                    pm(j.fit.get("phi_j")),
+                    pm(j.fit.get("alpha")),
+                    j.failure.as_ref().map_or(String::new(), |f| format!(" — FAILED: {f}"))
+                ),
+                Err(e) => format!("FAILED: {e}"),
+            }
+        );
         match &l.scaling {
             Some(Ok(s)) => {
                 let fails = s.failures();
@@ -859,15 +1600,503 @@ pub fn write_report(
             r,
             "![G vs phi - phi_J](G_large_{lw}.png)\n![collapse](G_scale_{lw}.png)\n![jammed fraction](f_{lw}.png)\n"
         );
+        if let Some(f) = loss_figure(l, dir)? {
+            let _ = writeln!(r, "![G'' beside G'](<{f}>)\n");
+        }
     }
-    let _ = writeln!(r, "## Not produced by this command yet\n");
-    let _ = writeln!(
-        r,
-        "Figs. conf (broken bonds), st_ga (S against γ), hist (ρ(s)), the elastic–plastic model's F and G(γ0), the mean-field histogram; beyond the paper: G′ against ω and against N, G′ at the smallest γ0 against the Hessian G_lr, first-cycle against later-cycle G′. Each has a library function or CLI verb (`avalanches`, `contacts`, `model`, `modulus`), but the presets do not run them yet."
-    );
+    for l in laws {
+        if let Some(x) = &l.extras {
+            let pngs = extra_figures(x, l.phi_j().map(|p| p.0), dir)?;
+            extras_section(&mut r, x, &pngs);
+        }
+    }
     let p = dir.join("REPORT.md");
     write_string_atomic(&p, &r).map_err(io_err(&p))?;
     Ok(p)
+}
+
+/// Whole decades around positive values (a log axis then carries labelled ticks).
+fn decades(v: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let (lo, hi) = v
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |a, x| (a.0.min(x), a.1.max(x)));
+    // Padded so that no point sits on the frame and at least two decades carry labels.
+    (lo.is_finite() && hi > 0.0).then(|| {
+        let (a, b) = ((lo / 1.5).log10().floor(), (hi * 1.5).log10().ceil());
+        (
+            10f64.powf(a),
+            10f64.powf(if b > a + 1.0 { b } else { a + 2.0 }),
+        )
+    })
+}
+
+fn fig_err(e: crate::plot::PlotError) -> ReproduceError {
+    ReproduceError::Analysis(AnalysisError::from(e))
+}
+
+/// The PNGs of the side sweeps (Δ = 1); returns (file name, caption) of those written.
+fn extra_figures(
+    x: &Extras,
+    phi_j: Option<f64>,
+    dir: &Path,
+) -> Result<Vec<(String, String)>, ReproduceError> {
+    use crate::plot::Style;
+    let mut out = Vec::new();
+    if let Ok(c) = &x.conf {
+        crate::analysis::contacts::figure(&dir.join("conf_fraction_hooke.png"), &c.rows)?;
+        out.push((
+            "conf_fraction_hooke.png".into(),
+            "Fig. conf: fraction of the gamma = 0 contacts broken against gamma".into(),
+        ));
+        let mut panels = Vec::new();
+        for ((g, got, k), (all, lost)) in c.picks.iter().zip(&c.frames) {
+            let mut p = Panel::new(
+                format!(
+                    "gamma = {got:.2e} (paper {g:.1e}): {} of {} grains",
+                    lost.len(),
+                    all.len()
+                ),
+                "x [d0]",
+                "y [d0]",
+            )
+            .legend_outside();
+            p.x_range = Some((0.0, c.box_l));
+            p.y_range = Some((0.0, c.box_l));
+            p.push(Series::new("all grains", all.clone(), Style::Points).with_color(7));
+            p.push(
+                Series::new(
+                    format!(
+                        "lost a gamma = 0 contact ({:.3} of contacts)",
+                        c.rows[*k].fraction_broken()
+                    ),
+                    lost.clone(),
+                    Style::Points,
+                )
+                .with_color(1),
+            );
+            panels.push(p);
+        }
+        write_figure(&dir.join("conf_hooke.png"), &panels, 1, (900, 560)).map_err(fig_err)?;
+        out.push(("conf_hooke.png".into(), "Fig. conf: grains (x-y projection) that lost a gamma = 0 contact at the paper's three strains".into()));
+    }
+    if let Ok((phi, g0, g, pts)) = &x.st_ga {
+        let mut p = Panel::new(
+            format!("S against gamma, phi = {phi}, gamma0 = {g0:e}, Delta = 1 (G' = {g:.3e})"),
+            "gamma",
+            "S [k d0^(Delta-2)]",
+        );
+        p.push(Series::new(
+            "S(gamma), first cycle",
+            pts.clone(),
+            Style::Line,
+        ));
+        write_figure(&dir.join("st_ga_hooke.png"), &[p], 1, (760, 520)).map_err(fig_err)?;
+        out.push((
+            "st_ga_hooke.png".into(),
+            "Fig. st_ga: S against gamma".into(),
+        ));
+    }
+    if let Ok(h) = &x.hist {
+        h.figure_with_reference(
+            &dir.join("hist_hooke.png"),
+            Some((
+                "paper Eq. (rhos): A = 2.0e-5, s_c = 1.4e-6",
+                2.0e-5,
+                1.5,
+                1.4e-6,
+            )),
+        )?;
+        out.push((
+            "hist_hooke.png".into(),
+            "Fig. hist: rho(s), corrected and raw sizes, fits and the paper's curve".into(),
+        ));
+    }
+    if let Ok((_, r)) = &x.ep {
+        r.figure(&dir.join("elastoplastic.png"))?;
+        out.push((
+            "elastoplastic.png".into(),
+            "elastic-plastic model: F(x) and G(gamma0)".into(),
+        ));
+    }
+    if let Ok(m) = &x.mf {
+        crate::analysis::meanfield::figure(&dir.join("meanfield.png"), m)?;
+        out.push((
+            "meanfield.png".into(),
+            "mean-field model (Appendix B): avalanche-size histogram".into(),
+        ));
+    }
+    // G′ against ω per γ0, against N per γ0, first against later cycle.
+    let scan = |name: &str,
+                title: &str,
+                xl: &str,
+                logx: bool,
+                series: Labelled|
+     -> Result<(), ReproduceError> {
+        if series.iter().all(|s| s.1.is_empty()) {
+            return Ok(());
+        }
+        let mut p = Panel::new(title, xl, "G' [k d0^(Delta-2)]")
+            .log_y()
+            .legend_outside();
+        if logx {
+            p = p.log_x();
+            p.x_range = decades(series.iter().flat_map(|s| s.1.iter().map(|q| q.0)));
+        }
+        p.y_range = decades(series.iter().flat_map(|s| s.1.iter().map(|q| q.1)));
+        for (k, (lab, pts)) in series.into_iter().enumerate() {
+            p.push(
+                Series::new(
+                    lab,
+                    pts.iter().map(|q| (q.0, q.1)).collect(),
+                    Style::LinePoints,
+                )
+                .with_errors(
+                    pts.iter()
+                        .map(|q| if q.2.is_finite() { q.2 } else { 0.0 })
+                        .collect(),
+                )
+                .with_color(k),
+            );
+        }
+        write_figure(&dir.join(name), &[p], 1, (820, 520)).map_err(fig_err)?;
+        Ok(())
+    };
+    let g0s = |v: Vec<f64>| {
+        let mut v = v;
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        v
+    };
+    let gam = g0s(x.omega.iter().map(|c| c.1).collect());
+    scan(
+        "omega_hooke.png",
+        "G' against omega (Delta = 1, fixed phi, first cycle)",
+        "omega [1/tau]",
+        true,
+        gam.iter()
+            .map(|&g| {
+                (
+                    format!("gamma0 = {g:e}"),
+                    x.omega
+                        .iter()
+                        .filter(|c| c.1 == g)
+                        .map(|c| (c.0, c.2, c.3))
+                        .collect(),
+                )
+            })
+            .collect(),
+    )?;
+    if !x.omega.is_empty() {
+        out.push((
+            "omega_hooke.png".into(),
+            "beyond the paper: G' against omega".into(),
+        ));
+    }
+    let gam = g0s(x.size.iter().map(|c| c.1).collect());
+    scan(
+        "size_hooke.png",
+        "G' against N (Delta = 1, fixed phi, first cycle)",
+        "N",
+        true,
+        gam.iter()
+            .map(|&g| {
+                (
+                    format!("gamma0 = {g:e}"),
+                    x.size
+                        .iter()
+                        .filter(|c| c.1 == g)
+                        .map(|c| (c.0 as f64, c.2, c.3))
+                        .collect(),
+                )
+            })
+            .collect(),
+    )?;
+    if !x.size.is_empty() {
+        out.push((
+            "size_hooke.png".into(),
+            "beyond the paper: G' against N".into(),
+        ));
+    }
+    let mut ks: Vec<u64> = x.cycles.iter().map(|c| c.1).collect();
+    ks.sort();
+    ks.dedup();
+    scan(
+        "cycles_hooke.png",
+        "G' of each cycle against gamma0 (Delta = 1, fixed phi)",
+        "gamma0",
+        true,
+        ks.iter()
+            .map(|&k| {
+                (
+                    format!("cycle {}", k + 1),
+                    x.cycles
+                        .iter()
+                        .filter(|c| c.1 == k)
+                        .map(|c| (c.0, c.2, c.3))
+                        .collect(),
+                )
+            })
+            .collect(),
+    )?;
+    if !x.cycles.is_empty() {
+        out.push((
+            "cycles_hooke.png".into(),
+            "beyond the paper: first-cycle against later-cycle G'".into(),
+        ));
+    }
+    if !x.hessian.is_empty() {
+        let pj = phi_j.unwrap_or(0.0);
+        let xs = |v: f64| if phi_j.is_some() { v - pj } else { v };
+        let mut p = Panel::new(
+            format!(
+                "G' at gamma0 = {:e} and the Hessian G_lr of the same packings",
+                x.hessian[0].4
+            ),
+            if phi_j.is_some() {
+                "phi - phi_J"
+            } else {
+                "phi"
+            },
+            "modulus [k d0^(Delta-2)]",
+        )
+        .log_y()
+        .legend_outside();
+        if phi_j.is_some() {
+            p = p.log_x();
+            p.x_range = decades(x.hessian.iter().map(|h| xs(h.0)));
+        }
+        p.push(
+            Series::points(
+                "G' (MD, first cycle)",
+                x.hessian.iter().map(|h| (xs(h.0), h.2)).collect(),
+            )
+            .with_color(0),
+        );
+        p.push(
+            Series::points(
+                "G_lr (Hessian)",
+                x.hessian.iter().map(|h| (xs(h.0), h.3)).collect(),
+            )
+            .with_color(1),
+        );
+        p.y_range = decades(x.hessian.iter().flat_map(|h| [h.2, h.3]));
+        write_figure(&dir.join("hessian_hooke.png"), &[p], 1, (820, 520)).map_err(fig_err)?;
+        out.push((
+            "hessian_hooke.png".into(),
+            "beyond the paper: G' at the smallest gamma0 against G_lr".into(),
+        ));
+    }
+    Ok(out)
+}
+
+/// G″ beside G′ against γ0, one series per φ (the grid).
+fn loss_figure(l: &LawResult, dir: &Path) -> Result<Option<String>, ReproduceError> {
+    let cells = l.g_cells();
+    if cells.is_empty() {
+        return Ok(None);
+    }
+    let mut phis: Vec<f64> = cells.iter().map(|c| c.0).collect();
+    phis.sort_by(f64::total_cmp);
+    phis.dedup();
+    let mk = |t: &str, yl: &str| Panel::new(t, "gamma0", yl).log_x().log_y().legend_outside();
+    let mut p1 = mk(&format!("G' (Delta = {})", l.delta), "G' [k d0^(Delta-2)]");
+    let mut p2 = mk(
+        &format!("G'' (Delta = {})", l.delta),
+        "G'' [k d0^(Delta-2)]",
+    );
+    for (k, &phi) in phis.iter().enumerate() {
+        let c: Vec<_> = cells.iter().filter(|c| c.0 == phi).collect();
+        p1.push(
+            Series::new(
+                format!("phi = {phi}"),
+                c.iter().filter(|c| c.2 > 0.0).map(|c| (c.1, c.2)).collect(),
+                crate::plot::Style::LinePoints,
+            )
+            .with_color(k),
+        );
+        p2.push(
+            Series::new(
+                format!("phi = {phi}"),
+                c.iter().filter(|c| c.4 > 0.0).map(|c| (c.1, c.4)).collect(),
+                crate::plot::Style::LinePoints,
+            )
+            .with_color(k),
+        );
+    }
+    let xr = decades(cells.iter().map(|c| c.1));
+    let yr = decades(cells.iter().flat_map(|c| [c.2, c.4]));
+    for p in [&mut p1, &mut p2] {
+        p.x_range = xr;
+        p.y_range = yr;
+    }
+    let name = format!("loss_{}.png", law(l.delta));
+    write_figure(&dir.join(&name), &[p1, p2], 2, (760, 520)).map_err(fig_err)?;
+    Ok(Some(name))
+}
+
+/// The report's section on the side sweeps.
+fn extras_section(r: &mut String, x: &Extras, pngs: &[(String, String)]) {
+    let _ = writeln!(
+        r,
+        "## Figs. conf, st_ga, hist, the models, and beyond the paper (Δ = 1)\n"
+    );
+    for m in &x.missing {
+        let _ = writeln!(r, "**Missing** {m}\n");
+    }
+    match &x.conf {
+        Ok(c) => {
+            let _ = writeln!(r, "Fig. conf (broken γ = 0 contacts, nearest dump frame on the loading branch):\n\n| paper's γ | frame's γ | contacts broken | grains that lost one |\n|---|---|---|---|");
+            for (g, got, k) in &c.picks {
+                let b = &c.rows[*k];
+                let _ = writeln!(
+                    r,
+                    "| {g:e} | {got:.3e} | {}/{} = {:.4} | {} of {} |",
+                    b.broken,
+                    b.reference_contacts,
+                    b.fraction_broken(),
+                    b.lost.len(),
+                    b.grains
+                );
+            }
+            let _ = writeln!(r);
+        }
+        Err(e) => {
+            let _ = writeln!(r, "Fig. conf not drawn: {e}\n");
+        }
+    }
+    match &x.st_ga {
+        Ok((phi, g0, g, pts)) => {
+            let smax = pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+            let smin = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+            let _ = writeln!(r, "Fig. st_ga: φ = {phi}, γ0 = {g0:e}, {} samples; S from {} to {} k d0^(Δ−2), G′ = {}.\n", pts.len(), sig(smin), sig(smax), sig(*g));
+        }
+        Err(e) => {
+            let _ = writeln!(r, "Fig. st_ga not drawn: {e}\n");
+        }
+    }
+    match &x.hist {
+        Ok(h) => {
+            let _ = writeln!(r, "Fig. hist (sampled every step; sizes corrected for the loading during each event, G_load from the adjacent branch, and raw):\n\n```\n{}```\n", h.summary());
+        }
+        Err(e) => {
+            let _ = writeln!(r, "Fig. hist not drawn: {e}\n");
+        }
+    }
+    match &x.ep {
+        Ok((src, rep)) => {
+            let _ = writeln!(
+                r,
+                "Elastic–plastic model (Sec. c), {src}:\n\n```\n{}```\n",
+                rep.summary()
+            );
+        }
+        Err(e) => {
+            let _ = writeln!(r, "Elastic–plastic model not evaluated: {e}\n");
+        }
+    }
+    match &x.mf {
+        Ok(v) => {
+            let _ = writeln!(r, "Mean-field model (Appendix B):\n\n```");
+            for m in v {
+                let _ = write!(r, "{}", m.summary());
+            }
+            let _ = writeln!(r, "```\n");
+        }
+        Err(e) => {
+            let _ = writeln!(r, "Mean-field model not run: {e}\n");
+        }
+    }
+    if !x.omega.is_empty() {
+        let _ = writeln!(r, "G′ against ω (first cycle, mean ± s.e. over seeds; the grid's ω included):\n\n| ω [1/τ] | γ0 | G′ | samples |\n|---|---|---|---|");
+        for c in &x.omega {
+            let _ = writeln!(
+                r,
+                "| {:e} | {:e} | {} ± {} | {} |",
+                c.0,
+                c.1,
+                sig(c.2),
+                sig(c.3),
+                c.4
+            );
+        }
+        let mut gs: Vec<f64> = x.omega.iter().map(|c| c.1).collect();
+        gs.sort_by(f64::total_cmp);
+        gs.dedup();
+        for g in gs {
+            let v: Vec<_> = x.omega.iter().filter(|c| c.1 == g).collect();
+            let (lo, hi) = (v.first(), v.last());
+            if let (Some(lo), Some(hi)) = (lo, hi) {
+                if lo.0 != hi.0 {
+                    let z = (hi.2 - lo.2) / (hi.3.powi(2) + lo.3.powi(2)).sqrt();
+                    let _ = writeln!(r, "\nγ0 = {g:e}: G′(ω = {:e}) / G′(ω = {:e}) = {:.3} ({:.1} combined s.e. apart)", hi.0, lo.0, hi.2 / lo.2, z);
+                }
+            }
+        }
+        let _ = writeln!(r);
+    }
+    if !x.size.is_empty() {
+        let _ = writeln!(r, "G′ against N (first cycle; the grid's N included):\n\n| N | γ0 | G′ | samples |\n|---|---|---|---|");
+        for c in &x.size {
+            let _ = writeln!(
+                r,
+                "| {} | {:e} | {} ± {} | {} |",
+                c.0,
+                c.1,
+                sig(c.2),
+                sig(c.3),
+                c.4
+            );
+        }
+        let _ = writeln!(r);
+    }
+    if !x.cycles.is_empty() {
+        let _ = writeln!(r, "G′ per cycle (one packing sheared through consecutive cycles):\n\n| γ0 | cycle | G′ | samples |\n|---|---|---|---|");
+        for c in &x.cycles {
+            let _ = writeln!(
+                r,
+                "| {:e} | {} | {} ± {} | {} |",
+                c.0,
+                c.1 + 1,
+                sig(c.2),
+                sig(c.3),
+                c.4
+            );
+        }
+        let mut gs: Vec<f64> = x.cycles.iter().map(|c| c.0).collect();
+        gs.sort_by(f64::total_cmp);
+        gs.dedup();
+        for g in gs {
+            let v: Vec<_> = x.cycles.iter().filter(|c| c.0 == g).collect();
+            if v.len() >= 2 {
+                let _ = writeln!(
+                    r,
+                    "\nγ0 = {g:e}: G′(cycle 1) / G′(cycle {}) = {:.3}",
+                    v[v.len() - 1].1 + 1,
+                    v[0].2 / v[v.len() - 1].2
+                );
+            }
+        }
+        let _ = writeln!(r);
+    }
+    if !x.hessian.is_empty() {
+        let _ = writeln!(r, "G′ at the smallest γ0 against the Hessian G_lr of the packing that run sheared:\n\n| φ | γ0 | G′ (MD) | G_lr | G′/G_lr |\n|---|---|---|---|---|");
+        for h in &x.hessian {
+            let _ = writeln!(
+                r,
+                "| {} | {:e} | {} | {} | {:.3} |",
+                h.0,
+                h.4,
+                sig(h.2),
+                sig(h.3),
+                h.2 / h.3
+            );
+        }
+        let _ = writeln!(r);
+    }
+    for (f, cap) in pngs {
+        let _ = writeln!(r, "![{cap}]({f})");
+    }
+    let _ = writeln!(r);
 }
 
 /// The PNGs of one law: G against φ − φ_J with the paper's slope guides, the collapse, the
@@ -994,7 +2223,17 @@ mod tests {
         let spc = 314_159u64;
         let fss = (1000 + 4000 + 16000) * 6 * 8 * 4 * spc;
         let grid = 16000 * 5 * 11 * 4 * spc;
-        assert_eq!(Preset::paper().atom_steps().unwrap(), 2 * (fss + grid));
+        // Side sweeps (Δ = 1 only): conf (1 cycle), hist (2 cycles), cycles (3 γ0 × 4 seeds
+        // × 2 cycles), omega (3 γ0 × 4 seeds at ωτ = 1e-3, 1e-2: 31416 and 3142 steps per
+        // cycle), size (3 γ0 × 4 seeds at N = 1000, 4000).
+        let extra = 16000 * spc * 3
+            + 3 * 4 * 16000 * spc * 2
+            + 3 * 4 * 16000 * (31416 + 3142)
+            + 3 * 4 * (1000 + 4000) * spc;
+        assert_eq!(
+            Preset::paper().atom_steps().unwrap(),
+            2 * (fss + grid) + extra
+        );
     }
 
     #[test]
