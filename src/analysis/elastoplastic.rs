@@ -636,7 +636,9 @@ impl EpReport {
         let xs: Vec<f64> = (0..=450)
             .map(|k| 1e-2 * 10f64.powf(k as f64 / 150.0))
             .collect();
-        let mut pf = Panel::new("element modulus F(x), x = s/(G0 gamma0)", "x", "F(x)").log_x();
+        let mut pf = Panel::new("element modulus F(x), x = s/(G0 gamma0)", "x", "F(x)")
+            .log_x()
+            .legend_outside();
         pf.y_range = Some((-0.2, 1.1));
         // The paper's F first, so that the direct F (identical for x < 1) is drawn on top.
         for (i, v) in [(1, FVariant::Paper), (0, FVariant::Direct)] {
@@ -658,8 +660,11 @@ impl EpReport {
             "|G| [k d0^(Delta-2)]",
         )
         .log_x()
-        .log_y();
-        let mut ps = Panel::new("local slope", "gamma0", "d ln|G| / d ln gamma0").log_x();
+        .log_y()
+        .legend_outside();
+        let mut ps = Panel::new("local slope", "gamma0", "d ln|G| / d ln gamma0")
+            .log_x()
+            .legend_outside();
         ps.y_range = Some((-2.0, 1.0));
         for (i, (sc, name)) in [(&self.scan_direct, "direct"), (&self.scan_paper, "paper")]
             .into_iter()
@@ -710,7 +715,7 @@ impl EpReport {
             ));
             let _ = p;
         }
-        write_figure(path, &[pf, pg, ps], 3, (640, 520))?;
+        write_figure(path, &[pf, pg, ps], 1, (900, 480))?;
         Ok(())
     }
 }

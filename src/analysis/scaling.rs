@@ -683,6 +683,16 @@ impl ScalingAnalysis {
     }
 
     pub fn figure(&self, path: &Path) -> Result<(), AnalysisError> {
+        self.figure_with_paper(path, None)
+    }
+
+    /// [`Self::figure`] with the paper's scaling function, Eq. (G_fit) with its B0..B3,
+    /// drawn over the same x range beside ours.
+    pub fn figure_with_paper(
+        &self,
+        path: &Path,
+        paper_b: Option<[f64; 4]>,
+    ) -> Result<(), AnalysisError> {
         let v = &self.fixed.values;
         let mut gam: Vec<f64> = self.data.gamma0.clone();
         gam.sort_by(f64::total_cmp);
@@ -735,6 +745,22 @@ impl ScalingAnalysis {
             )
             .with_color(7),
         );
+        if let Some(b) = paper_b {
+            let mut pv = v.clone();
+            pv[3..7].copy_from_slice(&b);
+            col.push(
+                Series::line(
+                    format!(
+                        "paper's G_fit (B0..B3 = {}, {}, {}, {})",
+                        b[0], b[1], b[2], b[3]
+                    ),
+                    grid.iter()
+                        .map(|&x| (x, ln_scaling_function(&pv, x.ln(), self.opts.base).exp()))
+                        .collect(),
+                )
+                .with_color(6),
+            );
+        }
         if let Ok(c) = &self.c {
             let (cv, _) = c.c();
             let k = c.fit.value("ln_k").exp();

@@ -35,6 +35,9 @@ pub struct ReproduceArgs {
     /// Seeds per cell of the collapse grid only (a documented reduction, >= 1).
     #[arg(long)]
     grid_seeds: Option<u64>,
+    /// Only these N in the finite-size scaling (comma-separated; a documented reduction).
+    #[arg(long, value_delimiter = ',')]
+    fss_n: Option<Vec<u64>>,
     /// Seeds per cell of the Delta = 3/2 collapse grid only (a documented reduction, >= 1).
     #[arg(long)]
     hertz_grid_seeds: Option<u64>,
@@ -83,6 +86,9 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     }
     if let Some(k) = a.hertz_grid_seeds {
         preset = preset.with_hertz_grid_seeds(k)?;
+    }
+    if let Some(ns) = &a.fss_n {
+        preset = preset.with_fss_n(ns)?;
     }
     if let Some(l) = &a.laws {
         preset = preset.with_laws(l)?;
@@ -198,6 +204,10 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     }
     if let Some(k) = a.hertz_grid_seeds {
         cmd += &format!(" --hertz-grid-seeds {k}");
+    }
+    if let Some(ns) = &a.fss_n {
+        let v: Vec<String> = ns.iter().map(u64::to_string).collect();
+        cmd += &format!(" --fss-n {}", v.join(","));
     }
     if let Some(l) = &a.laws {
         cmd += &format!(" --laws {}", l.join(","));

@@ -37,6 +37,8 @@ pub enum ReproduceError {
     Seeds(u64),
     #[error("--p-th {0}: allowed a finite number > 0 [k d0^(Delta-2)]")]
     PTh(f64),
+    #[error("--fss-n {0}: allowed at least two grain numbers >= 4")]
+    FssN(String),
     #[error("--grid-seeds {0}: allowed an integer >= 1")]
     GridSeeds(u64),
     #[error("--laws {0}: allowed hooke, hertz (comma-separated)")]
@@ -235,7 +237,7 @@ impl Preset {
             extra: ExtraPlan {
                 phi: 0.66,
                 gamma0: vec![1e-3, 1e-2, 1e-1],
-                omegas: vec![3e-4, 1e-2],
+                omegas: vec![3e-3, 1e-2],
                 sizes: vec![256, 2000],
                 seeds: 2,
                 cycles: 2,
@@ -243,7 +245,7 @@ impl Preset {
                 conf_strains: [1.2e-4, 4.8e-4, 7.5e-4],
                 snapshot_every: 100,
                 hist: (0.67, 1e-2),
-                hist_cycles: 2,
+                hist_cycles: 1,
                 mf_avalanches: 100_000,
                 hessian_seeds: 3,
             },
@@ -325,11 +327,30 @@ impl Preset {
         }
         if k != self.grid.seeds {
             self.differences.push(format!(
-                "--grid-seeds {k}: {k} seed(s) per (phi, gamma0) cell of the collapse grid (the preset's own: {})",
+                "--grid-seeds {k}: {k} seed(s) per (phi, gamma0) cell of the collapse grid and of the side scans (the preset's own: {})",
                 self.grid.seeds
             ));
         }
         self.grid.seeds = k;
+        // The side scans compare with grid cells: no more seeds than they have.
+        self.extra.seeds = self.extra.seeds.min(k);
+        self.extra.hessian_seeds = self.extra.hessian_seeds.min(k);
+        Ok(self)
+    }
+
+    /// Only these N in the finite-size scaling (a documented reduction; at least two).
+    pub fn with_fss_n(mut self, ns: &[u64]) -> Result<Self, ReproduceError> {
+        if ns.len() < 2 || ns.iter().any(|&n| n < 4) {
+            return Err(ReproduceError::FssN(format!("{ns:?}")));
+        }
+        if ns != self.fss.n.as_slice() {
+            self.differences.push(format!(
+                "--fss-n {}: the finite-size scaling over N = {ns:?} only (the preset's own: {:?})",
+                ns.iter().map(u64::to_string).collect::<Vec<_>>().join(","),
+                self.fss.n
+            ));
+        }
+        self.fss.n = ns.to_vec();
         Ok(self)
     }
 
@@ -1024,6 +1045,8 @@ pub struct Extras {
     /// (φ, seed, G′ at the smallest γ0, G_lr of its packing, γ0).
     pub hessian: Vec<(f64, u64, f64, f64, f64)>,
     pub missing: Vec<String>,
+    /// N of the Fig. hist run.
+    pub hist_n: u64,
 }
 
 fn conf_result(dir: &Path, strains: &[f64; 3]) -> Result<ConfResult, String> {
@@ -1195,6 +1218,7 @@ pub fn analyse_extras(preset: &Preset, out: &Path, grid_rows: &[RunRow]) -> Extr
         Ok(v)
     })();
     let mut cycles = Vec::new();
+    let mut first_cycle: Vec<(f64, f64)> = Vec::new();
     if let Some(d) = folder("cycles_hooke", &mut missing) {
         match sweep_runs(&d) {
             Ok(runs) => {
@@ -1207,6 +1231,13 @@ pub fn analyse_extras(preset: &Preset, out: &Path, grid_rows: &[RunRow]) -> Extr
                         }
                     }
                 }
+                // The first cycle of each is one more sample of the grid's quantity at the
+                // scans' φ (fresh packing, the grid's N and ω): the baseline of the ω and N scans.
+                first_cycle = pts
+                    .iter()
+                    .filter(|((_, k), _)| *k == 0)
+                    .map(|((g0, _), g)| (*g0, *g))
+                    .collect();
                 cycles = cell_means(&pts)
                     .into_iter()
                     .map(|((g0, k), m, se, n)| (g0, k, m, se, n))
@@ -1244,16 +1275,22 @@ pub fn analyse_extras(preset: &Preset, out: &Path, grid_rows: &[RunRow]) -> Extr
             pts.push(((om, r.gamma0), g));
         }
     }
+    for &(g0, g) in &first_cycle {
+        pts.push(((preset.grid.omega, g0), g));
+    }
     let omega = cell_means(&pts)
         .into_iter()
         .map(|((o, g0), m, se, n)| (o, g0, m, se, n))
         .collect();
     let sz_rows = table_rows("size_hooke", &mut missing);
-    let pts: Vec<((u64, f64), f64)> = sz_rows
+    let mut pts: Vec<((u64, f64), f64)> = sz_rows
         .iter()
         .chain(at_phi.iter().copied())
         .filter_map(|r| r.g_storage.map(|g| ((r.n, r.gamma0), g)))
         .collect();
+    for &(g0, g) in &first_cycle {
+        pts.push(((preset.grid.n, g0), g));
+    }
     let size = cell_means(&pts)
         .into_iter()
         .map(|((n, g0), m, se, k)| (n, g0, m, se, k))
@@ -1295,6 +1332,7 @@ pub fn analyse_extras(preset: &Preset, out: &Path, grid_rows: &[RunRow]) -> Extr
         size,
         hessian,
         missing,
+        hist_n: preset.grid.n,
     }
 }
 
@@ -1430,7 +1468,7 @@ pub fn write_report(
     let _ = writeln!(r, "\n## Preparation protocol\n");
     let _ = writeln!(
         r,
-        "{} packings (`preparation.method = \"{}\"`), Δt = {} τ; the appendix's amplitude sequence γ0 = 1, 0.1, 1e-3, 1e-4 (one cosine cycle each at ωτ = {}) on one packing per seed, jammed if P of the last stage > P_th = {:e} k d0^(Δ−2); φ_J and α by Eqs. (f_scale), (F:eq) over N = {:?}, φ = {:?}, {} seeds per cell. Collapse grid: N = {}, ωτ = {}, {} cycle(s) per run (G′ of the first cycle, the paper's choice), φ = {:?}, γ0 = {:?}, {} seeds per cell, each from its own fresh packing. The collapse uses the φ_J measured here, never the paper's.\n",
+        "{} packings (`preparation.method = \"{}\"`), Δt = {} τ; the appendix's amplitude sequence γ0 = 1, 0.1, 1e-3, 1e-4 (one cosine cycle each at ωτ = {}) on one packing per seed, jammed if P > P_th = {:e} k d0^(Δ−2) once the configuration that ends the sequence is FIRE-relaxed; φ_J and α by Eqs. (f_scale), (F:eq) over N = {:?}, φ = {:?}, {} seeds per cell. Collapse grid: N = {}, ωτ = {}, {} cycle(s) per run (G′ of the first cycle, the paper's choice), φ = {:?}, γ0 = {:?}, {} seeds per cell, each from its own fresh packing. The collapse uses the φ_J measured here, never the paper's.\n",
         if preset.preparation == "damped" { "Damped-MD" } else { "FIRE" },
         preset.preparation,
         preset.dt,
@@ -1684,7 +1722,8 @@ fn extra_figures(
             format!("S against gamma, phi = {phi}, gamma0 = {g0:e}, Delta = 1 (G' = {g:.3e})"),
             "gamma",
             "S [k d0^(Delta-2)]",
-        );
+        )
+        .legend_outside();
         p.push(Series::new(
             "S(gamma), first cycle",
             pts.clone(),
@@ -1976,6 +2015,10 @@ fn extras_section(r: &mut String, x: &Extras, pngs: &[(String, String)]) {
     }
     match &x.hist {
         Ok(h) => {
+            if let Ok(f) = &h.corrected.fixed_tau {
+                let sc = f.fit.value("s_c");
+                let _ = writeln!(r, "A drop of one local rearrangement scales as 1/V ∝ 1/N: our s_c × N/16000 (the paper's N) = {} k d0^(Δ−2), against the paper's 1.4e-6 (its A depends on its normalisation and lower cut, which the paper does not state).\n", sig(sc * x.hist_n as f64 / 16000.0));
+            }
             let _ = writeln!(r, "Fig. hist (sampled every step; sizes corrected for the loading during each event, G_load from the adjacent branch, and raw):\n\n```\n{}```\n", h.summary());
         }
         Err(e) => {
@@ -2007,7 +2050,7 @@ fn extras_section(r: &mut String, x: &Extras, pngs: &[(String, String)]) {
         }
     }
     if !x.omega.is_empty() {
-        let _ = writeln!(r, "G′ against ω (first cycle, mean ± s.e. over seeds; the grid's ω included):\n\n| ω [1/τ] | γ0 | G′ | samples |\n|---|---|---|---|");
+        let _ = writeln!(r, "G′ against ω (first cycle, mean ± s.e. over seeds; at the grid's ω the grid's cell and the first cycles of the cycle runs):\n\n| ω [1/τ] | γ0 | G′ | samples |\n|---|---|---|---|");
         for c in &x.omega {
             let _ = writeln!(
                 r,
@@ -2028,14 +2071,25 @@ fn extras_section(r: &mut String, x: &Extras, pngs: &[(String, String)]) {
             if let (Some(lo), Some(hi)) = (lo, hi) {
                 if lo.0 != hi.0 {
                     let z = (hi.2 - lo.2) / (hi.3.powi(2) + lo.3.powi(2)).sqrt();
-                    let _ = writeln!(r, "\nγ0 = {g:e}: G′(ω = {:e}) / G′(ω = {:e}) = {:.3} ({:.1} combined s.e. apart)", hi.0, lo.0, hi.2 / lo.2, z);
+                    let apart = if z.is_finite() {
+                        format!("{z:.1} combined s.e. apart")
+                    } else {
+                        "a single sample on one side: no error estimate".into()
+                    };
+                    let _ = writeln!(
+                        r,
+                        "\nγ0 = {g:e}: G′(ω = {:e}) / G′(ω = {:e}) = {:.3} ({apart})",
+                        hi.0,
+                        lo.0,
+                        hi.2 / lo.2
+                    );
                 }
             }
         }
         let _ = writeln!(r);
     }
     if !x.size.is_empty() {
-        let _ = writeln!(r, "G′ against N (first cycle; the grid's N included):\n\n| N | γ0 | G′ | samples |\n|---|---|---|---|");
+        let _ = writeln!(r, "G′ against N (first cycle; at the grid's N the grid's cell and the first cycles of the cycle runs):\n\n| N | γ0 | G′ | samples |\n|---|---|---|---|");
         for c in &x.size {
             let _ = writeln!(
                 r,
@@ -2109,7 +2163,12 @@ fn figures(l: &LawResult, dir: &Path) -> Result<(), ReproduceError> {
         jamming::figure(&dir.join(format!("f_{lw}.png")), j, &scan)?;
     }
     if let Some(Ok(s)) = &l.scaling {
-        s.figure(&dir.join(format!("G_scale_{lw}.png")))?;
+        let b = if l.delta == 1.0 {
+            [0.39, 1.1, -0.08, -0.008]
+        } else {
+            [0.76, 1.1, -0.089, -0.020]
+        };
+        s.figure_with_paper(&dir.join(format!("G_scale_{lw}.png")), Some(b))?;
     }
     // G′ and G″ against φ − φ_J per γ0 (Fig. G_large), with the paper's slopes: G ∝ (φ−φ_J)^a
     // (a = 1/2 for Δ = 1, a ≈ 1 for Δ = 3/2) at small γ0 and G ∝ (φ−φ_J)^(a+bc) at large γ0.
