@@ -1452,15 +1452,19 @@ pub fn write_report(
         prov.wall_s / 60.0,
         if prov.wall_s <= 1800.0 { "within" } else { "over" }
     );
+    let own = Preset::by_name(preset.name)
+        .and_then(|p| p.atom_steps())
+        .unwrap_or(atom);
     let _ = writeln!(
         r,
-        "| shear atom-steps | {atom:.3e} (preparation not included) |",
-        atom = atom as f64
+        "| shear atom-steps | {:.3e} as run (preparation not included); the preset without reductions: {:.3e} |",
+        atom as f64, own as f64
     );
     let _ = writeln!(
         r,
-        "| idle estimate | {:.1} min of shear on 2 cores at {IDLE_SPEED:.0e} atom-steps/s per core (an earlier measurement on an idle core of this machine, not measured in this run) |",
-        atom as f64 / (2.0 * IDLE_SPEED) / 60.0
+        "| idle estimate | shear alone on 2 cores at {IDLE_SPEED:.0e} atom-steps/s per core (an earlier measurement on an idle core of this machine, not measured in this run): {:.1} min as run, {:.1} min without reductions |",
+        atom as f64 / (2.0 * IDLE_SPEED) / 60.0,
+        own as f64 / (2.0 * IDLE_SPEED) / 60.0
     );
     for (k, d) in prov.wall_detail.iter().enumerate() {
         let _ = writeln!(r, "| invocation {} | {d} |", k + 1);
@@ -1784,17 +1788,13 @@ fn extra_figures(
         p.y_range = decades(series.iter().flat_map(|s| s.1.iter().map(|q| q.1)));
         for (k, (lab, pts)) in series.into_iter().enumerate() {
             p.push(
-                Series::new(
-                    lab,
-                    pts.iter().map(|q| (q.0, q.1)).collect(),
-                    Style::LinePoints,
-                )
-                .with_errors(
-                    pts.iter()
-                        .map(|q| if q.2.is_finite() { q.2 } else { 0.0 })
-                        .collect(),
-                )
-                .with_color(k),
+                Series::new(lab, pts.iter().map(|q| (q.0, q.1)).collect(), Style::Points)
+                    .with_errors(
+                        pts.iter()
+                            .map(|q| if q.2.is_finite() { q.2 } else { 0.0 })
+                            .collect(),
+                    )
+                    .with_color(k),
             );
         }
         write_figure(&dir.join(name), &[p], 1, (820, 520)).map_err(fig_err)?;
