@@ -23,28 +23,37 @@ fn one_to_four_threads_and_a_resume_give_identical_bytes() {
     std::fs::write(&scene, SCENE).unwrap();
     let mut outs = Vec::new();
     for threads in 1..=4u32 {
-        let out = dir.path().join(format!("out{threads}"));
-        let o = bin()
-            .env("RAYON_NUM_THREADS", threads.to_string())
-            .args([
-                "run",
-                scene.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let s: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+        // On a loaded machine a pool thread may get no CPU while another steals every
+        // task; such a run proves nothing about the split and is repeated (up to 4 runs;
+        // every run's bytes are compared below).
+        for attempt in 0..4 {
+            let out = dir.path().join(format!("out{threads}_{attempt}"));
+            let o = bin()
+                .env("RAYON_NUM_THREADS", threads.to_string())
+                .args([
+                    "run",
+                    scene.to_str().unwrap(),
+                    "--out",
+                    out.to_str().unwrap(),
+                ])
+                .output()
                 .unwrap();
-        let seen = s["timing"]["workers_seen"].as_u64().unwrap();
-        println!("{threads} threads: {seen} pool threads ran chunks");
-        assert_eq!(s["timing"]["threads"].as_u64(), Some(threads as u64));
-        if threads > 1 {
-            assert!(seen >= 2, "{threads} threads, but only {seen} ran chunks");
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            let s: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                    .unwrap();
+            let seen = s["timing"]["workers_seen"].as_u64().unwrap();
+            println!("{threads} threads, run {attempt}: {seen} pool threads ran chunks");
+            assert_eq!(s["timing"]["threads"].as_u64(), Some(threads as u64));
+            outs.push(out);
+            if threads == 1 || seen >= 2 {
+                break;
+            }
+            assert!(
+                attempt < 3,
+                "{threads} threads, but only {seen} ran chunks in 4 runs"
+            );
         }
-        outs.push(out);
     }
     // Killed after the shear has begun, resumed on 3 threads.
     let killed = dir.path().join("killed");
