@@ -119,7 +119,9 @@ pub struct AccuracyCfg {
 pub const LAMMPS: &str = "LAMMPS";
 
 impl AccuracyCfg {
-    /// The full study (N = 1000, ωτ = 1e-3; about 2 hours here).
+    /// The full study (N = 1000, ωτ = 1e-3). Not run here: it has 20× the steps of
+    /// the committed ωτ = 2e-2 study (793 s on one thread, plastic runs for one (Δ, φ)),
+    /// so about 4.5 hours for its elastic part alone, over the 2-hour budget.
     pub fn full() -> Self {
         Self {
             n: 1000,

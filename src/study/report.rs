@@ -109,7 +109,7 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
         "Regenerate: `granshear study accuracy` and `granshear study stability` (each rewrites its JSON here and \
          this report; `granshear study report` redraws from the JSON). Without options they run the issue's full \
          study: accuracy at N = 1000, ωτ = 1e-3, Δt ∈ {{0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3}}, Δ ∈ {{1, 3/2}}, \
-         φ ∈ {{0.66, 0.70}}; stability at N = 1000 over the whole (Δ, φ, η) grid with 1e5 steps at rest. `--small` is the \
+         φ ∈ {{0.66, 0.70}} (20× the steps of the ωτ = 2e-2 study below: hours, not run here); stability at N = 1000 over the whole (Δ, φ, η) grid with 1e5 steps at rest. `--small` is the \
          test suite's version; each section below names the command that produced it.\n\n\
          `granshear study cost` adds G′ against N and ω beside the Hessian G_lr, the skin against time and FIRE \
          against damped preparation.\n"
