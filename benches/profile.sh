@@ -9,29 +9,15 @@
 # evaluation, the neighbour builds and the rebuild test. Needs valgrind (apt install valgrind).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=benches/common.sh
+source benches/common.sh
 N=${N:-4000}
 OUT=${OUT:-benches/results/profile.md}
 work=${WORK:-$(mktemp -d)}
 mkdir -p "$work" "$(dirname "$OUT")"
 omega=$(awk 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (2000 * 0.2) }')
 first_bin=${1#*=}
-if [[ ! -f $work/lmp/packing.data ]]; then
-    cat >"$work/prep.toml" <<TOML
-name = "bench"
-n = $N
-phi = 0.66
-seed = 1
-[preparation]
-method = "damped"
-drag = 0.01
-[neighbor]
-skin = 0.1
-[[stage]]
-gamma0 = 1e-2
-omega = $omega
-TOML
-    "$first_bin" lammps export "$work/prep.toml" --out "$work/lmp" >/dev/null
-fi
+bench_packing "$first_bin" "$N" "$work" "$omega"
 for integ in sllod lammps; do
     cat >"$work/$integ.toml" <<TOML
 name = "profile"

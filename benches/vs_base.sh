@@ -9,6 +9,8 @@
 # (OUT) for BENCHMARKS.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=benches/common.sh
+source benches/common.sh
 N=${N:-16000}
 CYCLES=${CYCLES:-4}
 REPEAT=${REPEAT:-5}
@@ -20,23 +22,7 @@ mkdir -p "$work" "$(dirname "$OUT")"
 omega=$(awk 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (2000 * 0.2) }')
 first=${1%%=*}
 first_bin=${1#*=}
-if [[ ! -f $work/lmp/packing.data ]]; then
-    cat >"$work/prep.toml" <<TOML
-name = "bench"
-n = $N
-phi = 0.66
-seed = 1
-[preparation]
-method = "damped"
-drag = 0.01
-[neighbor]
-skin = 0.1
-[[stage]]
-gamma0 = 1e-2
-omega = $omega
-TOML
-    "$first_bin" lammps export "$work/prep.toml" --out "$work/lmp" >/dev/null
-fi
+bench_packing "$first_bin" "$N" "$work" "$omega"
 cat >"$work/run.toml" <<TOML
 name = "bench"
 integrator = "$INTEGRATOR"

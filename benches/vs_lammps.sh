@@ -32,6 +32,8 @@
 #        for orders of magnitude longer than the work)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=benches/common.sh
+source benches/common.sh
 REPEAT=${REPEAT:-3}
 MIN_S=${MIN_S:-10}
 SIZES=${SIZES:-1000 4000 16000}
@@ -152,21 +154,7 @@ for n in $SIZES; do
     d="$work/n$n"
     mkdir -p "$d"
     if [[ ! -f $d/lmp/packing.data ]]; then
-        cat >"$d/prep.toml" <<TOML
-name = "bench"
-n = $n
-phi = 0.66
-seed = 1
-[preparation]
-method = "damped"
-drag = 0.01
-[neighbor]
-skin = 0.1
-[[stage]]
-gamma0 = 1e-2
-omega = $omega
-TOML
-        "$GS" lammps export "$d/prep.toml" --out "$d/lmp" >/dev/null
+        bench_packing "$GS" "$n" "$d" "$omega"
         # gran/hooke with the same law: kn = 1, no tangential force, m_eff gamma_n = 1.
         { grep -E '^set type' "$d/lmp/coeffs.in"
           echo "pair_style gran/hooke 1.0 0.0 2.0 0.0 0.0 0"

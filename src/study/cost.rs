@@ -19,13 +19,11 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::plastic::MeanSe;
-use super::{measure_cycle, StudyError, MIX};
-use crate::md::contact::Normal;
+use super::{measure_cycle, packing_by, StudyError};
 use crate::md::engine::Engine;
-use crate::md::forces::ForceField;
 use crate::modulus::{linear_response, ModulusParams};
-use crate::prep::{random_system, relax, Relaxer};
-use crate::run::scene::{IntegratorKind, Preparation};
+use crate::prep::Relaxer;
+use crate::run::scene::IntegratorKind;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CostCfg {
@@ -121,37 +119,11 @@ pub struct CostResult {
     pub provenance: String,
 }
 
-fn law(delta: f64) -> Result<Normal, StudyError> {
-    Normal::from_delta(delta).ok_or_else(|| StudyError::Prep(format!("Delta {delta}")))
-}
-
-fn prepared(
-    n: usize,
-    phi: f64,
-    delta: f64,
-    seed: u64,
-    how: Relaxer,
-) -> Result<(Engine, crate::prep::PrepReport), StudyError> {
-    let sys = random_system(n, phi, &MIX, seed);
-    let mut eng = Engine::new(sys, ForceField::paper(law(delta)?, 1.0, 1.0), 0.2);
-    let prep = Preparation {
-        drag: if matches!(how, Relaxer::Damped) {
-            0.01
-        } else {
-            0.0
-        },
-        ..Preparation::default()
-    };
-    let rep =
-        relax(&mut eng, how, &prep, 0.2, |_, _| {}).map_err(|e| StudyError::Prep(e.to_string()))?;
-    Ok((eng, rep))
-}
-
 /// G′ (MD, sllod) and G_lr (Hessian) over the seeds at (n, ω).
 fn size_point(cfg: &CostCfg, n: usize, omega: f64) -> Result<SizePoint, StudyError> {
     let (mut g, mut lr, mut rel, mut md_s, mut h_s) = (vec![], vec![], vec![], 0.0, 0.0);
     for seed in 1..=cfg.seeds {
-        let (eng, _) = prepared(n, cfg.phi, cfg.delta, seed, Relaxer::Fire)?;
+        let (eng, _) = packing_by(n, cfg.phi, cfg.delta, 1.0, seed, Relaxer::Fire)?;
         let (g1, _, _, wall) =
             measure_cycle(&eng, IntegratorKind::Sllod, cfg.dt, cfg.gamma0, omega)?;
         md_s += 2.0 * wall;
@@ -198,7 +170,7 @@ pub fn cost(cfg: &CostCfg, log: &mut dyn FnMut(String)) -> Result<CostResult, St
         omegas.push(p);
     }
     let mut skins = Vec::new();
-    let (packed, _) = prepared(cfg.n, cfg.phi, cfg.delta, 1, Relaxer::Fire)?;
+    let (packed, _) = packing_by(cfg.n, cfg.phi, cfg.delta, 1.0, 1, Relaxer::Fire)?;
     for &skin in &cfg.skins {
         let eng = Engine::new(packed.sys.clone(), packed.ff.clone(), skin);
         let (g1, _, p, wall, builds) =
@@ -218,7 +190,7 @@ pub fn cost(cfg: &CostCfg, log: &mut dyn FnMut(String)) -> Result<CostResult, St
     for (name, how) in [("fire", Relaxer::Fire), ("damped", Relaxer::Damped)] {
         let (mut w, mut st, mut pr, mut z, mut g) = (vec![], vec![], vec![], vec![], vec![]);
         for seed in 1..=cfg.seeds {
-            let (eng, rep) = prepared(cfg.n, cfg.phi, cfg.delta, seed, how)?;
+            let (eng, rep) = packing_by(cfg.n, cfg.phi, cfg.delta, 1.0, seed, how)?;
             let (g1, _, _, _) =
                 measure_cycle(&eng, IntegratorKind::Sllod, cfg.dt, cfg.gamma0, cfg.omega)?;
             w.push(rep.wall_s);

@@ -31,7 +31,9 @@ use serde::{Deserialize, Serialize};
 use crate::md::contact::Normal;
 use crate::md::engine::Engine;
 use crate::md::forces::ForceField;
-use crate::md::integrate::{AtRest, LammpsVerlet, SllodLeapfrog, Stepper, TrapezoidLeapfrog};
+use crate::md::integrate::{
+    AtRest, LammpsVerlet, SllodLeapfrog, Stepper, StrainPath, TrapezoidLeapfrog,
+};
 use crate::prep::{random_system, relax};
 use crate::run::scene::{IntegratorKind, Preparation};
 use crate::shear::cycles::CycleAccumulator;
@@ -43,7 +45,7 @@ thread_local! {
 }
 
 /// The default four-species mix of the scenes.
-pub(crate) const MIX: [f64; 4] = [0.7, 0.8, 0.9, 1.0];
+const MIX: [f64; 4] = [0.7, 0.8, 0.9, 1.0];
 
 #[derive(Debug, thiserror::Error)]
 pub enum StudyError {
@@ -79,12 +81,17 @@ pub fn method_name(m: IntegratorKind) -> &'static str {
     }
 }
 
-pub(crate) fn stepper(m: IntegratorKind) -> Stepper {
-    match m {
+/// The integrator of method `m`, with `eng` put in the momentum frame it steps in.
+pub(crate) fn stepper(m: IntegratorKind, eng: &mut Engine, sched: &impl StrainPath) -> Stepper {
+    let st = match m {
         IntegratorKind::Sllod => Stepper::Sllod(SllodLeapfrog::new()),
         IntegratorKind::Lammps => Stepper::Lammps(LammpsVerlet::new(true)),
         IntegratorKind::Trapezoid => Stepper::Trapezoid(TrapezoidLeapfrog::new()),
+    };
+    if let Stepper::Lammps(_) = st {
+        LammpsVerlet::to_lab_frame(eng, sched);
     }
+    st
 }
 
 /// The accuracy study's parameters.
@@ -181,6 +188,34 @@ pub struct AccuracyPoint {
     pub cg_per_step: f64,
 }
 
+impl AccuracyPoint {
+    /// A run's point: (G′, G″, P, wall per cycle) against the reference (G′, G″, P).
+    fn new(
+        method: &str,
+        (delta, phi, dt): (f64, f64, f64),
+        (g_storage, g_loss, pressure, wall_per_cycle): (f64, f64, f64, f64),
+        (rg1, rg2, rp): (f64, f64, f64),
+        cg_per_step: f64,
+    ) -> Self {
+        let rel = |a: f64, b: f64| ((a - b) / b).abs();
+        Self {
+            method: method.into(),
+            delta,
+            phi,
+            dt,
+            g_storage,
+            g_loss,
+            pressure,
+            err_g_storage: rel(g_storage, rg1),
+            err_g_loss: rel(g_loss, rg2),
+            err_pressure: rel(pressure, rp),
+            wall_per_cycle,
+            finite: g_storage.is_finite(),
+            cg_per_step,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct AccuracyResult {
     pub cfg: AccuracyCfg,
@@ -208,19 +243,34 @@ pub struct AccuracyResult {
 
 /// A FIRE-relaxed packing (k = 1, η = `eta`).
 pub fn packing(n: usize, phi: f64, delta: f64, eta: f64, seed: u64) -> Result<Engine, StudyError> {
+    Ok(packing_by(n, phi, delta, eta, seed, crate::prep::Relaxer::Fire)?.0)
+}
+
+/// A packing relaxed by `how` from the random placement of `seed` (k = 1, η = `eta`;
+/// damped relaxation with the scenes' drag 0.01), and the relaxation's report.
+pub fn packing_by(
+    n: usize,
+    phi: f64,
+    delta: f64,
+    eta: f64,
+    seed: u64,
+    how: crate::prep::Relaxer,
+) -> Result<(Engine, crate::prep::PrepReport), StudyError> {
     let law =
         Normal::from_delta(delta).ok_or_else(|| StudyError::Prep(format!("Delta {delta}")))?;
     let sys = random_system(n, phi, &MIX, seed);
     let mut eng = Engine::new(sys, ForceField::paper(law, 1.0, eta), 0.2);
-    relax(
-        &mut eng,
-        crate::prep::Relaxer::Fire,
-        &Preparation::default(),
-        0.2,
-        |_, _| {},
-    )
-    .map_err(|e| StudyError::Prep(e.to_string()))?;
-    Ok(eng)
+    let prep = Preparation {
+        drag: if matches!(how, crate::prep::Relaxer::Damped) {
+            0.01
+        } else {
+            0.0
+        },
+        ..Preparation::default()
+    };
+    let rep =
+        relax(&mut eng, how, &prep, 0.2, |_, _| {}).map_err(|e| StudyError::Prep(e.to_string()))?;
+    Ok((eng, rep))
 }
 
 /// (G′, G″, P of the measured cycle, wall seconds per cycle) of one warm-up + one measured
@@ -255,10 +305,7 @@ pub fn measure_cycles(
             warmup: 0,
         }],
     );
-    let mut st = stepper(m);
-    if let Stepper::Lammps(_) = st {
-        LammpsVerlet::to_lab_frame(&mut eng, &sched);
-    }
+    let mut st = stepper(m, &mut eng, &sched);
     let mut acc = CycleAccumulator::new(0, &sched.stages[0], dt);
     let mut last = None;
     let t0 = Instant::now();
@@ -319,24 +366,16 @@ pub fn accuracy(
             for m in METHODS {
                 for &dt in &cfg.dts {
                     CG_PER_STEP.with(|c| c.set(0.0));
-                    let (g1, g2, p, wall) = measure_cycle(&packed, m, dt, cfg.gamma0, cfg.omega)?;
+                    let run = measure_cycle(&packed, m, dt, cfg.gamma0, cfg.omega)?;
                     let cg = CG_PER_STEP.with(|c| c.get());
-                    let rel = |a: f64, b: f64| ((a - b) / b).abs();
-                    let pt = AccuracyPoint {
-                        method: method_name(m).into(),
-                        delta,
-                        phi,
-                        dt,
-                        g_storage: g1,
-                        g_loss: g2,
-                        pressure: p,
-                        err_g_storage: rel(g1, rg1),
-                        err_g_loss: rel(g2, rg2),
-                        err_pressure: rel(p, rp),
-                        wall_per_cycle: wall,
-                        finite: g1.is_finite(),
-                        cg_per_step: cg,
-                    };
+                    let pt = AccuracyPoint::new(
+                        method_name(m),
+                        (delta, phi, dt),
+                        run,
+                        (rg1, rg2, rp),
+                        cg,
+                    );
+                    let (g1, g2, p, wall) = run;
                     log(format!(
                         "  {} dt {dt}: G' {g1:.6e} ({:.2e}) G'' {g2:.6e} ({:.2e}) P {p:.6e} ({:.2e}), {wall:.3} s/cycle, CG {cg:.1}/step",
                         pt.method, pt.err_g_storage, pt.err_g_loss, pt.err_pressure
@@ -354,24 +393,9 @@ pub fn accuracy(
                     &work.join(format!("d{delta}_phi{phi}")),
                 )?;
                 for &dt in &cfg.dts {
-                    let (g1, g2, p, wall) =
-                        lammps::measure_cycle(&lp, lmp, dt, cfg.gamma0, cfg.omega)?;
-                    let rel = |a: f64, b: f64| ((a - b) / b).abs();
-                    let pt = AccuracyPoint {
-                        method: LAMMPS.into(),
-                        delta,
-                        phi,
-                        dt,
-                        g_storage: g1,
-                        g_loss: g2,
-                        pressure: p,
-                        err_g_storage: rel(g1, rg1),
-                        err_g_loss: rel(g2, rg2),
-                        err_pressure: rel(p, rp),
-                        wall_per_cycle: wall,
-                        finite: g1.is_finite(),
-                        cg_per_step: 0.0,
-                    };
+                    let run = lammps::measure_cycle(&lp, lmp, dt, cfg.gamma0, cfg.omega)?;
+                    let pt = AccuracyPoint::new(LAMMPS, (delta, phi, dt), run, (rg1, rg2, rp), 0.0);
+                    let (g1, g2, p, wall) = run;
                     log(format!(
                         "  {LAMMPS} dt {dt}: G' {g1:.6e} ({:.2e}) G'' {g2:.6e} ({:.2e}) P {p:.6e} ({:.2e}), {wall:.3} s/cycle (loop time)",
                         pt.err_g_storage, pt.err_g_loss, pt.err_pressure
@@ -556,10 +580,7 @@ pub fn stays_at_rest(
         .map(|p| p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
         .sum::<f64>();
     let sched = AtRest { dt };
-    let mut st = stepper(m);
-    if let Stepper::Lammps(_) = st {
-        LammpsVerlet::to_lab_frame(&mut eng, &sched);
-    }
+    let mut st = stepper(m, &mut eng, &sched);
     for n in 0..steps {
         let o = st.step(&mut eng, &sched, n)?;
         if !o.kinetic_energy().is_finite() || o.pair.max_overlap > 0.3 {

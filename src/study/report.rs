@@ -323,42 +323,20 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
         (560, 420),
     )?;
     let mut panels = Vec::new();
-    let mut pe = Panel::new("two-grain restitution e(dt)", "dt [tau]", "e").log_x();
-    for (k, m) in METHODS.iter().enumerate() {
-        let rs: Vec<_> = a
-            .restitution
-            .iter()
-            .filter(|r| r.method == method_name(*m))
-            .collect();
-        pe.push(
-            Series::new(
-                format!("{} mean", method_name(*m)),
-                rs.iter().map(|r| (r.dt, r.mean)).collect(),
-                Style::LinePoints,
-            )
-            .with_color(k),
-        );
-        pe.push(
-            Series::new(
-                format!("{} band", method_name(*m)),
-                rs.iter().map(|r| (r.dt, 0.5 * (r.min + r.max))).collect(),
-                Style::Points,
-            )
-            .with_errors(rs.iter().map(|r| 0.5 * (r.max - r.min)).collect())
-            .with_color(k),
-        );
-    }
-    let dts: Vec<f64> = a.restitution.iter().map(|r| r.dt).collect();
-    let (lo, hi) = dts
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(l, h), &d| (l.min(d), h.max(d)));
-    pe.push(Series::guide("exp(-pi)", vec![(lo, exact), (hi, exact)]));
-    // Headroom above the data for the legend (drawn at the upper right).
-    let top = a.restitution.iter().map(|r| r.max).fold(exact, f64::max);
-    pe.y_range = Some((0.0, 1.6 * top));
-    panels.push(pe);
+    panels.push(restitution_panel(
+        "two-grain restitution e(dt)".into(),
+        &a.restitution,
+        ("exp(-pi)", exact),
+    ));
     if !a.hertz_restitution.is_empty() {
-        panels.push(hertz_panel(a));
+        panels.push(restitution_panel(
+            format!(
+                "Hertz two-grain restitution, v0 = {}",
+                super::two_grain::HERTZ_V0
+            ),
+            &a.hertz_restitution,
+            ("converged (dt = 1e-3)", a.hertz_reference),
+        ));
     }
     write_figure(
         &dir.join("figures").join("restitution.png"),
@@ -375,17 +353,16 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
     Ok(())
 }
 
-fn hertz_panel(a: &AccuracyResult) -> Panel {
-    let v0 = super::two_grain::HERTZ_V0;
-    let mut pe = Panel::new(
-        format!("Hertz two-grain restitution, v0 = {v0}"),
-        "dt [tau]",
-        "e",
-    )
-    .log_x();
+/// e(Δt) per scheme: the phase-averaged mean as a line, the band over onset phases as bars
+/// (phases that stuck are left out of both), and the exact or converged value as a guide.
+fn restitution_panel(
+    title: String,
+    all: &[super::Restitution],
+    (label, exact): (&str, f64),
+) -> Panel {
+    let mut pe = Panel::new(title, "dt [tau]", "e").log_x();
     for (k, m) in METHODS.iter().enumerate() {
-        let rs: Vec<_> = a
-            .hertz_restitution
+        let rs: Vec<_> = all
             .iter()
             .filter(|r| r.method == method_name(*m) && r.mean.is_finite())
             .collect();
@@ -407,23 +384,16 @@ fn hertz_panel(a: &AccuracyResult) -> Panel {
             .with_color(k),
         );
     }
-    let (lo, hi) = a
-        .hertz_restitution
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(l, h), r| {
-            (l.min(r.dt), h.max(r.dt))
-        });
-    let e = a.hertz_reference;
-    pe.push(Series::guide(
-        "converged (dt = 1e-3)",
-        vec![(lo, e), (hi, e)],
-    ));
-    let top = a
-        .hertz_restitution
+    let (lo, hi) = all.iter().fold((f64::INFINITY, 0.0f64), |(l, h), r| {
+        (l.min(r.dt), h.max(r.dt))
+    });
+    pe.push(Series::guide(label, vec![(lo, exact), (hi, exact)]));
+    // Headroom above the data for the legend (drawn at the upper right).
+    let top = all
         .iter()
         .map(|r| r.max)
         .filter(|x| x.is_finite())
-        .fold(e, f64::max);
+        .fold(exact, f64::max);
     pe.y_range = Some((0.0, 1.6 * top));
     pe
 }
@@ -600,60 +570,62 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
     let _ = writeln!(md, "\n![plastic amplitude](figures/plastic.png)\n");
     let names = method_names(a);
     let mut panels = Vec::new();
-    for &delta in &c.laws {
-        for &phi in &c.phis {
-            for (q, name) in [(0, "G'"), (1, "G''"), (2, "P")] {
-                let mut pan = Panel::new(
-                    format!(
-                        "gamma0 = {}: {name}, Delta = {delta}, phi = {phi}",
-                        c.plastic_gamma0
-                    ),
-                    "wall time per cycle [s]",
-                    format!("|<{name}> - <{name}>_ref| / <{name}>_ref"),
-                )
-                .log_x()
-                .log_y();
-                let here: Vec<&super::PlasticPoint> = a
-                    .plastic
-                    .iter()
-                    .filter(|p| {
-                        p.delta == delta && p.phi == phi && p.err[q] > 0.0 && p.err[q] < 0.5
-                    })
-                    .collect();
-                for (k, m) in names.iter().enumerate() {
-                    let ps: Vec<_> = here.iter().filter(|p| p.method == *m).collect();
-                    pan.push(
-                        Series::new(
-                            *m,
-                            ps.iter().map(|p| (p.wall_per_cycle, p.err[q])).collect(),
-                            Style::LinePoints,
-                        )
-                        .with_color(k),
-                    );
-                    pan.push(
-                        Series::new(
-                            if k == 0 { "floor (combined s.e.)" } else { "" },
-                            ps.iter().map(|p| (p.wall_per_cycle, p.floor[q])).collect(),
-                            Style::Points,
-                        )
-                        .with_color(k),
-                    );
-                }
-                let vals: Vec<f64> = here
-                    .iter()
-                    .flat_map(|p| [p.err[q], p.floor[q]])
-                    .filter(|x| *x > 0.0 && x.is_finite())
-                    .collect();
-                if !vals.is_empty() {
-                    let lo = vals.iter().cloned().fold(f64::INFINITY, f64::min);
-                    let hi = vals.iter().cloned().fold(0.0, f64::max);
-                    pan.y_range = Some((
-                        10f64.powf(lo.log10().floor()) * 0.999_999,
-                        10f64.powf(hi.log10().ceil() + 2.0) * 1.000_001,
-                    ));
-                }
-                panels.push(pan);
+    // One row per (Δ, φ) that has plastic runs (`--plastic-phi/--plastic-delta` may pick a few).
+    let cells: Vec<(f64, f64)> = a
+        .plastic_reference
+        .iter()
+        .map(|r| (r.delta, r.phi))
+        .collect();
+    for &(delta, phi) in &cells {
+        for (q, name) in [(0, "G'"), (1, "G''"), (2, "P")] {
+            let mut pan = Panel::new(
+                format!(
+                    "gamma0 = {}: {name}, Delta = {delta}, phi = {phi}",
+                    c.plastic_gamma0
+                ),
+                "wall time per cycle [s]",
+                format!("|<{name}> - <{name}>_ref| / <{name}>_ref"),
+            )
+            .log_x()
+            .log_y();
+            let here: Vec<&super::PlasticPoint> = a
+                .plastic
+                .iter()
+                .filter(|p| p.delta == delta && p.phi == phi && p.err[q] > 0.0 && p.err[q] < 0.5)
+                .collect();
+            for (k, m) in names.iter().enumerate() {
+                let ps: Vec<_> = here.iter().filter(|p| p.method == *m).collect();
+                pan.push(
+                    Series::new(
+                        *m,
+                        ps.iter().map(|p| (p.wall_per_cycle, p.err[q])).collect(),
+                        Style::LinePoints,
+                    )
+                    .with_color(k),
+                );
+                pan.push(
+                    Series::new(
+                        if k == 0 { "floor (combined s.e.)" } else { "" },
+                        ps.iter().map(|p| (p.wall_per_cycle, p.floor[q])).collect(),
+                        Style::Points,
+                    )
+                    .with_color(k),
+                );
             }
+            let vals: Vec<f64> = here
+                .iter()
+                .flat_map(|p| [p.err[q], p.floor[q]])
+                .filter(|x| *x > 0.0 && x.is_finite())
+                .collect();
+            if !vals.is_empty() {
+                let lo = vals.iter().cloned().fold(f64::INFINITY, f64::min);
+                let hi = vals.iter().cloned().fold(0.0, f64::max);
+                pan.y_range = Some((
+                    10f64.powf(lo.log10().floor()) * 0.999_999,
+                    10f64.powf(hi.log10().ceil() + 2.0) * 1.000_001,
+                ));
+            }
+            panels.push(pan);
         }
     }
     write_figure(
@@ -774,7 +746,11 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
                 if !sh.is_empty() {
                     pan.push(
                         Series::new(
-                            format!("sheared, completes D={delta} phi={phi}"),
+                            if col == 0 {
+                                "sheared run completes (colour as measured)"
+                            } else {
+                                ""
+                            },
                             sh,
                             Style::Points,
                         )
@@ -796,9 +772,10 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
             .iter()
             .map(|p| p.dt_unstable.max(p.dt_bound))
             .fold(0.0, f64::max);
+        // Three decades of headroom: the legend (upper right) sits there.
         pan.y_range = Some((
             10f64.powf(lo.log10().floor()) * 0.999_999,
-            10f64.powf(hi.log10().ceil() + 2.0) * 1.000_001,
+            10f64.powf(hi.log10().ceil() + 3.0) * 1.000_001,
         ));
         panels.push(pan);
     }

@@ -20,7 +20,7 @@ use super::{method_name, stepper, StudyError};
 use crate::md::contact::Normal;
 use crate::md::engine::Engine;
 use crate::md::forces::ForceField;
-use crate::md::integrate::{AtRest, LammpsVerlet, Stepper};
+use crate::md::integrate::AtRest;
 use crate::md::space::LeBox;
 use crate::md::system::{MomentumFrame, System};
 use crate::run::scene::IntegratorKind;
@@ -43,14 +43,6 @@ fn two_grains(law: Normal, d: f64, eta: f64, gap: f64, v0: f64) -> Engine {
         mass: 1.0,
     };
     Engine::new(sys, ForceField::paper(law, 1.0, eta), 0.2)
-}
-
-fn start(m: IntegratorKind, eng: &mut Engine, sched: &AtRest) -> Stepper {
-    let st = stepper(m);
-    if let Stepper::Lammps(_) = st {
-        LammpsVerlet::to_lab_frame(eng, sched);
-    }
-    st
 }
 
 /// Two-grain restitution of one scheme at one Δt: the mean and band over onset phases.
@@ -80,7 +72,7 @@ fn one_collision(
 ) -> Result<f64, StudyError> {
     let mut eng = two_grains(law, d, 1.0, gap, v0);
     let sched = AtRest { dt };
-    let mut st = start(m, &mut eng, &sched);
+    let mut st = stepper(m, &mut eng, &sched);
     let mut touched = false;
     let max = ((gap / v0 + t_max) / dt) as u64;
     for n in 0..max {
@@ -170,7 +162,7 @@ pub fn hertz_creep(m: IntegratorKind, dt: f64, v0: f64, t_end: f64) -> Result<Cr
     let eta = 1.0;
     let mut eng = two_grains(Normal::Hertz, 1.0, eta, 0.01, v0);
     let sched = AtRest { dt };
-    let mut st = start(m, &mut eng, &sched);
+    let mut st = stepper(m, &mut eng, &sched);
     let steps = (t_end / dt).round() as u64;
     let mut samples = Vec::new();
     let mut next = 1.0;
