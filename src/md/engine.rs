@@ -3,7 +3,7 @@
 //! loop. Keeping these together means a driver asks for forces with one call and the
 //! neighbour-list bookkeeping (rebuild test, wrap) happens in one place.
 
-use crate::md::forces::{self, Dashpot, Detail, ForceField, ForceWorkspace, PairSums};
+use crate::md::forces::{self, Dashpot, Detail, ForceField, ForceWorkspace, KernelPath, PairSums};
 use crate::md::neighbor::{NeighborError, NeighborList};
 use crate::md::system::System;
 
@@ -33,6 +33,9 @@ pub struct Engine {
     /// What the next force evaluations compute (`forces::Detail`): full by default; the
     /// step loop asks for lean evaluations between sample steps.
     pub detail: Detail,
+    /// Which pair loop the force evaluations may use (`forces::KernelPath`; the same bits
+    /// either way).
+    pub kernel: KernelPath,
     ws: ForceWorkspace,
 }
 
@@ -47,6 +50,7 @@ impl Engine {
             force: vec![[0.0; 3]; n],
             offset0,
             detail: Detail::Full,
+            kernel: KernelPath::default(),
             ws: ForceWorkspace::default(),
         }
     }
@@ -84,6 +88,7 @@ impl Engine {
             &self.ff,
             eta_scale,
             self.detail,
+            self.kernel,
             &self.sys,
             dash,
             &self.nl,

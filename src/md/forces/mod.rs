@@ -18,14 +18,26 @@
 //! `neighbor`). Reductions (virial, energy, contacts) are summed within fixed chunks of
 //! rows and the chunk partials are added in chunk order. Nothing depends on the number of
 //! threads, so 1 and 2 threads give bit-identical trajectories.
+//!
+//! **Two paths, one answer.** The paper's models (Hooke or Hertz, velocity damping or none,
+//! uniform coefficients) run four pairs at a time with AVX2 where the CPU has it
+//! (`avx2`); every other model, a per-type-pair table, or [`KernelPath::Scalar`] runs the
+//! generic scalar kernel. Both give the same bits (`avx2` module docs, tests/simd.rs), so
+//! a result does not depend on the CPU a run lands on.
 
-use std::sync::Arc;
+use std::any::TypeId;
+use std::sync::{Arc, OnceLock};
 
 use rayon::prelude::*;
 
+use crate::md::contact::damping::{none::NoDamping, velocity::Velocity};
+use crate::md::contact::normal::{hertz::Hertz, hooke::Hooke};
 use crate::md::contact::{
     ContactModel, ContactSpec, ContactState, DampingLaw, ModelVisitor, Normal, NormalLaw, SpecError,
 };
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 use crate::md::neighbor::{code_of, NeighborList, CHUNK, MIN_TASK_CHUNKS};
 use crate::md::par;
 use crate::md::system::System;
@@ -145,10 +157,85 @@ impl PairSums {
     }
 }
 
+/// Which pair loop a force evaluation may use (module docs). Both give the same bits;
+/// `Scalar` exists to show that (tests/simd.rs) and to time one against the other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KernelPath {
+    /// The AVX2 loop where the model and the CPU allow it, else the scalar one.
+    Auto,
+    /// Always the generic scalar loop.
+    Scalar,
+}
+
+impl Default for KernelPath {
+    /// `Auto`, unless the environment variable `GRANSHEAR_KERNEL` is `scalar` (read once
+    /// per process; for benchmarks of one path against the other).
+    fn default() -> Self {
+        static FROM_ENV: OnceLock<KernelPath> = OnceLock::new();
+        *FROM_ENV.get_or_init(|| match std::env::var("GRANSHEAR_KERNEL") {
+            Ok(v) if v.eq_ignore_ascii_case("scalar") => KernelPath::Scalar,
+            _ => KernelPath::Auto,
+        })
+    }
+}
+
+/// The pair loop an evaluation of `ff` under `path` runs: `"avx2"` or `"scalar"`.
+pub fn kernel_in_use(ff: &ForceField, path: KernelPath) -> &'static str {
+    struct Probe<'a>(&'a ForceField, KernelPath);
+    impl ModelVisitor for Probe<'_> {
+        type Output = &'static str;
+        fn visit<N: NormalLaw, D: DampingLaw>(self) -> &'static str {
+            match simd_law::<N, D>(self.0, self.1, 1.0) {
+                Some(_) => "avx2",
+                None => "scalar",
+            }
+        }
+    }
+    ff.model.visit(Probe(ff, path))
+}
+
+/// `Some((hertz, damping prefactor))` when the evaluation takes the AVX2 loop.
+fn simd_law<N: NormalLaw, D: DampingLaw>(
+    ff: &ForceField,
+    path: KernelPath,
+    damp_scale: f64,
+) -> Option<(bool, f64)> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if path != KernelPath::Auto || ff.table.is_some() || !avx2::available() {
+            return None;
+        }
+        let hertz = TypeId::of::<N>() == TypeId::of::<Hertz>();
+        if !hertz && TypeId::of::<N>() != TypeId::of::<Hooke>() {
+            return None;
+        }
+        // The prefactors of `Velocity` (c) and `NoDamping` (0), as the scalar kernel
+        // forms them from `Uniform(k, η · scale)`.
+        let c = if TypeId::of::<D>() == TypeId::of::<Velocity>() {
+            ff.eta * damp_scale
+        } else if TypeId::of::<D>() == TypeId::of::<NoDamping>() {
+            0.0
+        } else {
+            return None;
+        };
+        Some((hertz, c))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (ff, path, damp_scale);
+        None
+    }
+}
+
 /// Scratch memory of the force evaluation, kept between steps (no allocation per step).
 #[derive(Debug, Default, Clone)]
 pub struct ForceWorkspace {
     pair_f: Vec<[f64; 3]>,
+    /// Packed `[x, y, z, 0]` positions and momenta, and each slot's row within its chunk
+    /// (the AVX2 loop's inputs).
+    pos4: Vec<[f64; 4]>,
+    mom4: Vec<[f64; 4]>,
+    owner: Vec<u8>,
     partials: Vec<PairSums>,
     /// Per slot: whether the pair touched ([`touching`]) at the last [`Detail::Full`]
     /// evaluation.
@@ -179,6 +266,7 @@ pub fn compute(
     ff: &ForceField,
     damp_scale: f64,
     detail: Detail,
+    path: KernelPath,
     sys: &System,
     dash: Dashpot<'_>,
     nl: &NeighborList,
@@ -189,6 +277,7 @@ pub fn compute(
         ff,
         damp_scale,
         detail,
+        path,
         sys,
         dash,
         nl,
@@ -202,6 +291,7 @@ struct Kernel<'a, 'b> {
     ff: &'a ForceField,
     damp_scale: f64,
     detail: Detail,
+    path: KernelPath,
     sys: &'a System,
     dash: Dashpot<'a>,
     nl: &'a NeighborList,
@@ -216,6 +306,7 @@ impl ModelVisitor for Kernel<'_, '_> {
             ff,
             damp_scale,
             detail,
+            path,
             sys,
             dash,
             nl,
@@ -224,6 +315,18 @@ impl ModelVisitor for Kernel<'_, '_> {
         } = self;
         let full = detail == Detail::Full;
         ws.touch_valid = full;
+        #[cfg(target_arch = "x86_64")]
+        if let Some((hertz, c)) = simd_law::<N, D>(ff, path, damp_scale) {
+            let run = match (hertz, full) {
+                (false, false) => compute_avx2::<false, false>,
+                (false, true) => compute_avx2::<false, true>,
+                (true, false) => compute_avx2::<true, false>,
+                (true, true) => compute_avx2::<true, true>,
+            };
+            return run(ff.k, c, sys, dash, nl, ws, force);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = path;
         match (&ff.table, full) {
             (None, true) => compute_model::<N, D, _, true>(
                 Uniform(ff.k, ff.eta * damp_scale),
@@ -306,21 +409,10 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
 ) -> PairSums {
     let n = sys.n();
     let cw = nl.chunk_width();
-    // Per image code: shift of the image (x, y, z) and its extra x velocity, padded to 32
-    // entries so that `code & 31` indexes without a bounds check.
-    let shift = nl.shift_table(&sys.space);
-    let ny_tab = NeighborList::image_y_table();
-    let mut img = [[0.0f64; 4]; 32];
-    for c in 0..27 {
-        img[c] = [
-            shift[c][0],
-            shift[c][1],
-            shift[c][2],
-            ny_tab[c] * dash.image_vx,
-        ];
-    }
+    let img = image_table(sys, nl, dash.image_vx);
     let nchunks = n.div_ceil(CHUNK);
-    ws.pair_f.resize(nchunks * cw, [0.0; 3]);
+    // One spare slot at the end: the AVX2 gather reads four doubles from a slot's three.
+    ws.pair_f.resize(nchunks * cw + 1, [0.0; 3]);
     // Sized in either detail (the zip below wants its shape), written only by a full one.
     ws.touch.resize(nchunks * cw, false);
     ws.partials.resize(nchunks, PairSums::default());
@@ -431,7 +523,25 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
             };
         });
 
-    // Pass 2: each grain gathers its force in ascending neighbour id.
+    gather(ws, nl, force, false);
+    sum_partials(ws)
+}
+
+/// Per image code: shift of the image (x, y, z) and its extra x velocity, padded to 32
+/// entries so that `code & 31` indexes without a bounds check.
+fn image_table(sys: &System, nl: &NeighborList, image_vx: f64) -> [[f64; 4]; 32] {
+    let shift = nl.shift_table(&sys.space);
+    let ny_tab = NeighborList::image_y_table();
+    let mut img = [[0.0f64; 4]; 32];
+    for c in 0..27 {
+        img[c] = [shift[c][0], shift[c][1], shift[c][2], ny_tab[c] * image_vx];
+    }
+    img
+}
+
+/// Pass 2: each grain gathers its force from the slots in ascending neighbour id (with
+/// `simd`, three components per AVX2 operation: the same operations per component).
+fn gather(ws: &ForceWorkspace, nl: &NeighborList, force: &mut [[f64; 3]], simd: bool) {
     let pair_f = &ws.pair_f;
     let col_start = nl.col_start();
     let col_slot = nl.col_slots();
@@ -442,6 +552,25 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
         .enumerate()
         .with_min_len(MIN_TASK_CHUNKS)
         .for_each(|(c, fch)| {
+            #[cfg(target_arch = "x86_64")]
+            if simd {
+                // SAFETY: only called after `simd_law` checked AVX2; `pair_f` has its
+                // spare slot and the index arrays address slots below it.
+                unsafe {
+                    avx2::gather(
+                        c * CHUNK,
+                        fch,
+                        col_start,
+                        col_slot,
+                        row_start,
+                        counts,
+                        pair_f,
+                    )
+                };
+                return;
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            let _ = simd;
             for (kk, f) in fch.iter_mut().enumerate() {
                 let i = c * CHUNK + kk;
                 let mut s = [0.0; 3];
@@ -460,12 +589,89 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
                 *f = s;
             }
         });
+}
 
+/// The chunk partials in chunk order.
+fn sum_partials(ws: &ForceWorkspace) -> PairSums {
     let mut total = PairSums::default();
     for p in &ws.partials {
         total.add(p);
     }
     total
+}
+
+/// [`compute_model`] for the paper's laws with uniform coefficients (`simd_law`), pass 1
+/// on the AVX2 loop; the same bits.
+#[cfg(target_arch = "x86_64")]
+fn compute_avx2<const HERTZ: bool, const FULL: bool>(
+    k: f64,
+    c: f64,
+    sys: &System,
+    dash: Dashpot<'_>,
+    nl: &NeighborList,
+    ws: &mut ForceWorkspace,
+    force: &mut [[f64; 3]],
+) -> PairSums {
+    let n = sys.n();
+    let cw = nl.chunk_width();
+    let img = image_table(sys, nl, dash.image_vx);
+    let nchunks = n.div_ceil(CHUNK);
+    // One spare slot at the end: the AVX2 gather reads four doubles from a slot's three.
+    ws.pair_f.resize(nchunks * cw + 1, [0.0; 3]);
+    ws.touch.resize(nchunks * cw, false);
+    ws.owner.resize(nchunks * (cw + avx2::OWNER_PAD), 0);
+    ws.partials.resize(nchunks, PairSums::default());
+    ws.pos4.resize(n, [0.0; 4]);
+    ws.mom4.resize(n, [0.0; 4]);
+    ws.pos4
+        .par_chunks_mut(CHUNK)
+        .zip(ws.mom4.par_chunks_mut(CHUNK))
+        .zip(sys.pos.par_chunks(CHUNK))
+        .zip(dash.mom.par_chunks(CHUNK))
+        .with_min_len(MIN_TASK_CHUNKS)
+        .for_each(|(((p4, m4), p), m)| {
+            for (a, b) in p4.iter_mut().zip(p) {
+                *a = [b[0], b[1], b[2], 0.0];
+            }
+            for (a, b) in m4.iter_mut().zip(m) {
+                *a = [b[0], b[1], b[2], 0.0];
+            }
+        });
+    let (pos4, mom4) = (&ws.pos4, &ws.mom4);
+    let (diam, img) = (&sys.diam, &img);
+    let (inv_m, srate) = (1.0 / sys.mass, dash.stream_rate);
+    ws.pair_f
+        .par_chunks_mut(cw)
+        .zip(nl.slots().par_chunks(cw))
+        .zip(nl.counts().par_chunks(CHUNK))
+        .zip(nl.row_starts().par_chunks(CHUNK))
+        .zip(ws.partials.par_iter_mut())
+        .zip(ws.touch.par_chunks_mut(cw))
+        .zip(ws.owner.par_chunks_mut(cw + avx2::OWNER_PAD))
+        .enumerate()
+        .with_min_len(MIN_TASK_CHUNKS)
+        .for_each(|(ci, ((((((pf, sl), cnt), rs), part), tf), ow))| {
+            par::mark_worker();
+            let inp = avx2::ChunkIn {
+                first: ci * CHUNK,
+                counts: cnt,
+                starts: rs,
+                slot0: ci * cw,
+                slots: sl,
+                pos4,
+                mom4,
+                diam,
+                img,
+                k,
+                c,
+                inv_m,
+                srate,
+            };
+            // SAFETY: `simd_law` checked AVX2; the list's slots index the system.
+            *part = unsafe { avx2::chunk::<HERTZ, FULL>(&inp, pf, tf, ow) };
+        });
+    gather(ws, nl, force, true);
+    sum_partials(ws)
 }
 
 /// Whether a stored pair touches: overlap `δ = d_ij − r > 0`, i.e. `r² < d_ij²`. Touching
