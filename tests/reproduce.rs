@@ -24,6 +24,7 @@ fn tiny_preset_end_to_end() {
         out.to_str().unwrap(),
         "--bootstrap",
         "20",
+        "--trial",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
@@ -52,6 +53,7 @@ fn tiny_preset_end_to_end() {
         "size_hooke.png",
         "cycles_hooke.png",
         "hessian_hooke.png",
+        "trial_hooke.png",
     ] {
         let p = out.join(png);
         assert!(
@@ -63,7 +65,8 @@ fn tiny_preset_end_to_end() {
         );
     }
     // The numbers, from the collected tables through the library.
-    let laws = reproduce::analyse(&Preset::tiny(), Path::new(&out), 0).unwrap();
+    let laws =
+        reproduce::analyse(&Preset::tiny().with_trial().unwrap(), Path::new(&out), 0).unwrap();
     let l = &laws[0];
     assert_eq!(
         l.fss_rows.len(),
@@ -98,6 +101,16 @@ fn tiny_preset_end_to_end() {
     assert_eq!(x.omega.len(), 2);
     assert_eq!(x.size.len(), 2);
     assert_eq!(x.hessian.len(), 3);
+    // The N x omega trial: one cell per (N, omega), every grid phi with its two seeds, each
+    // run's time read back; a where three phi lie above phi_J (measured: N = 256 gives
+    // 0.71 ± 0.19 at phi_J = 0.6438; N = 128 had a negative G' at phi = 0.70).
+    assert_eq!(x.trial.len(), 2);
+    for c in &x.trial {
+        assert_eq!(c.points.iter().map(|p| p.3).sum::<usize>(), 3 * 2, "{c:?}");
+        assert!(c.wall_s > 0.0 && c.atom_steps > 0.0, "{c:?}");
+    }
+    assert!(report.contains("### The N × ω trial of a"));
+    assert!(report.contains("--trial"));
     for hs in &x.hessian {
         assert!(hs.2.is_finite() && hs.3 > 0.0, "{hs:?}");
     }

@@ -47,6 +47,9 @@ pub struct ReproduceArgs {
     /// Jammed threshold on P after the sequence [k d0^(Delta-2)] (App. A: 1e-6; a documented deviation).
     #[arg(long)]
     p_th: Option<f64>,
+    /// Also run the N x omega trial of the exponent a (quick: N = 1000, 2000, 4000 x omega tau = 1e-3, 1e-4 at the smallest gamma0; tiny: a miniature).
+    #[arg(long)]
+    trial: bool,
     /// Runs at a time (default: the number of cores).
     #[arg(long)]
     workers: Option<usize>,
@@ -92,6 +95,9 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     }
     if let Some(l) = &a.laws {
         preset = preset.with_laws(l)?;
+    }
+    if a.trial {
+        preset = preset.with_trial()?;
     }
     let out = a
         .out
@@ -211,6 +217,9 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     }
     if let Some(l) = &a.laws {
         cmd += &format!(" --laws {}", l.join(","));
+    }
+    if a.trial {
+        cmd += " --trial";
     }
     // Every invocation's wall time, its command, its measured speed and the load average at
     // its start, one line each: a preset resumed over several invocations states what all of

@@ -422,6 +422,7 @@ impl RunSummary {
                 neighbor_builds: sh.eng.nl.builds - sh.meas.builds0,
                 threads: rayon::current_num_threads(),
                 workers_seen: crate::md::par::workers_seen(),
+                kernel: crate::md::forces::kernel_in_use(&sh.eng.ff, sh.eng.kernel),
             },
         }
     }

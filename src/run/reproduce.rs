@@ -39,6 +39,8 @@ pub enum ReproduceError {
     PTh(f64),
     #[error("--fss-n {0}: allowed at least two grain numbers >= 4")]
     FssN(String),
+    #[error("--trial with preset {0}: allowed with tiny and quick (the paper preset runs the paper's N and omega)")]
+    Trial(String),
     #[error("--grid-seeds {0}: allowed an integer >= 1")]
     GridSeeds(u64),
     #[error("--laws {0}: allowed hooke, hertz (comma-separated)")]
@@ -116,6 +118,16 @@ pub struct ExtraPlan {
     pub hessian_seeds: u64,
 }
 
+/// The N × ω trial of the small-amplitude exponent a (issue 11: when a misses 1/2 by more
+/// than 0.05): G′ at the grid's smallest γ0 over the grid's φ, for each N and ω, every run
+/// from a fresh packing; a from `ln G′ = ln A + a ln(φ − φ_J)` with the FSS φ_J.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialPlan {
+    pub n: Vec<u64>,
+    pub omegas: Vec<f64>,
+    pub seeds: u64,
+}
+
 /// A preset: what is run, for which laws, prepared how.
 #[derive(Debug, Clone)]
 pub struct Preset {
@@ -131,6 +143,8 @@ pub struct Preset {
     pub extra: ExtraPlan,
     /// Seeds per grid cell for Δ = 3/2 when it differs from the grid's (a documented reduction).
     pub grid_seeds_hertz: Option<u64>,
+    /// The N × ω trial, run only when asked for (`with_trial`).
+    pub trial: Option<TrialPlan>,
     /// How this preset differs from the paper, one line each (the report's top).
     pub differences: Vec<String>,
 }
@@ -182,6 +196,7 @@ impl Preset {
                 cycles: 1,
             },
             grid_seeds_hertz: None,
+            trial: None,
             extra: ExtraPlan {
                 phi: 0.68,
                 gamma0: vec![1e-2],
@@ -234,6 +249,7 @@ impl Preset {
                 cycles: 1,
             },
             grid_seeds_hertz: None,
+            trial: None,
             extra: ExtraPlan {
                 phi: 0.66,
                 gamma0: vec![1e-3, 1e-2, 1e-1],
@@ -282,6 +298,7 @@ impl Preset {
                 cycles: 1,
             },
             grid_seeds_hertz: None,
+            trial: None,
             extra: ExtraPlan {
                 phi: 0.66,
                 gamma0: vec![1e-3, 1e-2, 1e-1],
@@ -318,6 +335,54 @@ impl Preset {
         self.fss.seeds = seeds;
         self.grid.seeds = seeds;
         Ok(self)
+    }
+
+    /// Add the N × ω trial of a ([`TrialPlan`]): quick's is N = 1000, 2000, 4000 ×
+    /// ωτ = 1e-3, 1e-4 (the issue's), tiny's a miniature for the test suite; the paper
+    /// preset has none (its own N and ω are the paper's).
+    pub fn with_trial(mut self) -> Result<Self, ReproduceError> {
+        let plan = match self.name {
+            "tiny" => TrialPlan {
+                n: vec![128, 256],
+                omegas: vec![1e-2],
+                seeds: 2,
+            },
+            "quick" => TrialPlan {
+                n: vec![1000, 2000, 4000],
+                omegas: vec![1e-3, 1e-4],
+                seeds: 3,
+            },
+            other => return Err(ReproduceError::Trial(other.to_string())),
+        };
+        self.differences.push(format!(
+            "--trial: the N x omega trial of a added (N = {:?} x omega tau = {:?}, {} seeds per phi, gamma0 = {:e}, fresh packings)",
+            plan.n, plan.omegas, plan.seeds, self.grid.gamma0[0]
+        ));
+        self.trial = Some(plan);
+        Ok(self)
+    }
+
+    /// The trial's sweep text, if the preset has a trial.
+    pub fn trial_sweep(&self) -> Option<String> {
+        let t = self.trial.as_ref()?;
+        let g = &self.grid;
+        let mut s = format!("name = \"{}_trial_hooke\"\n\n", self.name);
+        s += &self.scene_table(1.0, t.n[0], g.phi[0]);
+        let _ = writeln!(
+            s,
+            "[[scene.stage]]\nprotocol = \"cosine\"\ngamma0 = {:e}\nomega = {:e}\ncycles = 1\n",
+            g.gamma0[0], t.omegas[0]
+        );
+        let ns: Vec<String> = t.n.iter().map(u64::to_string).collect();
+        let _ = write!(
+            s,
+            "[axes]\nn = [{}]\nomega = {}\nphi = {}\nseeds = {{ from = 1, count = {} }}\n",
+            ns.join(", "),
+            Self::list(&t.omegas),
+            Self::list(&g.phi),
+            t.seeds
+        );
+        Some(s)
     }
 
     /// Only `k` seeds per cell of the collapse grid (a documented reduction, k >= 1).
@@ -549,7 +614,8 @@ impl Preset {
             // Δ = 1's side sweeps right after its grid: a preset stopped during the other
             // law still has every figure of Δ = 1.
             if d == 1.0 {
-                for (label, text) in self.extra_sweeps() {
+                let trial = self.trial_sweep().map(|t| ("trial_hooke".to_string(), t));
+                for (label, text) in self.extra_sweeps().into_iter().chain(trial) {
                     let origin = PathBuf::from(format!("<preset {}>/{label}.toml", self.name));
                     out.push((label, sweep::parse_sweep(&text, &origin)?));
                 }
@@ -907,6 +973,15 @@ pub fn analyse(
             relax_unconverged,
             extras,
         };
+        if let (Some(plan), Some(pj)) = (&preset.trial, lr.phi_j()) {
+            let cells = analyse_trial(plan, &out.join("trial_hooke"), pj);
+            if let Some(x) = lr.extras.as_mut() {
+                match cells {
+                    Ok(c) => x.trial = c,
+                    Err(e) => x.missing.push(format!("trial_hooke: {e}")),
+                }
+            }
+        }
         if let Some((pj, _)) = lr.phi_j() {
             let opts = ScalingOptions {
                 phi_j: pj,
@@ -919,6 +994,184 @@ pub fn analyse(
         res.push(lr);
     }
     Ok(res)
+}
+
+/// One (N, ω) cell of the N × ω trial ([`TrialPlan`]).
+#[derive(Debug, Clone)]
+pub struct TrialCell {
+    pub n: u64,
+    /// The nominal ω [1/τ].
+    pub omega: f64,
+    /// (φ, mean G′, s.e., samples) per nominal φ.
+    pub points: Vec<(f64, f64, f64, usize)>,
+    /// a ± s.e. at φ_J, and a at φ_J − σ and φ_J + σ (None with fewer than three φ above
+    /// φ_J with G′ > 0).
+    pub a: Option<(f64, f64)>,
+    pub a_shifted: Option<(f64, f64)>,
+    /// Wall time of the cell's runs (preparation + shear, s, from their summary.json) and
+    /// their shear atom-steps.
+    pub wall_s: f64,
+    pub atom_steps: f64,
+}
+
+/// The report's section on the N × ω trial of a.
+fn trial_section(r: &mut String, cells: &[TrialCell], phi_j: Option<(f64, f64)>) {
+    let (pj, pje) = phi_j.unwrap_or((f64::NAN, f64::NAN));
+    let _ = writeln!(
+        r,
+        "### The N × ω trial of a (Δ = 1)\n\nG′ of the first cycle at the grid's smallest γ0 over the grid's φ, every run from its own FIRE packing; a from a least-squares line through the cell means, ln G′ = ln A + a ln(φ − φ_J), with this report's FSS φ_J = {pj:.4} ± {pje:.4} (Eq. G_scale at x → 0; the issue's target: within 0.05 of 1/2). \"a at φ_J ∓ σ\" refits with φ_J moved by its own error, which moves a by more than its fit error near jamming. Wall time: preparation + shear of the cell's runs, summed (they ran two at a time).\n\n| N | ωτ | runs | a ± s.e. | a at φ_J − σ, φ_J + σ | within 0.05 of 1/2 | wall s | shear atom-steps |\n|---|---|---|---|---|---|---|---|"
+    );
+    for c in cells {
+        let runs: usize = c.points.iter().map(|p| p.3).sum();
+        let (a, hit) = match c.a {
+            Some((a, e)) => (
+                format!("{a:.3} ± {e:.3}"),
+                if (a - 0.5).abs() <= 0.05 { "yes" } else { "no" },
+            ),
+            None => ("— (fewer than 3 φ above φ_J)".into(), "—"),
+        };
+        let sh = c
+            .a_shifted
+            .map_or("—".into(), |(lo, hi)| format!("{lo:.3}, {hi:.3}"));
+        let _ = writeln!(
+            r,
+            "| {} | {:e} | {runs} | {a} | {sh} | {hit} | {:.0} | {:.3e} |",
+            c.n, c.omega, c.wall_s, c.atom_steps
+        );
+    }
+    let _ = writeln!(
+        r,
+        "\nG′ per cell (mean ± s.e. over seeds, k d0^(Δ−2)):\n\n| N | ωτ | φ | G′ | samples |\n|---|---|---|---|---|"
+    );
+    for c in cells {
+        for p in &c.points {
+            let _ = writeln!(
+                r,
+                "| {} | {:e} | {} | {} ± {} | {} |",
+                c.n,
+                c.omega,
+                p.0,
+                sig(p.1),
+                sig(p.2),
+                p.3
+            );
+        }
+    }
+    let hits: Vec<&TrialCell> = cells
+        .iter()
+        .filter(|c| c.a.is_some_and(|(a, _)| (a - 0.5).abs() <= 0.05))
+        .collect();
+    let _ = match hits
+        .iter()
+        .min_by(|a, b| a.wall_s.total_cmp(&b.wall_s))
+    {
+        Some(c) => writeln!(
+            r,
+            "\nThe cheapest cell whose a lands within 0.05 of 1/2: N = {}, ωτ = {:e} ({:.0} s of runs).\n",
+            c.n, c.omega, c.wall_s
+        ),
+        None => {
+            let trend: Vec<String> = cells
+                .iter()
+                .map(|c| {
+                    format!(
+                        "N = {} at ωτ = {:e}: {}",
+                        c.n,
+                        c.omega,
+                        c.a.map_or("—".into(), |(a, e)| format!("{a:.3} ± {e:.3}"))
+                    )
+                })
+                .collect();
+            writeln!(
+                r,
+                "\nNo cell's a lands within 0.05 of 1/2. The trend: {}.\n",
+                trend.join("; ")
+            )
+        }
+    };
+}
+
+/// Slope ± s.e. of the least-squares line through `(x, y)` (None below three points).
+fn slope(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let k = pts.len() as f64;
+    if pts.len() < 3 {
+        return None;
+    }
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / k,
+        pts.iter().map(|p| p.1).sum::<f64>() / k,
+    );
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let b = sxy / sxx;
+    let ssr: f64 = pts
+        .iter()
+        .map(|p| (p.1 - my - b * (p.0 - mx)).powi(2))
+        .sum();
+    Some((b, (ssr / (k - 2.0) / sxx).sqrt()))
+}
+
+/// The trial's cells from its sweep folder: G′ per (N, ω, φ) over seeds, and a from the
+/// cell means, `ln G′ = ln A + a ln(φ − φ_J)` (Eq. G_scale at x → 0, where calG → B0).
+fn analyse_trial(
+    plan: &TrialPlan,
+    dir: &Path,
+    (phi_j, phi_j_err): (f64, f64),
+) -> Result<Vec<TrialCell>, ReproduceError> {
+    let runs = sweep_runs(dir)?;
+    let mut out = Vec::new();
+    for &n in &plan.n {
+        for &om in &plan.omegas {
+            let mut pts = Vec::new();
+            let (mut wall, mut atom) = (0.0, 0.0);
+            for (rd, rows) in &runs {
+                let Some(r) = rows.first() else { continue };
+                // The nominal ω: the run's is snapped to whole steps per cycle.
+                let nominal = plan.omegas.iter().copied().min_by(|a, b| {
+                    (a / r.omega)
+                        .ln()
+                        .abs()
+                        .total_cmp(&(b / r.omega).ln().abs())
+                });
+                if r.n != n || nominal != Some(om) {
+                    continue;
+                }
+                if let Some(g) = r.g_storage {
+                    pts.push((r.phi_group(), g));
+                }
+                let summary = fs::read_to_string(rd.join("summary.json"))
+                    .ok()
+                    .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+                if let Some(t) = summary.as_ref().map(|v| &v["timing"]) {
+                    wall += t["total_s"].as_f64().unwrap_or(0.0);
+                    atom += t["shear_steps"].as_f64().unwrap_or(0.0) * n as f64;
+                }
+            }
+            let points = cell_means(&pts);
+            let fit = |pj: f64| {
+                let xy: Vec<(f64, f64)> = points
+                    .iter()
+                    .filter(|p| p.0 > pj && p.1 > 0.0)
+                    .map(|p| ((p.0 - pj).ln(), p.1.ln()))
+                    .collect();
+                slope(&xy)
+            };
+            let a = fit(phi_j);
+            let a_shifted = fit(phi_j - phi_j_err)
+                .zip(fit(phi_j + phi_j_err))
+                .map(|(lo, hi)| (lo.0, hi.0));
+            out.push(TrialCell {
+                n,
+                omega: om,
+                points,
+                a,
+                a_shifted,
+                wall_s: wall,
+                atom_steps: atom,
+            });
+        }
+    }
+    Ok(out)
 }
 
 /// Mean ± s.e. of G′ per key over rows.
@@ -1044,6 +1297,8 @@ pub struct Extras {
     pub size: Vec<(u64, f64, f64, f64, usize)>,
     /// (φ, seed, G′ at the smallest γ0, G_lr of its packing, γ0).
     pub hessian: Vec<(f64, u64, f64, f64, f64)>,
+    /// The N × ω trial of a (empty unless it ran; `Preset::with_trial`).
+    pub trial: Vec<TrialCell>,
     pub missing: Vec<String>,
     /// N of the Fig. hist run.
     pub hist_n: u64,
@@ -1331,6 +1586,7 @@ pub fn analyse_extras(preset: &Preset, out: &Path, grid_rows: &[RunRow]) -> Extr
         omega,
         size,
         hessian,
+        trial: Vec::new(),
         missing,
         hist_n: preset.grid.n,
     }
@@ -1649,7 +1905,7 @@ pub fn write_report(
     for l in laws {
         if let Some(x) = &l.extras {
             let pngs = extra_figures(x, l.phi_j().map(|p| p.0), dir)?;
-            extras_section(&mut r, x, &pngs);
+            extras_section(&mut r, x, &pngs, l.phi_j());
         }
     }
     let p = dir.join("REPORT.md");
@@ -1806,6 +2062,61 @@ fn extra_figures(
         v.dedup();
         v
     };
+    if !x.trial.is_empty() {
+        if let Some(pj) = phi_j {
+            let mut p = Panel::new(
+                "the N x omega trial: G' at the smallest gamma0 (Delta = 1)",
+                "phi - phi_J",
+                "G' [k d0^(Delta-2)]",
+            )
+            .log_x()
+            .log_y()
+            .legend_outside();
+            let above = |c: &TrialCell| -> Vec<(f64, f64, f64)> {
+                c.points
+                    .iter()
+                    .filter(|q| q.0 > pj && q.1 > 0.0)
+                    .map(|q| (q.0 - pj, q.1, if q.2.is_finite() { q.2 } else { 0.0 }))
+                    .collect()
+            };
+            let all: Vec<(f64, f64, f64)> = x.trial.iter().flat_map(above).collect();
+            p.x_range = decades(all.iter().map(|q| q.0));
+            p.y_range = decades(all.iter().map(|q| q.1));
+            for (k, c) in x.trial.iter().enumerate() {
+                let pts = above(c);
+                let lab = match c.a {
+                    Some((a, _)) => format!("N = {}, omega = {:e}: a = {a:.2}", c.n, c.omega),
+                    None => format!("N = {}, omega = {:e}", c.n, c.omega),
+                };
+                p.push(
+                    Series::new(lab, pts.iter().map(|q| (q.0, q.1)).collect(), Style::Points)
+                        .with_errors(pts.iter().map(|q| q.2).collect())
+                        .with_color(k),
+                );
+            }
+            // Slope-1/2 guide through the geometric middle of the data.
+            if let (Some((x0, x1)), Some(ym)) = (
+                decades(all.iter().map(|q| q.0)).map(|_| {
+                    let lo = all.iter().map(|q| q.0).fold(f64::INFINITY, f64::min);
+                    let hi = all.iter().map(|q| q.0).fold(0.0, f64::max);
+                    (lo, hi)
+                }),
+                (!all.is_empty())
+                    .then(|| (all.iter().map(|q| q.1.ln()).sum::<f64>() / all.len() as f64).exp()),
+            ) {
+                let xm = (x0 * x1).sqrt();
+                p.push(Series::guide(
+                    "slope 1/2 (a = 1/2)",
+                    vec![(x0, ym * (x0 / xm).sqrt()), (x1, ym * (x1 / xm).sqrt())],
+                ));
+            }
+            write_figure(&dir.join("trial_hooke.png"), &[p], 1, (900, 560)).map_err(fig_err)?;
+            out.push((
+                "trial_hooke.png".into(),
+                "the N x omega trial of a: G' at the smallest gamma0 against phi - phi_J".into(),
+            ));
+        }
+    }
     let gam = g0s(x.omega.iter().map(|c| c.1).collect());
     scan(
         "omega_hooke.png",
@@ -1974,7 +2285,12 @@ fn loss_figure(l: &LawResult, dir: &Path) -> Result<Option<String>, ReproduceErr
 }
 
 /// The report's section on the side sweeps.
-fn extras_section(r: &mut String, x: &Extras, pngs: &[(String, String)]) {
+fn extras_section(
+    r: &mut String,
+    x: &Extras,
+    pngs: &[(String, String)],
+    phi_j: Option<(f64, f64)>,
+) {
     let _ = writeln!(
         r,
         "## Figs. conf, st_ga, hist, the models, and beyond the paper (Δ = 1)\n"
@@ -2102,6 +2418,9 @@ fn extras_section(r: &mut String, x: &Extras, pngs: &[(String, String)]) {
             );
         }
         let _ = writeln!(r);
+    }
+    if !x.trial.is_empty() {
+        trial_section(r, &x.trial, phi_j);
     }
     if !x.cycles.is_empty() {
         let _ = writeln!(r, "G′ per cycle (one packing sheared through consecutive cycles):\n\n| γ0 | cycle | G′ | samples |\n|---|---|---|---|");
@@ -2314,5 +2633,38 @@ mod tests {
         let p = Preset::quick().with_seeds(2).unwrap();
         assert_eq!((p.fss.seeds, p.grid.seeds), (2, 2));
         assert!(p.differences.last().unwrap().contains("--seeds 2"));
+    }
+
+    #[test]
+    fn the_trial_is_the_issues_grid_and_its_slope_is_least_squares() {
+        let q = Preset::quick().with_trial().unwrap();
+        let t = q.trial.as_ref().unwrap();
+        assert_eq!(
+            (t.n.clone(), t.omegas.clone()),
+            (vec![1000, 2000, 4000], vec![1e-3, 1e-4])
+        );
+        let m = q.manifests().unwrap();
+        let (_, tm) = m.iter().find(|(l, _)| l == "trial_hooke").unwrap();
+        assert_eq!(tm.runs.len(), 3 * 2 * q.grid.phi.len() * 3);
+        assert!(Preset::quick()
+            .manifests()
+            .unwrap()
+            .iter()
+            .all(|(l, _)| l != "trial_hooke"));
+        let e = Preset::paper().with_trial().unwrap_err().to_string();
+        assert!(e.contains("--trial") && e.contains("tiny and quick"), "{e}");
+        // y = 0.5 x + 1 exactly: slope 0.5, zero error; then one point off the line.
+        let line: Vec<(f64, f64)> = (0..5).map(|i| (i as f64, 0.5 * i as f64 + 1.0)).collect();
+        let (b, e) = slope(&line).unwrap();
+        assert!((b - 0.5).abs() < 1e-15 && e < 1e-15, "{b} {e}");
+        let mut bent = line.clone();
+        bent[4].1 += 1.0;
+        // Least squares through (0,1) (1,1.5) (2,2) (3,2.5) (4,4): slope 0.7, s.e. sqrt(0.4/3/10).
+        let (b, e) = slope(&bent).unwrap();
+        assert!(
+            (b - 0.7).abs() < 1e-12 && (e - 0.115_470_053_837_925_15).abs() < 1e-12,
+            "{b} {e}"
+        );
+        assert!(slope(&line[..2]).is_none());
     }
 }
