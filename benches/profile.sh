@@ -54,14 +54,16 @@ done
             total=$(awk '/Collected/ { print $NF }' "$f.log")
             steps=$(grep -m1 '"shear_steps"' "$work/out.$label.$integ/summary.json" | sed -E 's/.*: *([0-9]+),?.*/\1/')
             builds=$(grep '"neighbor_builds"' "$work/out.$label.$integ/summary.json" | tail -1 | sed -E 's/.*: *([0-9]+),?.*/\1/')
-            # The first line naming the function (a fixed string), read to the end so that no
-            # pipe closes early; a function the compiler inlined has no line: its share is 0.
-            incl() { callgrind_annotate --inclusive=yes "$f" 2>/dev/null | awk -v k="$1" 'index($0, k) && !d { gsub(",", "", $1); print $1; d = 1 }'; }
-            fv=$(incl 'ContactModel::visit [')
-            nb=$(incl 'NeighborList::build [')
+            # The first line whose function name ends in NAME (then the end of the line or the
+            # object in brackets: the layout differs on and off a terminal); a function the
+            # compiler inlined has no line, and its share is then 0.
+            ann=$(callgrind_annotate --inclusive=yes "$f" 2>/dev/null)
+            incl() { { printf '%s\n' "$ann" | grep -E -m1 -- "^ *[0-9,]+ .*:[^ ]*$1( \[.*)?\$" || true; } | awk '{ gsub(",", "", $1); print $1 }'; }
+            fv=$(incl 'ContactModel::visit')
+            nb=$(incl 'NeighborList::build')
             # The rebuild test: refresh_neighbors (test + build) less the build (0 where an
             # integrator fuses the test into its own sweep).
-            rf=$(incl 'Engine::refresh_neighbors [')
+            rf=$(incl 'Engine::refresh_neighbors')
             awk -v l="$label" -v i="$integ" -v t="$total" -v s="$steps" -v n="$N" -v fv="${fv:-0}" -v nb="${nb:-0}" -v rf="${rf:-0}" -v b="$builds" \
                 'BEGIN { nr = (rf > nb) ? rf - nb : 0; printf "| %s | %s | %.1f | %.1f%% | %.1f%% | %.1f%% | %s |\n", l, i, t / (s * n), 100 * fv / t, 100 * nb / t, 100 * nr / t, b }'
         done

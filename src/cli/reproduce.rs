@@ -50,6 +50,9 @@ pub struct ReproduceArgs {
     /// Also run the N x omega trial of the exponent a (quick: N = 1000, 2000, 4000 x omega tau = 1e-3, 1e-4 at the smallest gamma0; tiny: a miniature).
     #[arg(long)]
     trial: bool,
+    /// Run only these sweeps of the preset (comma-separated labels, e.g. trial_hooke), then report on every sweep under --out.
+    #[arg(long, value_delimiter = ',')]
+    only: Option<Vec<String>>,
     /// Runs at a time (default: the number of cores).
     #[arg(long)]
     workers: Option<usize>,
@@ -192,6 +195,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
                 bootstrap: a.bootstrap,
                 on_event: &on_event,
                 on_sweep: &on_sweep,
+                only: a.only.as_deref(),
             },
         )?
     };
@@ -220,6 +224,9 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     }
     if a.trial {
         cmd += " --trial";
+    }
+    if let Some(o) = &a.only {
+        cmd += &format!(" --only {}", o.join(","));
     }
     // Every invocation's wall time, its command, its measured speed and the load average at
     // its start, one line each: a preset resumed over several invocations states what all of

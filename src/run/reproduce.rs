@@ -39,6 +39,8 @@ pub enum ReproduceError {
     PTh(f64),
     #[error("--fss-n {0}: allowed at least two grain numbers >= 4")]
     FssN(String),
+    #[error("--only {0}: allowed the preset's sweeps: {1}")]
+    Only(String, String),
     #[error("--trial with preset {0}: allowed with tiny and quick (the paper preset runs the paper's N and omega)")]
     Trial(String),
     #[error("--grid-seeds {0}: allowed an integer >= 1")]
@@ -913,12 +915,24 @@ pub struct RunPlan<'a> {
     pub on_event: OnEvent<'a>,
     /// Called with each sweep's label before it starts (progress lines).
     pub on_sweep: &'a dyn Fn(&str, usize),
+    /// Run only the sweeps with these labels (e.g. `trial_hooke`, to add the trial to a
+    /// finished preset); the report still analyses every sweep found under `out`.
+    pub only: Option<&'a [String]>,
 }
 
 /// Run (or resume) every sweep of the preset into `out/<label>` and analyse them.
 pub fn run(preset: &Preset, plan: &RunPlan) -> Result<Vec<LawResult>, ReproduceError> {
     let sweeps = preset.manifests()?;
+    if let Some(only) = plan.only {
+        if let Some(bad) = only.iter().find(|o| !sweeps.iter().any(|(l, _)| l == *o)) {
+            let known: Vec<&str> = sweeps.iter().map(|(l, _)| l.as_str()).collect();
+            return Err(ReproduceError::Only(bad.clone(), known.join(", ")));
+        }
+    }
     for (label, m) in &sweeps {
+        if plan.only.is_some_and(|o| !o.contains(label)) {
+            continue;
+        }
         let dir = plan.out.join(label);
         sweep::init_folder(&dir, m)?;
         (plan.on_sweep)(label, m.runs.len());
