@@ -164,3 +164,26 @@ fn paper_preset_needs_yes_and_states_its_cost() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("allowed tiny, quick, paper"));
 }
+
+#[test]
+fn only_names_a_sweep_of_the_preset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("tiny");
+    let o = granshear(&[
+        "reproduce",
+        "--preset",
+        "tiny",
+        "--out",
+        out.to_str().unwrap(),
+        "--only",
+        "trial_hooke",
+    ]);
+    // Without --trial the preset has no trial sweep: refused, with the labels it has.
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--only trial_hooke") && err.contains("fss_hooke, grid_hooke"),
+        "{err}"
+    );
+    assert!(!out.join("trial_hooke").exists());
+}
