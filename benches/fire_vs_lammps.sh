@@ -17,11 +17,14 @@ OUT=${OUT:-benches/results/fire_vs_lammps.md}
 work=${WORK:-$(mktemp -d)}
 seeds=("$@")
 [[ ${#seeds[@]} -gt 0 ]] || seeds=(1 2 3 4 5)
+# shellcheck disable=SC2034
 mkdir -p "$work" "$(dirname "$OUT")"
 cargo build --release --example fire_bench >/dev/null 2>&1
 fb=target/release/examples/fire_bench
 rows=$work/rows.tsv
-: >"$rows"
+# REPORT_ONLY=1: no runs, the report from the rows.tsv already in WORK.
+[[ -n ${REPORT_ONLY:-} ]] && seeds=()
+[[ -n ${REPORT_ONLY:-} ]] || : >"$rows"
 for s in "${seeds[@]}"; do
     l0=$(cut -d' ' -f1 /proc/loadavg)
     read -r g_steps g_s g_p g_z g_rat g_f < <(RAYON_NUM_THREADS=1 "$fb" fire "$N" "$PHI" "$s" "$FTOL" "$work/start_$s.data")
@@ -36,7 +39,8 @@ for s in "${seeds[@]}"; do
         "$l_steps" "$l_s" "$l_p" "$l_z" "$l_rat" "$l_f" "$l0 $l1" "$l_stop" >>"$rows"
     echo "  seed $s: granshear $g_steps steps ${g_s} s, LAMMPS $l_steps steps ${l_s} s ($l_stop)" >&2
 done
-lver=$(scripts/lmp -h | awk '/^Large-scale/ { sub(/.*Simulator - /, ""); print; exit }')
+# (awk reads to the end: an early exit would break lmp's pipe under pipefail)
+lver=$(scripts/lmp -h | awk '/^Large-scale/ && !d { sub(/.*Simulator - /, ""); print; d = 1 }')
 commit=$(git rev-parse --short HEAD)
 git diff --quiet HEAD -- src examples 2>/dev/null || commit="$commit, uncommitted changes"
 python3 - "$rows" "$N" "$PHI" "$FTOL" "$lver" "$commit" "$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')" >"$OUT" <<'PY'

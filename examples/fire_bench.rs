@@ -5,7 +5,8 @@
 //! these N, φ and seed (the 4-species mix, exactly the placement `granshear prepare` starts
 //! from) as a LAMMPS data file, relaxes it with the engine's FIRE to a largest net force
 //! per grain ≤ FTOL (no kinetic-energy criterion, which LAMMPS' minimiser does not have),
-//! and prints one line: `steps wall_s P Z rattlers max_force`.
+//! and prints one line: `steps wall_s P Z rattlers max_force` (and the number of neighbour
+//! builds on stderr).
 //!
 //! `fire_bench report RELAXED.data`: the same line for a configuration relaxed elsewhere
 //! (steps and wall time 0), with the engine's own P and rattler-free Z, so that both codes'
@@ -45,6 +46,7 @@ fn main() {
                 "{} {:.6} {:.17e} {:.17e} {} {:.3e}",
                 r.steps, r.wall_s, r.pressure, r.z, r.rattlers, r.max_force
             );
+            eprintln!("neighbour builds: {}", r.neighbor_builds);
         }
         Some("report") if a.len() == 3 => {
             let text = format!(

@@ -67,7 +67,24 @@ fn chunked_sum(partials: &[[f64; 3]]) -> [f64; 3] {
 
 /// Run FIRE on `eng` (no shear: the image offset stays as it is). Momenta are used as the
 /// FIRE velocities and are zero on return.
+///
+/// The loop runs on a worker of the thread pool (`par::on_pool`), as the shear loop does:
+/// called from outside the pool, each of a step's parallel regions would otherwise be
+/// injected into the pool and waited for, a thread wake-up per region, which made a FIRE
+/// step at N = 4000 (where the regions split) 3.3× as slow as a shear step. Where the loop
+/// runs does not change its results.
 pub fn fire(
+    eng: &mut Engine,
+    p: &FireParams,
+    force_tol: f64,
+    ke_tol: f64,
+    max_steps: u64,
+    progress: impl FnMut(u64, f64) + Send,
+) -> Result<FireOutcome, NeighborError> {
+    par::on_pool(|| fire_loop(eng, p, force_tol, ke_tol, max_steps, progress))
+}
+
+fn fire_loop(
     eng: &mut Engine,
     p: &FireParams,
     force_tol: f64,

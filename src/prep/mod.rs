@@ -114,7 +114,19 @@ pub fn relax(
     method: Relaxer,
     prep: &Preparation,
     dt: f64,
-    mut progress: impl FnMut(u64, f64),
+    progress: impl FnMut(u64, f64) + Send,
+) -> Result<PrepReport, PrepError> {
+    // On a pool worker, as the shear loop (see `fire::fire`): same results, no wake-up per
+    // parallel region.
+    crate::md::par::on_pool(|| relax_on_pool(eng, method, prep, dt, progress))
+}
+
+fn relax_on_pool(
+    eng: &mut Engine,
+    method: Relaxer,
+    prep: &Preparation,
+    dt: f64,
+    mut progress: impl FnMut(u64, f64) + Send,
 ) -> Result<PrepReport, PrepError> {
     let t0 = Instant::now();
     let (method, steps, ke_end) = match method {
