@@ -1105,6 +1105,12 @@ fn trial_section(r: &mut String, cells: &[TrialCell], phi_j: Option<(f64, f64)>)
     };
 }
 
+/// The nominal ω of a run among `nominal`: the run's own ω is snapped to a whole number
+/// of steps per cycle, so the nearest on a log scale.
+fn nominal_omega(nominal: impl Iterator<Item = f64>, omega: f64) -> Option<f64> {
+    nominal.min_by(|a, b| (a / omega).ln().abs().total_cmp(&(b / omega).ln().abs()))
+}
+
 /// Slope ± s.e. of the least-squares line through `(x, y)` (None below three points).
 fn slope(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     let k = pts.len() as f64;
@@ -1140,13 +1146,7 @@ fn analyse_trial(
             let (mut wall, mut atom) = (0.0, 0.0);
             for (rd, rows) in &runs {
                 let Some(r) = rows.first() else { continue };
-                // The nominal ω: the run's is snapped to whole steps per cycle.
-                let nominal = plan.omegas.iter().copied().min_by(|a, b| {
-                    (a / r.omega)
-                        .ln()
-                        .abs()
-                        .total_cmp(&(b / r.omega).ln().abs())
-                });
+                let nominal = nominal_omega(plan.omegas.iter().copied(), r.omega);
                 if r.n != n || nominal != Some(om) {
                     continue;
                 }
@@ -1528,19 +1528,14 @@ pub fn analyse_extras(preset: &Preset, out: &Path, grid_rows: &[RunRow]) -> Extr
     let mut pts: Vec<((f64, f64), f64)> = Vec::new();
     for r in om_rows.iter().chain(at_phi.iter().copied()) {
         if let Some(g) = r.g_storage {
-            // The nominal ω: the run's ω is snapped to a whole number of steps per cycle.
-            let om = e
-                .omegas
-                .iter()
-                .chain(std::iter::once(&preset.grid.omega))
-                .copied()
-                .min_by(|a, b| {
-                    (a / r.omega)
-                        .ln()
-                        .abs()
-                        .total_cmp(&(b / r.omega).ln().abs())
-                })
-                .unwrap_or(r.omega);
+            let om = nominal_omega(
+                e.omegas
+                    .iter()
+                    .chain(std::iter::once(&preset.grid.omega))
+                    .copied(),
+                r.omega,
+            )
+            .unwrap_or(r.omega);
             pts.push(((om, r.gamma0), g));
         }
     }
@@ -2109,15 +2104,10 @@ fn extra_figures(
                 );
             }
             // Slope-1/2 guide through the geometric middle of the data.
-            if let (Some((x0, x1)), Some(ym)) = (
-                decades(all.iter().map(|q| q.0)).map(|_| {
-                    let lo = all.iter().map(|q| q.0).fold(f64::INFINITY, f64::min);
-                    let hi = all.iter().map(|q| q.0).fold(0.0, f64::max);
-                    (lo, hi)
-                }),
-                (!all.is_empty())
-                    .then(|| (all.iter().map(|q| q.1.ln()).sum::<f64>() / all.len() as f64).exp()),
-            ) {
+            if !all.is_empty() {
+                let x0 = all.iter().map(|q| q.0).fold(f64::INFINITY, f64::min);
+                let x1 = all.iter().map(|q| q.0).fold(0.0, f64::max);
+                let ym = (all.iter().map(|q| q.1.ln()).sum::<f64>() / all.len() as f64).exp();
                 let xm = (x0 * x1).sqrt();
                 p.push(Series::guide(
                     "slope 1/2 (a = 1/2)",

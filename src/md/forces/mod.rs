@@ -410,12 +410,7 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
     let n = sys.n();
     let cw = nl.chunk_width();
     let img = image_table(sys, nl, dash.image_vx);
-    let nchunks = n.div_ceil(CHUNK);
-    // One spare slot at the end: the AVX2 gather reads four doubles from a slot's three.
-    ws.pair_f.resize(nchunks * cw + 1, [0.0; 3]);
-    // Sized in either detail (the zip below wants its shape), written only by a full one.
-    ws.touch.resize(nchunks * cw, false);
-    ws.partials.resize(nchunks, PairSums::default());
+    ws.size_for(n, cw);
     let pos = &sys.pos;
     let diam = &sys.diam;
     let mom = dash.mom;
@@ -615,12 +610,9 @@ fn compute_avx2<const HERTZ: bool, const FULL: bool>(
     let n = sys.n();
     let cw = nl.chunk_width();
     let img = image_table(sys, nl, dash.image_vx);
-    let nchunks = n.div_ceil(CHUNK);
-    // One spare slot at the end: the AVX2 gather reads four doubles from a slot's three.
-    ws.pair_f.resize(nchunks * cw + 1, [0.0; 3]);
-    ws.touch.resize(nchunks * cw, false);
-    ws.owner.resize(nchunks * (cw + avx2::OWNER_PAD), 0);
-    ws.partials.resize(nchunks, PairSums::default());
+    ws.size_for(n, cw);
+    ws.owner
+        .resize(n.div_ceil(CHUNK) * (cw + avx2::OWNER_PAD), 0);
     ws.pos4.resize(n, [0.0; 4]);
     ws.mom4.resize(n, [0.0; 4]);
     ws.pos4
@@ -762,6 +754,16 @@ pub fn rattlers_and_z(n: usize, contacts: &[(usize, usize)]) -> (Vec<bool>, f64)
 }
 
 impl ForceWorkspace {
+    /// Size the slot arrays of both loops for `n` grains at chunk width `cw`.
+    fn size_for(&mut self, n: usize, cw: usize) {
+        let nchunks = n.div_ceil(CHUNK);
+        // One spare slot at the end: the AVX2 gather reads four doubles from a slot's three.
+        self.pair_f.resize(nchunks * cw + 1, [0.0; 3]);
+        // Sized in either detail (the zips want its shape), written only by a full one.
+        self.touch.resize(nchunks * cw, false);
+        self.partials.resize(nchunks, PairSums::default());
+    }
+
     /// The touching pairs ([`touching`]) of the last force evaluation, i < j, in list
     /// order. Valid until the neighbour list is rebuilt, so it describes the configuration
     /// the forces were computed for even after the integrator has moved the grains on.
