@@ -24,6 +24,9 @@ pub struct FireParams {
     pub f_dec: f64,
     pub alpha0: f64,
     pub f_alpha: f64,
+    /// Largest factor by which `dt_max` may grow where the stiffest contact is softer than
+    /// k ([`soft_contact_scale`]); 1 keeps `dt_max` fixed.
+    pub soft_cap: f64,
 }
 
 impl FireParams {
@@ -37,6 +40,7 @@ impl FireParams {
         Self {
             dt_init: dt,
             dt_max: 2.0 * dt,
+            soft_cap: 5.0,
             dt_min: 0.02 * dt,
             n_delay: 5,
             f_inc: 1.1,
@@ -63,6 +67,40 @@ fn chunked_sum(partials: &[[f64; 3]]) -> [f64; 3] {
         }
     }
     s
+}
+
+/// Steps between two updates of the stiffness-scaled `dt_max` ([`soft_contact_scale`]).
+const SOFT_EVERY: u64 = 25;
+
+/// How much longer than `dt_max` FIRE's step may be on this configuration:
+/// √(m / k_s) in reduced units (k = m = 1), with k_s = dF/dδ of the stiffest contact,
+/// clamped to [1, cap]. `dt_max` is tuned for contacts of stiffness k (Hooke's law,
+/// [`FireParams::for_dt`]); explicit steps are stable for dt < 2/ω_max with ω_max ∝
+/// √(k_s/m), so a softer network allows a proportionally longer step. That matters for
+/// Hertz near jamming, where k_s = (3/2) k √δ is 0.015 k at δ = 1e-4: there FIRE at the
+/// Hooke-tuned 0.4 τ needed 2.1e5 steps to |F| ≤ 1e-10 on a shaken N = 1000 packing at
+/// φ = 0.642, against 3.3e4 with dt_max = 2 τ (measured on the quick preset's FSS runs).
+/// Hooke with k ≥ 1 gives exactly 1 (bit-identical to a fixed `dt_max`). Scanned every
+/// [`SOFT_EVERY`] steps; between scans FIRE's uphill reset guards a network that stiffens.
+pub fn soft_contact_scale(eng: &Engine, cap: f64) -> f64 {
+    if cap <= 1.0 {
+        return 1.0;
+    }
+    let ff = &eng.ff;
+    let law = ff.model.normal;
+    let sys = &eng.sys;
+    let mut ks: f64 = 0.0;
+    for t in crate::md::forces::touching_pairs(sys, &eng.nl) {
+        let (kn, _) = ff.pair_coeffs(sys.species[t.i], sys.species[t.j]);
+        let delta = t.dij - t.rsq.sqrt();
+        let r = crate::md::forces::ForceField::r_eff(sys.diam[t.i], sys.diam[t.j]);
+        ks = ks.max(law.stiffness(kn, delta, r));
+    }
+    if ks <= 0.0 {
+        // No contact: nothing limits the step but the step cap itself.
+        return cap;
+    }
+    (sys.mass / ks).sqrt().clamp(1.0, cap)
 }
 
 /// Run FIRE on `eng` (no shear: the image offset stays as it is). Momenta are used as the
@@ -100,8 +138,12 @@ fn fire_loop(
     let mut npos = 0u32;
     let mut partials = vec![[0.0; 3]; n.div_ceil(CHUNK)];
     let mut step = 0u64;
+    let mut dt_max = p.dt_max;
     loop {
         eng.refresh_neighbors()?;
+        if step.is_multiple_of(SOFT_EVERY) {
+            dt_max = p.dt_max * soft_contact_scale(eng, p.soft_cap);
+        }
         eng.compute_forces(DashpotVelocity::Off);
         let fmax = eng.max_force();
         let kmax = eng.sys.max_grain_ke();
@@ -141,7 +183,7 @@ fn fire_loop(
         if power > 0.0 {
             npos += 1;
             if npos > p.n_delay {
-                dt = (dt * p.f_inc).min(p.dt_max);
+                dt = (dt * p.f_inc).min(dt_max);
                 alpha *= p.f_alpha;
             }
         } else {

@@ -77,7 +77,23 @@ pub struct FssPlan {
     pub phi: Vec<f64>,
     pub seeds: u64,
     pub omega: f64,
+    /// FIRE tolerances of the start packing (largest net force [k d0^Δ], largest grain
+    /// kinetic energy [k d0^(1+Δ)]) where they differ from the preset's packings
+    /// ([`FSS_START`]); `None` keeps them.
+    pub start: Option<(f64, f64)>,
 }
+
+/// FIRE tolerances of the FSS start packings of the FIRE presets: |F| ≤ 1e-4, grain KE ≤
+/// 1e-8. The appendix's sequence opens with a γ0 = 1 cycle that rearranges the packing
+/// completely (at ωτ = 1e-2 grains move at γ̇L ≈ 0.1 d0/τ, KE ≈ 1e-2), so the start only
+/// has to be rid of the random placement's overlaps (up to ≈ 0.5 d0); relaxing it further
+/// is wasted. Measured on a start at N = 2000, φ = 0.642: 1731 (Hertz) and 6195 (Hooke) FIRE
+/// steps, against 91929 and 32375 to the packings' |F| ≤ 1e-12, KE ≤ 1e-14, where the KE
+/// criterion was the one that bound.
+pub const FSS_START: (f64, f64) = (1e-4, 1e-8);
+
+/// The report's line on [`FSS_START`].
+pub const FSS_START_DIFFERENCE: &str = "FSS start packings FIRE-relaxed to |F| <= 1e-4 k d0^Delta, grain KE <= 1e-8 k d0^(1+Delta) only (the collapse grid's: 1e-12, 1e-14): the sequence's gamma0 = 1 cycle rearranges them completely";
 
 /// The collapse grid: one fresh packing per (φ, γ0, seed), `cycles` cycles each.
 #[derive(Debug, Clone)]
@@ -188,6 +204,7 @@ impl Preset {
                 phi: vec![0.63, 0.635, 0.6375, 0.64, 0.6425, 0.645, 0.65, 0.655],
                 seeds: 6,
                 omega: 1e-2,
+                start: Some(FSS_START),
             },
             grid: GridPlan {
                 n: 256,
@@ -219,6 +236,7 @@ impl Preset {
                 "N = 64, 256 for the finite-size scaling, 6 seeds per (N, phi) (paper: 1000, 4000, 16000); N = 256 for the collapse grid (paper: 16000)".into(),
                 "omega tau = 1e-2 for the appendix's sequence, 1e-3 for the grid (paper: 1e-4)".into(),
                 "FIRE packings (paper: damped MD)".into(),
+                FSS_START_DIFFERENCE.into(),
                 RELAX_DIFFERENCE.into(),
                 "phi grid 0.66 ... 0.70, gamma0 1e-3 ... 1e-1, 2 seeds per cell (paper: phi 0.650 ... 0.670, gamma0 1e-5 ... 1)".into(),
             ],
@@ -241,6 +259,7 @@ impl Preset {
                 phi: vec![0.636, 0.639, 0.641, 0.642, 0.643, 0.644, 0.645, 0.648],
                 seeds: 6,
                 omega: 1e-2,
+                start: Some(FSS_START),
             },
             grid: GridPlan {
                 n: 1000,
@@ -271,6 +290,7 @@ impl Preset {
                 "N = 256, 1000, 2000 for the finite-size scaling, 6 seeds per (N, phi) cell (paper: 1000, 4000, 16000); N = 1000 for the collapse grid (paper: 16000)".into(),
                 "omega tau = 1e-2 for the appendix's amplitude sequence, 1e-3 for the collapse grid (paper: 1e-4 for both; the paper says G depends little on omega for gamma0 <= 1e-2)".into(),
                 "FIRE packings (paper: damped MD)".into(),
+                FSS_START_DIFFERENCE.into(),
                 RELAX_DIFFERENCE.into(),
                 "phi grid 0.647 ... 0.69 (chosen above the phi_J near 0.641 that FIRE packings gave in the tiny preset), gamma0 1e-4 ... 1e-1 (7 log points), 3 seeds per cell (paper: phi 0.650 ... 0.670, gamma0 1e-5 ... 1)".into(),
             ],
@@ -290,6 +310,7 @@ impl Preset {
                 phi: vec![0.645, 0.6475, 0.649, 0.65, 0.6525, 0.655],
                 seeds: 8,
                 omega: 1e-4,
+                start: None,
             },
             grid: GridPlan {
                 n: 16000,
@@ -477,11 +498,26 @@ impl Preset {
     }
 
     fn scene_table_with(&self, delta: f64, n: u64, phi: f64, output: &str) -> String {
-        let prep = match self.preparation {
-            "damped" => {
+        self.scene_table_prep(delta, n, phi, output, None)
+    }
+
+    fn scene_table_prep(
+        &self,
+        delta: f64,
+        n: u64,
+        phi: f64,
+        output: &str,
+        start: Option<(f64, f64)>,
+    ) -> String {
+        let prep = match (self.preparation, start) {
+            ("damped", _) => {
                 "method = \"damped\"\nke_threshold = 1e-14\ndrag = 0.01\nmax_steps = 2000000\n"
+                    .to_string()
             }
-            _ => "method = \"fire\"\nke_threshold = 1e-14\nforce_tolerance = 1e-12\n",
+            (_, Some((f, k))) => {
+                format!("method = \"fire\"\nke_threshold = {k:e}\nforce_tolerance = {f:e}\n")
+            }
+            _ => "method = \"fire\"\nke_threshold = 1e-14\nforce_tolerance = 1e-12\n".to_string(),
         };
         format!(
             "[scene]\nname = \"{}\"\nn = {n}\nphi = {phi}\ndelta = {delta}\nk = 1.0\neta = 1.0\ndt = {}\nseed = 1\n\n[scene.preparation]\n{prep}\n[scene.output]\n{output}\n",
@@ -502,7 +538,7 @@ impl Preset {
             self.name,
             law(delta)
         );
-        t += &self.scene_table(delta, f.n[0], f.phi[0]);
+        t += &self.scene_table_prep(delta, f.n[0], f.phi[0], "sample_every = 100\n", f.start);
         for g in SEQUENCE {
             let _ = writeln!(
                 t,
@@ -876,27 +912,36 @@ pub fn relaxed_rows(dir: &Path, delta: f64) -> Result<(Vec<RunRow>, usize), Repr
     let mut text = format!(
         "# P of each sequence run's final configuration after FIRE at fixed box, |F| <= {RELAX_FORCE_TOL:e} k d0^Delta or {RELAX_MAX_STEPS} steps; units: P in k d0^(Delta-2)\nrun_id,p_sheared,p_relaxed,fire_steps,converged\n"
     );
-    let mut unconverged = 0;
+    let mut todo = Vec::new();
     for r in &m.runs {
         let rd = sweep::run_dir(dir, &r.id);
         let p = rd.join("runs.csv");
         if !p.exists() {
             continue;
         }
-        let Some(mut row) = last_stage(read_run_table(&p)?).pop() else {
-            continue;
-        };
-        let (pr, st, conv) = match known.get(&r.id) {
-            Some(&v) => v,
-            None => relaxed_pressure(&rd.join("final.data"), delta)?,
-        };
+        if let Some(row) = last_stage(read_run_table(&p)?).pop() {
+            todo.push((r.id.as_str(), rd, row));
+        }
+    }
+    // The relaxations are independent: one per pool thread at a time. Each FIRE sums in
+    // fixed chunks, so its result does not depend on where or beside what it runs.
+    use rayon::prelude::*;
+    let relaxed: Vec<Result<(f64, u64, bool), ReproduceError>> = todo
+        .par_iter()
+        .map(|(id, rd, _)| match known.get(*id) {
+            Some(&v) => Ok(v),
+            None => relaxed_pressure(&rd.join("final.data"), delta),
+        })
+        .collect();
+    let mut unconverged = 0;
+    for ((id, _, mut row), res) in todo.into_iter().zip(relaxed) {
+        let (pr, st, conv) = res?;
         if !conv {
             unconverged += 1;
         }
         let _ = writeln!(
             text,
-            "{},{:e},{pr:e},{st},{conv}",
-            r.id,
+            "{id},{:e},{pr:e},{st},{conv}",
             row.pressure.unwrap_or(f64::NAN)
         );
         row.pressure = Some(pr);
