@@ -34,6 +34,7 @@ fn tiny_preset_end_to_end() {
         "CPU",
         "wall time",
         "| phi_J | 1 |",
+        "| phi_J (damped-MD starts) | 1 |",
         "| a + bc | 1 |",
     ] {
         assert!(report.contains(needle), "REPORT.md lacks {needle:?}");
@@ -118,6 +119,17 @@ fn tiny_preset_end_to_end() {
     // sheared P.
     let (pj, _) = l.phi_j().expect("a phi_J measurement");
     assert!((0.63..=0.67).contains(&pj), "phi_J = {pj}");
+    // The same FSS from damped-MD starts (sweep fssd_hooke).
+    let pjd = l.ours("phi_J (damped-MD starts)");
+    println!(
+        "phi_J {:?} (FIRE starts), {pjd:?} (damped-MD starts)",
+        l.phi_j()
+    );
+    let (pjd, _) = pjd.expect("a phi_J from damped-MD starts");
+    assert!(
+        (0.63..=0.67).contains(&pjd),
+        "phi_J (damped-MD starts) = {pjd}"
+    );
     // G' rises with phi at every gamma0 between the grid's ends, and step by step at the
     // largest gamma0 (measured at 1e-1: 0.0057, 0.0127, 0.0226); at gamma0 = 1e-3 the
     // N = 256 first cycle scatters by more than the step between neighbours.

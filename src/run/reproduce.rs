@@ -92,6 +92,12 @@ pub struct FssPlan {
 /// criterion was the one that bound.
 pub const FSS_START: (f64, f64) = (1e-4, 1e-8);
 
+/// Preparation table of the damped-MD FSS starts: the paper's damped MD (dashpot at
+/// every contact) with the weak global drag ζ = 0.01/τ that stops free grains (prep only),
+/// until every grain's KE ≤ 1e-8 k d0^(1+Δ), the KE bound of [`FSS_START`].
+pub const DAMPED_START: &str =
+    "method = \"damped\"\nke_threshold = 1e-8\ndrag = 0.01\nmax_steps = 2000000\n";
+
 /// The report's line on [`FSS_START`].
 pub const FSS_START_DIFFERENCE: &str = "FSS start packings FIRE-relaxed to |F| <= 1e-4 k d0^Delta, grain KE <= 1e-8 k d0^(1+Delta) only (the collapse grid's: 1e-12, 1e-14): the sequence's gamma0 = 1 cycle rearranges them completely";
 
@@ -153,6 +159,9 @@ pub struct Preset {
     pub deltas: Vec<f64>,
     /// `fire` or `damped` (the paper's damped MD).
     pub preparation: &'static str,
+    /// Also run the FSS from damped-MD starts (sweeps `fssd_<law>`) when `preparation`
+    /// is `fire`: φ_J of both preparations side by side, as issue 11 asks.
+    pub fss_damped: bool,
     pub dt: f64,
     /// Threshold on P after the sequence [k d0^(Δ−2)]; App. A's P_TH unless overridden.
     pub p_th: f64,
@@ -197,6 +206,7 @@ impl Preset {
             name: "tiny",
             deltas: vec![1.0],
             preparation: "fire",
+            fss_damped: true,
             dt: 0.2,
             p_th: P_TH,
             fss: FssPlan {
@@ -250,13 +260,16 @@ impl Preset {
             name: "quick",
             deltas: vec![1.0, 1.5],
             preparation: "fire",
+            fss_damped: true,
             dt: 0.2,
             p_th: P_TH,
             fss: FssPlan {
                 n: vec![256, 1000, 2000],
-                // Dense where the relaxed packings of the reduced quick run changed from all
-                // unjammed (0.6425) to all jammed (0.645) at N = 1000, 2000.
-                phi: vec![0.636, 0.639, 0.641, 0.642, 0.643, 0.644, 0.645, 0.648],
+                // Dense about the phi_J of 0.6448 (FIRE starts) to 0.648 (damped-MD starts,
+                // Hertz) that this grid's first version measured (its top, 0.648, left the
+                // damped Hertz fit without a jammed side); the reduced quick run before it had
+                // changed from all unjammed (0.6425) to all jammed (0.645) at N = 1000, 2000.
+                phi: vec![0.638, 0.641, 0.643, 0.644, 0.645, 0.646, 0.648, 0.652],
                 seeds: 6,
                 omega: 1e-2,
                 start: Some(FSS_START),
@@ -303,6 +316,7 @@ impl Preset {
             name: "paper",
             deltas: vec![1.0, 1.5],
             preparation: "damped",
+            fss_damped: false,
             dt: 0.2,
             p_th: P_TH,
             fss: FssPlan {
@@ -519,6 +533,10 @@ impl Preset {
             }
             _ => "method = \"fire\"\nke_threshold = 1e-14\nforce_tolerance = 1e-12\n".to_string(),
         };
+        self.scene_table_raw(delta, n, phi, output, &prep)
+    }
+
+    fn scene_table_raw(&self, delta: f64, n: u64, phi: f64, output: &str, prep: &str) -> String {
         format!(
             "[scene]\nname = \"{}\"\nn = {n}\nphi = {phi}\ndelta = {delta}\nk = 1.0\neta = 1.0\ndt = {}\nseed = 1\n\n[scene.preparation]\n{prep}\n[scene.output]\n{output}\n",
             self.name, self.dt
@@ -532,13 +550,28 @@ impl Preset {
 
     /// The FSS sweep file of law Δ (the appendix's sequence, `sequence = true`).
     pub fn fss_sweep(&self, delta: f64) -> String {
+        self.fss_sweep_from(delta, false)
+    }
+
+    /// The FSS sweep of law Δ from damped-MD starts ([`DAMPED_START`]), label `fssd_<law>`.
+    pub fn fss_damped_sweep(&self, delta: f64) -> String {
+        self.fss_sweep_from(delta, true)
+    }
+
+    fn fss_sweep_from(&self, delta: f64, damped: bool) -> String {
         let f = &self.fss;
         let mut t = format!(
-            "name = \"{}_fss_{}\"\nsequence = true\n\n",
+            "name = \"{}_{}_{}\"\nsequence = true\n\n",
             self.name,
+            if damped { "fssd" } else { "fss" },
             law(delta)
         );
-        t += &self.scene_table_prep(delta, f.n[0], f.phi[0], "sample_every = 100\n", f.start);
+        let output = "sample_every = 100\n";
+        t += &if damped {
+            self.scene_table_raw(delta, f.n[0], f.phi[0], output, DAMPED_START)
+        } else {
+            self.scene_table_prep(delta, f.n[0], f.phi[0], output, f.start)
+        };
         for g in SEQUENCE {
             let _ = writeln!(
                 t,
@@ -659,6 +692,17 @@ impl Preset {
                 }
             }
         }
+        // Last: a stopped preset still has every result of the preset's own preparation.
+        if self.fss_damped && self.preparation == "fire" {
+            for &d in &self.deltas {
+                let label = format!("fssd_{}", law(d));
+                let origin = PathBuf::from(format!("<preset {}>/{label}.toml", self.name));
+                out.push((
+                    label,
+                    sweep::parse_sweep(&self.fss_damped_sweep(d), &origin)?,
+                ));
+            }
+        }
         Ok(out)
     }
 
@@ -687,6 +731,8 @@ pub fn paper_values() -> Vec<(&'static str, f64, f64, f64)> {
     vec![
         ("phi_J", 1.0, 0.6494, 0.0001),
         ("alpha", 1.0, 0.66, 0.07),
+        ("phi_J (damped-MD starts)", 1.0, 0.6494, 0.0001),
+        ("alpha (damped-MD starts)", 1.0, 0.66, 0.07),
         ("a", 1.0, 0.50, 0.02),
         ("b", 1.0, 0.98, 0.02),
         ("B0", 1.0, 0.39, 0.03),
@@ -697,6 +743,8 @@ pub fn paper_values() -> Vec<(&'static str, f64, f64, f64)> {
         ("a + bc", 1.0, 0.99, 0.02),
         ("phi_J", 1.5, 0.6486, 0.0001),
         ("alpha", 1.5, 0.42, 0.12),
+        ("phi_J (damped-MD starts)", 1.5, 0.6486, 0.0001),
+        ("alpha (damped-MD starts)", 1.5, 0.42, 0.12),
         ("a", 1.5, 0.99, 0.02),
         ("b", 1.5, 0.98, 0.01),
         ("B0", 1.5, 0.76, 0.16),
@@ -723,6 +771,9 @@ pub struct LawResult {
     pub jam_sheared: Result<JamFit, String>,
     /// FSS runs whose final relaxation ran out of steps (their P is the last one reached).
     pub relax_unconverged: usize,
+    /// The same fit on the FSS from damped-MD starts (`fssd_<law>`), where the preset runs
+    /// it, with its count of unconverged final relaxations.
+    pub jam_damped: Option<Result<(JamFit, usize), String>>,
     /// The side sweeps (Δ = 1 only).
     pub extras: Option<Extras>,
 }
@@ -737,11 +788,18 @@ impl LawResult {
         }
     }
 
+    /// The FSS fit from damped-MD starts, where it ran and did not fail outright.
+    fn damped_fit(&self) -> Option<&JamFit> {
+        self.jam_damped.as_ref()?.as_ref().ok().map(|(j, _)| j)
+    }
+
     /// Our value ± error of a quantity named as in [`paper_values`].
     pub fn ours(&self, q: &str) -> Option<(f64, f64)> {
         match q {
             "phi_J" => self.phi_j(),
             "alpha" => self.jam.as_ref().ok()?.fit.get("alpha"),
+            "phi_J (damped-MD starts)" => self.damped_fit()?.fit.get("phi_j"),
+            "alpha (damped-MD starts)" => self.damped_fit()?.fit.get("alpha"),
             "A (rho(s))" | "s_c (rho(s))" => {
                 let h = self.extras.as_ref()?.hist.as_ref().ok()?;
                 let f = h.corrected.fixed_tau.as_ref().ok()?;
@@ -768,6 +826,18 @@ impl LawResult {
                 Ok(j) => j.failure.clone().filter(|f| names_phi_j(f)),
                 Err(e) => Some(e.clone()),
             },
+            "phi_J (damped-MD starts)" | "alpha (damped-MD starts)" => {
+                match self.jam_damped.as_ref()? {
+                    Ok((j, _)) => j.failure.clone().filter(|f| {
+                        if q.starts_with("phi") {
+                            names_phi_j(f)
+                        } else {
+                            f.contains("alpha")
+                        }
+                    }),
+                    Err(e) => Some(e.clone()),
+                }
+            }
             "alpha" => match &self.jam {
                 Ok(j) => j.failure.clone().filter(|f| f.contains("alpha")),
                 Err(e) => Some(e.clone()),
@@ -1020,6 +1090,15 @@ pub fn analyse(
         };
         let jam = jamming::fit_table(&fss_rows, preset.p_th).map_err(|e| e.to_string());
         let jam_sheared = jamming::fit_table(&sheared_rows, preset.p_th).map_err(|e| e.to_string());
+        let jam_damped = (preset.fss_damped && preset.preparation == "fire").then(|| {
+            let dd = out.join(format!("fssd_{}", law(d)));
+            if !dd.join("table.csv").exists() {
+                return Err(format!("fssd_{}: no collected table", law(d)));
+            }
+            let (rows, unconverged) = relaxed_rows(&dd, d).map_err(|e| e.to_string())?;
+            let fit = jamming::fit_table(&rows, preset.p_th).map_err(|e| e.to_string())?;
+            Ok((fit, unconverged))
+        });
         let extras = (d == 1.0).then(|| analyse_extras(preset, out, &grid_rows));
         let mut lr = LawResult {
             delta: d,
@@ -1030,6 +1109,7 @@ pub fn analyse(
             missing,
             jam_sheared,
             relax_unconverged,
+            jam_damped,
             extras,
         };
         if let (Some(plan), Some(pj)) = (&preset.trial, lr.phi_j()) {
@@ -1805,9 +1885,24 @@ pub fn write_report(
     );
     let _ = writeln!(
         r,
-        "| quantity | Δ | paper | ours | agree |\n|---|---|---|---|---|"
+        "| quantity | Δ | paper | ours | agree | our preparation |\n|---|---|---|---|---|---|"
     );
+    let main_prep = if preset.preparation == "damped" {
+        "damped MD"
+    } else {
+        "FIRE"
+    };
     for (q, d, pv, pe) in paper_values() {
+        let protocol = if q.contains("damped-MD starts") {
+            "damped-MD starts, the sequence, FIRE-relaxed P".to_string()
+        } else if q == "phi_J" || q == "alpha" {
+            format!("{main_prep} starts, the sequence, FIRE-relaxed P")
+        } else {
+            format!(
+                "{main_prep} packings, N = {}, ωτ = {}",
+                preset.grid.n, preset.grid.omega
+            )
+        };
         let ours = laws.iter().find(|l| l.delta == d).and_then(|l| l.ours(q));
         let failed = laws.iter().find(|l| l.delta == d).and_then(|l| l.failed(q));
         let verdict = match ours {
@@ -1842,7 +1937,10 @@ pub fn write_report(
         } else {
             format!("{} ± {}", sig(pv), sig(pe))
         };
-        let _ = writeln!(r, "| {q} | {d} | {pe_s} | {our_s} | {verdict} |");
+        let _ = writeln!(
+            r,
+            "| {q} | {d} | {pe_s} | {our_s} | {verdict} | {protocol} |"
+        );
     }
     let _ = writeln!(r, "\n## Fits law by law\n");
     for l in laws {
@@ -1889,6 +1987,22 @@ pub fn write_report(
                 Err(e) => format!("FAILED: {e}"),
             }
         );
+        if let Some(jd) = &l.jam_damped {
+            let _ = writeln!(
+                r,
+                "From damped-MD starts (sweep `fssd_{}`: the same sequence, seeds and final FIRE relaxation; the start relaxed by the paper's damped MD, drag 0.01/τ, to grain KE ≤ 1e-8): {}\n",
+                law(l.delta),
+                match jd {
+                    Ok((j, unconv)) => format!(
+                        "φ_J = {}, α = {}, {unconv} final relaxation(s) out of steps{}",
+                        pm(j.fit.get("phi_j")),
+                        pm(j.fit.get("alpha")),
+                        j.failure.as_ref().map_or(String::new(), |f| format!(" — FAILED: {f}"))
+                    ),
+                    Err(e) => format!("not measured: {e}"),
+                }
+            );
+        }
         match &l.scaling {
             Some(Ok(s)) => {
                 let fails = s.failures();
