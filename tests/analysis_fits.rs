@@ -210,3 +210,34 @@ fn avalanche_density_fit_tau_fixed() {
 fn avalanche_density_fit_tau_free() {
     rho_fit_coverage(true, "rho(s) fit, tau free");
 }
+
+#[test]
+fn half_crossing_interpolates_the_first_upward_crossing() {
+    use granshear::analysis::jamming::{half_crossings, Cell};
+    let phis = [0.640, 0.641, 0.642, 0.643];
+    let mut cells = Vec::new();
+    // N = 1000: 0, 1/4, 3/4, 1 of 4 samples; N = 2000 starts jammed; N = 500 goes up,
+    // down, up (the first crossing counts).
+    for (n, jammed) in [
+        (1000, [0, 1, 3, 4]),
+        (2000, [2, 4, 4, 4]),
+        (500, [0, 3, 1, 4]),
+    ] {
+        let samples = if n == 500 { 5 } else { 4 };
+        for (&phi, &j) in phis.iter().zip(&jammed) {
+            cells.push(Cell {
+                n,
+                phi,
+                jammed: j,
+                samples,
+            });
+        }
+    }
+    let h = half_crossings(&cells);
+    assert_eq!(h.len(), 3);
+    assert_eq!(h[0].0, 500);
+    let x500 = h[0].1.unwrap();
+    assert!((x500 - (0.640 + 0.5 / 0.6 * 0.001)).abs() < 1e-12, "{x500}");
+    assert!((h[1].1.unwrap() - 0.6415).abs() < 1e-12, "{:?}", h[1]);
+    assert_eq!(h[2], (2000, None));
+}

@@ -69,3 +69,45 @@ fn packing_below_jamming_has_no_pressure() {
     assert!(rep.pressure < 3e-11, "P = {}", rep.pressure);
     assert!(rep.max_grain_ke < 1e-14);
 }
+
+/// `preparation.fire_soft_contacts`: FIRE's largest step follows the stiffest contact.
+/// Hooke (k = 1) is bit for bit the fixed-step FIRE; a Hertz packing near jamming (soft
+/// contacts) relaxes to the same tolerances in fewer steps.
+#[test]
+fn fire_soft_contacts_keep_hooke_bits_and_speed_up_soft_hertz() {
+    let run = |law: Normal, phi: f64, soft: bool| {
+        let sys = random_system(256, phi, &common::MIX, 3);
+        let mut eng = Engine::new(sys, ForceField::paper(law, 1.0, 1.0), 0.2);
+        let prep = Preparation {
+            fire_soft_contacts: soft,
+            max_steps: 1_000_000,
+            ..Preparation::default()
+        };
+        let rep = relax(&mut eng, Relaxer::Fire, &prep, 0.2, |_, _| {}).expect("relaxes");
+        (eng, rep)
+    };
+    let (a, ra) = run(Normal::Hooke, 0.66, false);
+    let (b, rb) = run(Normal::Hooke, 0.66, true);
+    assert_eq!(ra.steps, rb.steps);
+    assert!(a
+        .sys
+        .pos
+        .iter()
+        .zip(&b.sys.pos)
+        .all(|(p, q)| p.iter().zip(q).all(|(x, y)| x.to_bits() == y.to_bits())));
+    let (_, fixed) = run(Normal::Hertz, 0.645, false);
+    let (_, soft) = run(Normal::Hertz, 0.645, true);
+    println!(
+        "Hertz phi 0.645: fixed {} steps (P {:.3e}), soft {} steps (P {:.3e})",
+        fixed.steps, fixed.pressure, soft.steps, soft.pressure
+    );
+    // Measured: 20624 steps fixed (P 4.26e-5), 3284 soft (P 2.40e-4: another path ends in
+    // another minimum of a packing this close to jamming), a factor 6.3.
+    assert!(soft.max_force <= 1e-12 && soft.max_grain_ke < 1e-14);
+    assert!(
+        3 * soft.steps < fixed.steps,
+        "soft {} against fixed {} steps",
+        soft.steps,
+        fixed.steps
+    );
+}

@@ -115,8 +115,8 @@ fn tiny_preset_end_to_end() {
     for hs in &x.hessian {
         assert!(hs.2.is_finite() && hs.3 > 0.0, "{hs:?}");
     }
-    // Measured 0.6438 ± 0.0034 from the relaxed packings (FIRE), 0.6411 ± 0.0027 from the
-    // sheared P.
+    // Measured 0.6474 ± 0.0081 from the relaxed packings (FIRE starts), 0.6442 ± 0.0023
+    // from damped-MD starts.
     let (pj, _) = l.phi_j().expect("a phi_J measurement");
     assert!((0.63..=0.67).contains(&pj), "phi_J = {pj}");
     // The same FSS from damped-MD starts (sweep fssd_hooke).

@@ -236,6 +236,29 @@ pub fn fit_cells(cells: &[Cell], p_th: f64) -> Result<JamFit, AnalysisError> {
 }
 
 /// Count and fit for one threshold.
+/// Per N (ascending), the φ at which the jammed fraction first reaches 1/2 going up the φ
+/// grid, linear between the two grid points around it; `None` where it never does or
+/// already does at the lowest φ. A model-free companion of Eq. (f_scale)'s fit: it stays
+/// readable where that fit is degenerate (α with an error larger than itself), and its
+/// trend with N shows the finite-size shift the fit extrapolates.
+pub fn half_crossings(cells: &[Cell]) -> Vec<(u64, Option<f64>)> {
+    let mut ns: Vec<u64> = cells.iter().map(|c| c.n).collect();
+    ns.sort_unstable();
+    ns.dedup();
+    ns.into_iter()
+        .map(|n| {
+            let mut row: Vec<&Cell> = cells.iter().filter(|c| c.n == n).collect();
+            row.sort_by(|a, b| a.phi.total_cmp(&b.phi));
+            let cross = row.windows(2).find_map(|w| {
+                let (f0, f1) = (w[0].fraction(), w[1].fraction());
+                (f0 < 0.5 && f1 >= 0.5)
+                    .then(|| w[0].phi + (0.5 - f0) / (f1 - f0) * (w[1].phi - w[0].phi))
+            });
+            (n, cross)
+        })
+        .collect()
+}
+
 pub fn fit_table(rows: &[RunRow], p_th: f64) -> Result<JamFit, AnalysisError> {
     if !positive(p_th) {
         return Err(AnalysisError::param(

@@ -252,6 +252,17 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
         .filter_map(|l| l.first().and_then(|v| v.parse::<f64>().ok()))
         .sum();
     let wall = if lines.is_empty() { f64::NAN } else { wall };
+    let wall_preset: f64 = lines
+        .iter()
+        .filter(|l| {
+            // Only an invocation that ran the trial alone is left out; one that ran the
+            // preset with it counts whole (its share cannot be told apart).
+            l.get(1).is_none_or(|c| {
+                c.split_whitespace().skip_while(|w| *w != "--only").nth(1) != Some("trial_hooke")
+            })
+        })
+        .filter_map(|l| l.first().and_then(|v| v.parse::<f64>().ok()))
+        .sum();
     let detail: Vec<String> = lines
         .iter()
         .map(|l| {
@@ -271,6 +282,11 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
         .collect();
     let mut prov = Provenance::gather(workers, 1, wall, cmd);
     prov.wall_detail = detail;
+    prov.wall_preset_s = if lines.is_empty() {
+        f64::NAN
+    } else {
+        wall_preset
+    };
     let p = reproduce::write_report(&preset, &laws, &prov, &out)?;
     println!(
         "report: {} ({:.1} s)",

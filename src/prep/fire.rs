@@ -25,9 +25,12 @@ pub struct FireParams {
     pub alpha0: f64,
     pub f_alpha: f64,
     /// Largest factor by which `dt_max` may grow where the stiffest contact is softer than
-    /// k ([`soft_contact_scale`]); 1 keeps `dt_max` fixed.
+    /// k ([`soft_contact_scale`]); 1 (the default) keeps `dt_max` fixed.
     pub soft_cap: f64,
 }
+
+/// `soft_cap` of [`FireParams::with_soft_contacts`]: 5 × 2Δt = 10Δt, LAMMPS' default dtmax.
+pub const SOFT_CAP: f64 = 5.0;
 
 impl FireParams {
     /// Defaults scaled to the MD time step (LAMMPS' fire defaults: dtmax = 10 dt, dtmin =
@@ -40,7 +43,7 @@ impl FireParams {
         Self {
             dt_init: dt,
             dt_max: 2.0 * dt,
-            soft_cap: 5.0,
+            soft_cap: 1.0,
             dt_min: 0.02 * dt,
             n_delay: 5,
             f_inc: 1.1,
@@ -48,6 +51,14 @@ impl FireParams {
             alpha0: 0.25,
             f_alpha: 0.99,
         }
+    }
+
+    /// The same, with the largest step following the stiffest contact up to [`SOFT_CAP`]
+    /// ([`soft_contact_scale`]; scene key `preparation.fire_soft_contacts`). Opt-in, so that
+    /// every packing made before it keeps its bits; Hooke with k ≥ 1 is unchanged by it.
+    pub fn with_soft_contacts(mut self) -> Self {
+        self.soft_cap = SOFT_CAP;
+        self
     }
 }
 

@@ -133,7 +133,11 @@ fn relax_on_pool(
         Relaxer::Fire => {
             let out = fire(
                 eng,
-                &FireParams::for_dt(dt),
+                &if prep.fire_soft_contacts {
+                    FireParams::for_dt(dt).with_soft_contacts()
+                } else {
+                    FireParams::for_dt(dt)
+                },
                 prep.force_tolerance,
                 prep.ke_threshold,
                 prep.max_steps,

@@ -528,10 +528,11 @@ impl Preset {
                 "method = \"damped\"\nke_threshold = 1e-14\ndrag = 0.01\nmax_steps = 2000000\n"
                     .to_string()
             }
-            (_, Some((f, k))) => {
-                format!("method = \"fire\"\nke_threshold = {k:e}\nforce_tolerance = {f:e}\n")
-            }
-            _ => "method = \"fire\"\nke_threshold = 1e-14\nforce_tolerance = 1e-12\n".to_string(),
+            (_, Some((f, k))) => format!(
+                "method = \"fire\"\nke_threshold = {k:e}\nforce_tolerance = {f:e}\nfire_soft_contacts = true\n"
+            ),
+            _ => "method = \"fire\"\nke_threshold = 1e-14\nforce_tolerance = 1e-12\nfire_soft_contacts = true\n"
+                .to_string(),
         };
         self.scene_table_raw(delta, n, phi, output, &prep)
     }
@@ -936,7 +937,7 @@ pub fn relaxed_pressure(data: &Path, delta: f64) -> Result<(f64, u64, bool), Rep
     };
     let out = crate::prep::fire::fire(
         &mut eng,
-        &crate::prep::fire::FireParams::for_dt(0.2),
+        &crate::prep::fire::FireParams::for_dt(0.2).with_soft_contacts(),
         RELAX_FORCE_TOL,
         f64::INFINITY,
         RELAX_MAX_STEPS,
@@ -1736,6 +1737,9 @@ pub struct Provenance {
     pub wall_s: f64,
     /// One line per invocation that ran sweeps (wall time, command, speed, load).
     pub wall_detail: Vec<String>,
+    /// `wall_s` without the invocations that ran the N × ω trial alone (`--only
+    /// trial_hooke`): what the preset's 30-minute target is about.
+    pub wall_preset_s: f64,
     pub command: String,
 }
 
@@ -1771,6 +1775,7 @@ impl Provenance {
             threads: format!("{workers} workers x {threads} engine thread(s)"),
             wall_s,
             wall_detail: Vec::new(),
+            wall_preset_s: wall_s,
             command,
         }
     }
@@ -1837,10 +1842,15 @@ pub fn write_report(
     let atom: u64 = preset.atom_steps()?;
     let _ = writeln!(
         r,
-        "| wall time | {:.1} s = {:.1} min, the sum over the invocations that ran sweeps into this folder (below); {} the quick preset's target of 30 min on 2 cores |",
+        "| wall time | {:.1} s = {:.1} min, the sum over the invocations that ran sweeps into this folder (below); without the trial's: {:.1} min, {} the quick preset's target of 30 min on 2 cores |",
         prov.wall_s,
         prov.wall_s / 60.0,
-        if prov.wall_s <= 1800.0 { "within" } else { "over" }
+        prov.wall_preset_s / 60.0,
+        if prov.wall_preset_s <= 1800.0 {
+            "within"
+        } else {
+            "over"
+        }
     );
     let own = Preset::by_name(preset.name)
         .and_then(|p| p.atom_steps())
@@ -1987,6 +1997,30 @@ pub fn write_report(
                 Err(e) => format!("FAILED: {e}"),
             }
         );
+        let crossings = |j: &JamFit| {
+            let v: Vec<String> = jamming::half_crossings(&j.cells)
+                .into_iter()
+                .map(|(n, x)| {
+                    format!(
+                        "{} (N = {n})",
+                        x.map_or("none in the grid".to_string(), |x| format!("{x:.4}"))
+                    )
+                })
+                .collect();
+            v.join(", ")
+        };
+        if let Ok(j) = &l.jam {
+            let _ = writeln!(
+                r,
+                "Model-free check: the jammed fraction first reaches 1/2 (linear between grid points) at φ = {}; from damped-MD starts: {}.\n",
+                crossings(j),
+                match &l.jam_damped {
+                    Some(Ok((jd, _))) => crossings(jd),
+                    Some(Err(e)) => format!("not measured ({e})"),
+                    None => "not run by this preset".to_string(),
+                }
+            );
+        }
         if let Some(jd) = &l.jam_damped {
             let _ = writeln!(
                 r,

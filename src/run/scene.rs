@@ -232,6 +232,11 @@ pub struct Preparation {
     /// like a granular gas.
     #[serde(default)]
     pub drag: f64,
+    /// FIRE only: let the largest step grow where the stiffest contact is softer than k
+    /// (`fire::soft_contact_scale`, up to 5×). Off by default (packings keep their bits);
+    /// Hertz near jamming relaxes several times faster with it.
+    #[serde(default)]
+    pub fire_soft_contacts: bool,
 }
 
 impl Default for Preparation {
@@ -243,6 +248,7 @@ impl Default for Preparation {
             force_tolerance: d_ftol(),
             max_steps: d_max_steps(),
             drag: 0.0,
+            fire_soft_contacts: false,
         }
     }
 }
