@@ -235,7 +235,6 @@ pub fn fit_cells(cells: &[Cell], p_th: f64) -> Result<JamFit, AnalysisError> {
     })
 }
 
-/// Count and fit for one threshold.
 /// Per N (ascending), the φ at which the jammed fraction first reaches 1/2 going up the φ
 /// grid, linear between the two grid points around it; `None` where it never does or
 /// already does at the lowest φ. A model-free companion of Eq. (f_scale)'s fit: it stays
@@ -259,6 +258,7 @@ pub fn half_crossings(cells: &[Cell]) -> Vec<(u64, Option<f64>)> {
         .collect()
 }
 
+/// Count and fit for one threshold.
 pub fn fit_table(rows: &[RunRow], p_th: f64) -> Result<JamFit, AnalysisError> {
     if !positive(p_th) {
         return Err(AnalysisError::param(

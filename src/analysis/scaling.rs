@@ -701,8 +701,15 @@ impl ScalingAnalysis {
             .log_x()
             .log_y()
             .legend_outside();
+        // A degenerate fit (a, b or B0 with an error above its value) still draws, since
+        // its points are the data; the title says the axes' exponents are not measured.
+        let title = if self.fixed.degeneracy(&["a", "b", "B0"], &[]).is_some() {
+            "scaling collapse, Eq. (G_scale): fit DEGENERATE, a and b undetermined"
+        } else {
+            "scaling collapse, Eq. (G_scale)"
+        };
         let mut col = Panel::new(
-            "scaling collapse, Eq. (G_scale)",
+            title,
             "x = gamma0 / (phi - phi_J)^b",
             "G / (G0 (phi - phi_J)^a)",
         )

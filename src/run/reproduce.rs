@@ -92,11 +92,17 @@ pub struct FssPlan {
 /// criterion was the one that bound.
 pub const FSS_START: (f64, f64) = (1e-4, 1e-8);
 
-/// Preparation table of the damped-MD FSS starts: the paper's damped MD (dashpot at
-/// every contact) with the weak global drag ζ = 0.01/τ that stops free grains (prep only),
-/// until every grain's KE ≤ 1e-8 k d0^(1+Δ), the KE bound of [`FSS_START`].
-pub const DAMPED_START: &str =
-    "method = \"damped\"\nke_threshold = 1e-8\ndrag = 0.01\nmax_steps = 2000000\n";
+/// Preparation table of damped MD: the paper's dashpot at every contact with the weak
+/// global drag ζ = 0.01/τ that stops free grains (preparation only), until every grain's
+/// KE ≤ `ke` k d0^(1+Δ). The damped presets' packings use 1e-14 (the paper's); the
+/// damped-MD FSS starts of the FIRE presets use the KE bound of [`FSS_START`].
+fn damped_prep(ke: f64) -> String {
+    format!("method = \"damped\"\nke_threshold = {ke:e}\ndrag = 0.01\nmax_steps = 2000000\n")
+}
+
+/// FIRE tolerances of the packings (largest net force, largest grain KE): the grid's, the
+/// side sweeps', the trial's.
+const PACKING_TOL: (f64, f64) = (1e-12, 1e-14);
 
 /// The report's line on [`FSS_START`].
 pub const FSS_START_DIFFERENCE: &str = "FSS start packings FIRE-relaxed to |F| <= 1e-4 k d0^Delta, grain KE <= 1e-8 k d0^(1+Delta) only (the collapse grid's: 1e-12, 1e-14): the sequence's gamma0 = 1 cycle rearranges them completely";
@@ -523,16 +529,12 @@ impl Preset {
         output: &str,
         start: Option<(f64, f64)>,
     ) -> String {
-        let prep = match (self.preparation, start) {
-            ("damped", _) => {
-                "method = \"damped\"\nke_threshold = 1e-14\ndrag = 0.01\nmax_steps = 2000000\n"
-                    .to_string()
-            }
-            (_, Some((f, k))) => format!(
-                "method = \"fire\"\nke_threshold = {k:e}\nforce_tolerance = {f:e}\nfire_soft_contacts = true\n"
-            ),
-            _ => "method = \"fire\"\nke_threshold = 1e-14\nforce_tolerance = 1e-12\nfire_soft_contacts = true\n"
-                .to_string(),
+        let prep = if self.preparation == "damped" {
+            damped_prep(PACKING_TOL.1)
+        } else {
+            let (f, k) = start.unwrap_or(PACKING_TOL);
+            // Soft-contact FIRE steps (Hertz near jamming); Hooke's bits are unchanged.
+            format!("method = \"fire\"\nke_threshold = {k:e}\nforce_tolerance = {f:e}\nfire_soft_contacts = true\n")
         };
         self.scene_table_raw(delta, n, phi, output, &prep)
     }
@@ -549,12 +551,18 @@ impl Preset {
         format!("[{}]", s.join(", "))
     }
 
+    /// Whether the preset has the `fssd_<law>` sweeps (a FIRE preset that asks for them).
+    pub fn runs_fss_damped(&self) -> bool {
+        self.fss_damped && self.preparation == "fire"
+    }
+
     /// The FSS sweep file of law Δ (the appendix's sequence, `sequence = true`).
     pub fn fss_sweep(&self, delta: f64) -> String {
         self.fss_sweep_from(delta, false)
     }
 
-    /// The FSS sweep of law Δ from damped-MD starts ([`DAMPED_START`]), label `fssd_<law>`.
+    /// The FSS sweep of law Δ from damped-MD starts ([`damped_prep`] to the KE bound of
+    /// [`FSS_START`]), label `fssd_<law>`.
     pub fn fss_damped_sweep(&self, delta: f64) -> String {
         self.fss_sweep_from(delta, true)
     }
@@ -569,7 +577,7 @@ impl Preset {
         );
         let output = "sample_every = 100\n";
         t += &if damped {
-            self.scene_table_raw(delta, f.n[0], f.phi[0], output, DAMPED_START)
+            self.scene_table_raw(delta, f.n[0], f.phi[0], output, &damped_prep(FSS_START.1))
         } else {
             self.scene_table_prep(delta, f.n[0], f.phi[0], output, f.start)
         };
@@ -694,7 +702,7 @@ impl Preset {
             }
         }
         // Last: a stopped preset still has every result of the preset's own preparation.
-        if self.fss_damped && self.preparation == "fire" {
+        if self.runs_fss_damped() {
             for &d in &self.deltas {
                 let label = format!("fssd_{}", law(d));
                 let origin = PathBuf::from(format!("<preset {}>/{label}.toml", self.name));
@@ -1091,7 +1099,7 @@ pub fn analyse(
         };
         let jam = jamming::fit_table(&fss_rows, preset.p_th).map_err(|e| e.to_string());
         let jam_sheared = jamming::fit_table(&sheared_rows, preset.p_th).map_err(|e| e.to_string());
-        let jam_damped = (preset.fss_damped && preset.preparation == "fire").then(|| {
+        let jam_damped = preset.runs_fss_damped().then(|| {
             let dd = out.join(format!("fssd_{}", law(d)));
             if !dd.join("table.csv").exists() {
                 return Err(format!("fssd_{}: no collected table", law(d)));
