@@ -60,6 +60,10 @@ pub struct StudyArgs {
     /// Accuracy: only these contact exponents at the plastic amplitude (default: all of --delta).
     #[arg(long, value_delimiter = ',')]
     pub plastic_delta: Option<Vec<f64>>,
+    /// Accuracy: runs at a time (1 to 16; default 2 for the full study, 1 for --small).
+    /// An interrupted accuracy study resumes from OUT/accuracy.partial.jsonl.
+    #[arg(long)]
+    pub jobs: Option<usize>,
     /// Stability: override the dashpot coefficients (comma list, each in 0.001..1000).
     #[arg(long, value_delimiter = ',')]
     pub eta: Option<Vec<f64>>,
@@ -114,6 +118,11 @@ fn validate(a: &StudyArgs) -> Result<()> {
             bail!("--delta {d}: allowed values 1 and 1.5");
         }
     }
+    if let Some(j) = a.jobs {
+        if !(1..=16).contains(&j) {
+            bail!("--jobs {j}: allowed range 1..16");
+        }
+    }
     if let Some(s) = a.steps {
         if !(10..=10_000_000).contains(&s) {
             bail!("--steps {s}: allowed range 10..10000000");
@@ -142,9 +151,14 @@ pub fn run(c: StudyCmd) -> Result<()> {
             cfg.plastic_dts = a.plastic_dt.clone().unwrap_or(cfg.plastic_dts);
             cfg.plastic_phis = a.plastic_phi.clone().unwrap_or_default();
             cfg.plastic_laws = a.plastic_delta.clone().unwrap_or_default();
-            let r = granshear::md::par::on_pool(|| study::accuracy(&cfg, log))
+            cfg.jobs = a.jobs.unwrap_or(cfg.jobs);
+            std::fs::create_dir_all(&a.out)
+                .with_context(|| format!("creating {}", a.out.display()))?;
+            let ckpt = a.out.join("accuracy.partial.jsonl");
+            let r = granshear::md::par::on_pool(|| study::accuracy(&cfg, Some(&ckpt), log))
                 .context("accuracy study")?;
             report::save(&a.out, "accuracy.json", &r)?;
+            let _ = std::fs::remove_file(&ckpt);
             a.out
         }
         StudyCmd::Stability(a) => {

@@ -177,6 +177,15 @@ impl NeighborList {
         t
     }
 
+    /// Grain i's stored slots, each `j << 5 | image code` (decode with `>> 5` and
+    /// [`image_of`]`(v & 31)`): the raw rows, for loops where [`Self::pairs`]' decoding per
+    /// pair shows in a profile.
+    #[inline]
+    pub fn row(&self, i: usize) -> &[u32] {
+        let b = self.row_start[i] as usize;
+        &self.slots[b..b + self.count[i] as usize]
+    }
+
     /// All stored pairs `(i, j, image of j)`, i < j.
     pub fn pairs(&self) -> impl Iterator<Item = (usize, usize, Image)> + '_ {
         (0..self.count.len()).flat_map(move |i| {

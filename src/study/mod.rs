@@ -18,12 +18,14 @@ pub mod cost;
 pub mod lammps;
 pub mod plastic;
 pub mod report;
+pub mod runs;
 pub mod sheared;
 pub mod two_grain;
 
 pub use plastic::PlasticPoint;
 pub use two_grain::{Creep, Restitution};
 
+use std::collections::HashMap;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -42,6 +44,23 @@ use crate::shear::protocol::{Schedule, StageSpec, Waveform};
 thread_local! {
     /// Mean CG iterations per step of the last trapezoid run of `measure_cycle`.
     static CG_PER_STEP: std::cell::Cell<f64> = const { std::cell::Cell::new(0.0) };
+}
+
+/// Mean CG iterations per step of the last trapezoid run of [`measure_cycle`] on this
+/// thread (0 after another method).
+pub fn last_cg_per_step() -> f64 {
+    CG_PER_STEP.with(|c| c.get())
+}
+
+/// A number that JSON wrote as null (serde_json writes NaN, a failed run's value, so) read
+/// back as NaN.
+pub(crate) fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// [`null_as_nan`] for each of three numbers.
+pub(crate) fn nulls_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+    Ok(<[Option<f64>; 3]>::deserialize(d)?.map(|x| x.unwrap_or(f64::NAN)))
 }
 
 /// The default four-species mix of the scenes.
@@ -119,6 +138,16 @@ pub struct AccuracyCfg {
     pub plastic_laws: Vec<f64>,
     #[serde(default)]
     pub plastic_phis: Vec<f64>,
+    /// The elastic amplitude's Δt → 0 reference.
+    #[serde(default)]
+    pub reference: Reference,
+    /// Runs at a time (each on one core at N = 1000: `runs.rs`).
+    #[serde(default = "one")]
+    pub jobs: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// The method name of LAMMPS itself on the charts (granshear's `lammps` integrator is
@@ -126,9 +155,12 @@ pub struct AccuracyCfg {
 pub const LAMMPS: &str = "LAMMPS";
 
 impl AccuracyCfg {
-    /// The full study (N = 1000, ωτ = 1e-3). Not run here: it has 20× the steps of
-    /// the committed ωτ = 2e-2 study (793 s on one thread, plastic runs for one (Δ, φ)),
-    /// so about 4.5 hours for its elastic part alone, over the 2-hour budget.
+    /// The full study: N = 1000, ωτ = 1e-3, Δt from 0.01 to 0.5 (past the lagged
+    /// schemes' limit, inside the trapezoid's), all four methods on Δ ∈ {1, 3/2} ×
+    /// φ ∈ {0.66, 0.70}; at the plastic amplitude 8 packings per (Δ, φ) at the paper's
+    /// Δt = 0.2 against the trapezoid at 0.1. The elastic reference is Richardson's (no
+    /// extra run) and the runs go two at a time: about 95 min on this machine's two cores,
+    /// within the 2 hours (more plastic Δt would not be: each adds ~40 min).
     pub fn full() -> Self {
         Self {
             n: 1000,
@@ -136,14 +168,16 @@ impl AccuracyCfg {
             laws: vec![1.0, 1.5],
             omega: 1e-3,
             gamma0: 1e-4,
-            dts: vec![0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3],
+            dts: vec![0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3, 0.4, 0.5],
             seed: 1,
             lammps: true,
             plastic_gamma0: 0.1,
-            plastic_dts: vec![0.02, 0.05, 0.1, 0.2, 0.25],
+            plastic_dts: vec![0.2],
             plastic_seeds: 8,
             plastic_laws: Vec::new(),
             plastic_phis: Vec::new(),
+            reference: Reference::Richardson,
+            jobs: 2,
         }
     }
     /// The version the test suite runs (well under 2 minutes).
@@ -162,6 +196,8 @@ impl AccuracyCfg {
             plastic_seeds: 3,
             plastic_laws: Vec::new(),
             plastic_phis: Vec::new(),
+            reference: Reference::HalfStep,
+            jobs: 1,
         }
     }
 }
@@ -173,14 +209,21 @@ pub struct AccuracyPoint {
     pub delta: f64,
     pub phi: f64,
     pub dt: f64,
+    #[serde(deserialize_with = "null_as_nan")]
     pub g_storage: f64,
+    #[serde(deserialize_with = "null_as_nan")]
     pub g_loss: f64,
+    #[serde(deserialize_with = "null_as_nan")]
     pub pressure: f64,
     /// Relative errors against the reference (NaN for a failed run).
+    #[serde(deserialize_with = "null_as_nan")]
     pub err_g_storage: f64,
+    #[serde(deserialize_with = "null_as_nan")]
     pub err_g_loss: f64,
+    #[serde(deserialize_with = "null_as_nan")]
     pub err_pressure: f64,
     /// Wall time of one cycle (s).
+    #[serde(deserialize_with = "null_as_nan")]
     pub wall_per_cycle: f64,
     pub finite: bool,
     /// Mean CG iterations per step (trapezoid only, else 0).
@@ -220,6 +263,9 @@ impl AccuracyPoint {
 pub struct AccuracyResult {
     pub cfg: AccuracyCfg,
     pub reference_dt: f64,
+    /// How the elastic reference was made, when not the trapezoid at `reference_dt`.
+    #[serde(default)]
+    pub reference: String,
     pub points: Vec<AccuracyPoint>,
     pub restitution: Vec<Restitution>,
     /// Hertz (η = 1, v0 = 10) restitution per scheme and Δt, and its converged value.
@@ -293,6 +339,7 @@ pub fn measure_cycles(
     gamma0: f64,
     omega: f64,
 ) -> Result<(f64, f64, f64, f64, f64), StudyError> {
+    CG_PER_STEP.with(|c| c.set(0.0));
     let mut eng = packed.clone();
     let builds0 = eng.nl.builds;
     let sched = Schedule::new(
@@ -335,14 +382,52 @@ pub fn measure_cycles(
     })
 }
 
-/// Run the accuracy study; `log` gets one line per run.
+/// The Δt → 0 reference of the elastic amplitude (the plastic one is always the
+/// trapezoidal scheme at its smallest Δt halved).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Reference {
+    /// An extra trapezoid run at the smallest Δt of the list halved.
+    #[default]
+    HalfStep,
+    /// Richardson extrapolation (order 2, the scheme's order on a persistent contact) of
+    /// the trapezoid runs at the two smallest Δt of the list: no extra run, which at
+    /// ωτ = 1e-3 saves the most expensive run of each packing.
+    Richardson,
+}
+
+/// `x1 + (x1 − x2)/((h2/h1)² − 1)`: the order-2 extrapolation to Δt = 0 of `x1` at `h1`
+/// and `x2` at `h2 > h1`.
+pub fn richardson(x1: f64, h1: f64, x2: f64, h2: f64) -> f64 {
+    x1 + (x1 - x2) / ((h2 / h1).powi(2) - 1.0)
+}
+
+fn key(kind: &str, m: runs::Method, delta: f64, phi: f64, seed: u64, dt: f64) -> String {
+    format!("{kind} {} d{delta} phi{phi} s{seed} dt{dt}", m.name())
+}
+
+/// Run the accuracy study; `log` gets one line per run. With `checkpoint`, every finished
+/// run is appended to that file and a rerun of the same configuration skips them.
 pub fn accuracy(
     cfg: &AccuracyCfg,
+    checkpoint: Option<&std::path::Path>,
     log: &mut dyn FnMut(String),
 ) -> Result<AccuracyResult, StudyError> {
+    use runs::{Method, Packing, Task};
     let t0 = Instant::now();
-    let dt_ref = cfg.dts.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
-    let mut points = Vec::new();
+    let smallest = cfg.dts.iter().cloned().fold(f64::INFINITY, f64::min);
+    let mut sorted_dts = cfg.dts.clone();
+    sorted_dts.sort_by(f64::total_cmp);
+    sorted_dts.dedup();
+    let reference = if cfg.reference == Reference::Richardson && sorted_dts.len() >= 2 {
+        Reference::Richardson
+    } else {
+        Reference::HalfStep
+    };
+    let dt_ref = match reference {
+        Reference::HalfStep => smallest / 2.0,
+        Reference::Richardson => smallest,
+    };
     // LAMMPS is looked up before the first run, so that a missing one fails at once.
     let lmp = if cfg.lammps {
         Some(crate::lammps::deck::find_lmp().map_err(|e| StudyError::Lammps(e.to_string()))?)
@@ -350,91 +435,232 @@ pub fn accuracy(
         None
     };
     let work = std::env::temp_dir().join(format!("granshear-study-{}", std::process::id()));
+    let or = |v: &Vec<f64>, all: &Vec<f64>| if v.is_empty() { all.clone() } else { v.clone() };
+    let plastic_cells: Vec<(f64, f64)> = if cfg.plastic_seeds > 0 {
+        or(&cfg.plastic_laws, &cfg.laws)
+            .iter()
+            .flat_map(|&d| {
+                or(&cfg.plastic_phis, &cfg.phis)
+                    .into_iter()
+                    .map(move |p| (d, p))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let plastic_ref_dt = cfg
+        .plastic_dts
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min)
+        / 2.0;
+    let seeds = cfg.seed..cfg.seed + cfg.plastic_seeds;
+
+    // The packings: (Δ, φ, seed), the elastic ones first; a plastic seed equal to the
+    // elastic seed shares its packing.
+    let mut specs: Vec<(f64, f64, u64)> = Vec::new();
     for &delta in &cfg.laws {
         for &phi in &cfg.phis {
-            let packed = packing(cfg.n, phi, delta, 1.0, cfg.seed)?;
-            let (rg1, rg2, rp, _) = measure_cycle(
-                &packed,
-                IntegratorKind::Trapezoid,
-                dt_ref,
-                cfg.gamma0,
-                cfg.omega,
-            )?;
-            log(format!(
-                "Delta {delta} phi {phi}: reference (trapezoid, dt {dt_ref}) G' {rg1:.6e} G'' {rg2:.6e} P {rp:.6e}"
-            ));
-            for m in METHODS {
+            specs.push((delta, phi, cfg.seed));
+        }
+    }
+    for &(delta, phi) in &plastic_cells {
+        for seed in seeds.clone() {
+            if !specs.contains(&(delta, phi, seed)) {
+                specs.push((delta, phi, seed));
+            }
+        }
+    }
+    let index = |d: f64, p: f64, s: u64| specs.iter().position(|x| *x == (d, p, s)).unwrap();
+    let mut tasks = Vec::new();
+    let mut push = |kind: &str, m: Method, (d, p, s): (f64, f64, u64), dt: f64, g0: f64| {
+        tasks.push(Task {
+            packing: index(d, p, s),
+            method: m,
+            dt,
+            gamma0: g0,
+            omega: cfg.omega,
+            key: key(kind, m, d, p, s, dt),
+        });
+    };
+    let mut methods: Vec<Method> = METHODS.iter().map(|&m| Method::Gran(m)).collect();
+    if lmp.is_some() {
+        methods.push(Method::Lammps);
+    }
+    let trap = Method::Gran(IntegratorKind::Trapezoid);
+    for &delta in &cfg.laws {
+        for &phi in &cfg.phis {
+            let cell = (delta, phi, cfg.seed);
+            if reference == Reference::HalfStep {
+                push("reference", trap, cell, dt_ref, cfg.gamma0);
+            }
+            for &m in &methods {
                 for &dt in &cfg.dts {
-                    CG_PER_STEP.with(|c| c.set(0.0));
-                    let run = measure_cycle(&packed, m, dt, cfg.gamma0, cfg.omega)?;
-                    let cg = CG_PER_STEP.with(|c| c.get());
-                    let pt = AccuracyPoint::new(
-                        method_name(m),
-                        (delta, phi, dt),
-                        run,
-                        (rg1, rg2, rp),
-                        cg,
-                    );
-                    let (g1, g2, p, wall) = run;
-                    log(format!(
-                        "  {} dt {dt}: G' {g1:.6e} ({:.2e}) G'' {g2:.6e} ({:.2e}) P {p:.6e} ({:.2e}), {wall:.3} s/cycle, CG {cg:.1}/step",
-                        pt.method, pt.err_g_storage, pt.err_g_loss, pt.err_pressure
-                    ));
-                    points.push(pt);
+                    push("elastic", m, cell, dt, cfg.gamma0);
                 }
             }
-            if let Some(lmp) = &lmp {
-                let law = Normal::from_delta(delta)
-                    .ok_or_else(|| StudyError::Prep(format!("Delta {delta}")))?;
-                let lp = lammps::LammpsPacking::write(
-                    &packed,
+        }
+    }
+    for &(delta, phi) in &plastic_cells {
+        for seed in seeds.clone() {
+            let cell = (delta, phi, seed);
+            push(
+                "plastic_reference",
+                trap,
+                cell,
+                plastic_ref_dt,
+                cfg.plastic_gamma0,
+            );
+            for &m in &methods {
+                for &dt in &cfg.plastic_dts {
+                    push("plastic", m, cell, dt, cfg.plastic_gamma0);
+                }
+            }
+        }
+    }
+    let header = serde_json::to_string(cfg).expect("serialisable");
+    let done = checkpoint.map_or_else(HashMap::new, |p| runs::load_checkpoint(p, &header));
+    let needed: std::collections::HashSet<usize> = tasks
+        .iter()
+        .filter(|t| !done.contains_key(&t.key))
+        .map(|t| t.packing)
+        .collect();
+    log(format!(
+        "{} packings (N = {}), {} needed by runs still to do",
+        specs.len(),
+        cfg.n,
+        needed.len()
+    ));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(cfg.jobs.max(1))
+        .build()
+        .map_err(|e| StudyError::Prep(format!("thread pool: {e}")))?;
+    let engines: Vec<Option<Engine>> = pool.install(|| {
+        use rayon::prelude::*;
+        specs
+            .par_iter()
+            .enumerate()
+            .with_max_len(1)
+            .map(|(k, &(d, p, s))| {
+                if needed.contains(&k) {
+                    packing(cfg.n, p, d, 1.0, s).map(Some)
+                } else {
+                    Ok(None)
+                }
+            })
+            .collect::<Result<Vec<_>, _>>()
+    })?;
+    let mut packings = Vec::new();
+    for (k, e) in engines.into_iter().enumerate() {
+        let (d, p, s) = specs[k];
+        let lp = match (&lmp, &e) {
+            (Some(_), Some(eng)) => {
+                let law =
+                    Normal::from_delta(d).ok_or_else(|| StudyError::Prep(format!("Delta {d}")))?;
+                Some(lammps::LammpsPacking::write(
+                    eng,
                     law,
                     1.0,
-                    &work.join(format!("d{delta}_phi{phi}")),
-                )?;
-                for &dt in &cfg.dts {
-                    let run = lammps::measure_cycle(&lp, lmp, dt, cfg.gamma0, cfg.omega)?;
-                    let pt = AccuracyPoint::new(LAMMPS, (delta, phi, dt), run, (rg1, rg2, rp), 0.0);
-                    let (g1, g2, p, wall) = run;
-                    log(format!(
-                        "  {LAMMPS} dt {dt}: G' {g1:.6e} ({:.2e}) G'' {g2:.6e} ({:.2e}) P {p:.6e} ({:.2e}), {wall:.3} s/cycle (loop time)",
-                        pt.err_g_storage, pt.err_g_loss, pt.err_pressure
-                    ));
-                    points.push(pt);
-                }
+                    &work.join(format!("d{d}_phi{p}_s{s}")),
+                )?)
             }
-        }
+            _ => None,
+        };
+        packings.push(Packing { eng: e, lammps: lp });
     }
-    let (mut plastic_reference, mut plastic) = (Vec::new(), Vec::new());
-    if cfg.plastic_seeds > 0 {
-        let or = |v: &Vec<f64>, all: &Vec<f64>| if v.is_empty() { all.clone() } else { v.clone() };
-        for &delta in &or(&cfg.plastic_laws, &cfg.laws) {
-            for &phi in &or(&cfg.plastic_phis, &cfg.phis) {
-                let (r, pts) = plastic::plastic(
-                    cfg.n,
-                    delta,
-                    phi,
-                    cfg.plastic_gamma0,
-                    cfg.omega,
-                    &cfg.plastic_dts,
-                    cfg.seed..cfg.seed + cfg.plastic_seeds,
-                    lmp.as_deref(),
-                    &work,
-                    log,
-                )?;
-                for p in &pts {
-                    log(format!(
-                        "  plastic {} dt {}: G' {:.5e} +- {:.1e} (err {:.2e}, floor {:.2e}), {} seeds",
-                        p.method, p.dt, p.g_storage.mean, p.g_storage.se, p.err[0], p.floor[0], p.seeds
-                    ));
-                }
-                plastic_reference.push(r);
-                plastic.extend(pts);
-            }
-        }
-    }
+    let path = checkpoint.map(|p| p.to_path_buf());
+    let res = runs::run_tasks(
+        &tasks,
+        &packings,
+        lmp.as_deref(),
+        cfg.jobs,
+        path.as_ref().map(|p| (p, header.as_str())),
+        done,
+        log,
+    )?;
     if cfg.lammps {
         let _ = std::fs::remove_dir_all(&work);
+    }
+    let get = |kind: &str, m: Method, cell: (f64, f64, u64), dt: f64| {
+        res[&key(kind, m, cell.0, cell.1, cell.2, dt)]
+    };
+
+    let mut points = Vec::new();
+    let mut reference_note = String::new();
+    for &delta in &cfg.laws {
+        for &phi in &cfg.phis {
+            let cell = (delta, phi, cfg.seed);
+            let (rg1, rg2, rp) = match reference {
+                Reference::HalfStep => {
+                    let o = get("reference", trap, cell, dt_ref);
+                    (o.g_storage, o.g_loss, o.pressure)
+                }
+                Reference::Richardson => {
+                    let (h1, h2) = (sorted_dts[0], sorted_dts[1]);
+                    let (a, b) = (
+                        get("elastic", trap, cell, h1),
+                        get("elastic", trap, cell, h2),
+                    );
+                    (
+                        richardson(a.g_storage, h1, b.g_storage, h2),
+                        richardson(a.g_loss, h1, b.g_loss, h2),
+                        richardson(a.pressure, h1, b.pressure, h2),
+                    )
+                }
+            };
+            log(format!(
+                "Delta {delta} phi {phi}: reference G' {rg1:.9e} G'' {rg2:.9e} P {rp:.9e}"
+            ));
+            for &m in &methods {
+                for &dt in &cfg.dts {
+                    let o = get("elastic", m, cell, dt);
+                    points.push(AccuracyPoint::new(
+                        m.name(),
+                        (delta, phi, dt),
+                        o.tuple(),
+                        (rg1, rg2, rp),
+                        o.cg_per_step,
+                    ));
+                }
+            }
+        }
+    }
+    if reference == Reference::Richardson {
+        reference_note = format!(
+            "Richardson extrapolation (order 2) of the trapezoidal scheme at Δt = {} and {}",
+            sorted_dts[0], sorted_dts[1]
+        );
+    }
+    let (mut plastic_reference, mut plastic) = (Vec::new(), Vec::new());
+    for &(delta, phi) in &plastic_cells {
+        let over = |kind: &str, m: Method, dt: f64| -> Vec<(f64, f64, f64, f64)> {
+            seeds
+                .clone()
+                .map(|s| get(kind, m, (delta, phi, s), dt).tuple())
+                .collect()
+        };
+        let r = plastic::summarise(
+            "trapezoid",
+            (delta, phi, plastic_ref_dt),
+            &over("plastic_reference", trap, plastic_ref_dt),
+            None,
+        );
+        for &m in &methods {
+            for &dt in &cfg.plastic_dts {
+                let p = plastic::summarise(
+                    m.name(),
+                    (delta, phi, dt),
+                    &over("plastic", m, dt),
+                    Some(&r),
+                );
+                log(format!(
+                    "  plastic Delta {delta} phi {phi} {} dt {}: G' {:.5e} +- {:.1e} (err {:.2e}, floor {:.2e}), {} seeds",
+                    p.method, p.dt, p.g_storage.mean, p.g_storage.se, p.err[0], p.floor[0], p.seeds
+                ));
+                plastic.push(p);
+            }
+        }
+        plastic_reference.push(r);
     }
     let mut rest = Vec::new();
     let mut hertz = Vec::new();
@@ -456,6 +682,7 @@ pub fn accuracy(
     Ok(AccuracyResult {
         cfg: cfg.clone(),
         reference_dt: dt_ref,
+        reference: reference_note,
         points,
         restitution: rest,
         hertz_restitution: hertz,

@@ -7,18 +7,16 @@
 //!
 //! LAMMPS itself runs the same packings at each Δt too, which is also the statistical
 //! comparison of granshear's `sllod` with LAMMPS at the plastic amplitude (means within
-//! their combined standard error, or not).
+//! their combined standard error, or not). The runs themselves are tasks of `runs.rs`.
 
 use serde::{Deserialize, Serialize};
-
-use super::{lammps, measure_cycle, method_name, packing, StudyError, LAMMPS, METHODS};
-use crate::md::contact::Normal;
-use crate::run::scene::IntegratorKind;
 
 /// Mean and standard error of the mean.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct MeanSe {
+    #[serde(deserialize_with = "super::null_as_nan")]
     pub mean: f64,
+    #[serde(deserialize_with = "super::null_as_nan")]
     pub se: f64,
 }
 
@@ -58,108 +56,49 @@ pub struct PlasticPoint {
     pub g_loss: MeanSe,
     pub pressure: MeanSe,
     /// Relative error of each mean against the reference's, and its floor.
+    #[serde(deserialize_with = "super::nulls_as_nan")]
     pub err: [f64; 3],
+    #[serde(deserialize_with = "super::nulls_as_nan")]
     pub floor: [f64; 3],
+    #[serde(deserialize_with = "super::null_as_nan")]
     pub wall_per_cycle: f64,
 }
 
-/// Run every method (and LAMMPS when `lmp` is given) at each Δt on `seeds` packings.
-#[allow(clippy::too_many_arguments)]
-pub fn plastic(
-    n: usize,
-    delta: f64,
-    phi: f64,
-    gamma0: f64,
-    omega: f64,
-    dts: &[f64],
-    seeds: std::ops::Range<u64>,
-    lmp: Option<&std::path::Path>,
-    work: &std::path::Path,
-    log: &mut dyn FnMut(String),
-) -> Result<(PlasticPoint, Vec<PlasticPoint>), StudyError> {
-    let dt_ref = dts.iter().cloned().fold(f64::INFINITY, f64::min) / 2.0;
-    let law =
-        Normal::from_delta(delta).ok_or_else(|| StudyError::Prep(format!("Delta {delta}")))?;
-    // runs[method index][dt index] = per-seed (G′, G″, P, wall); the last method is LAMMPS.
-    let nm = METHODS.len() + 1;
-    let mut runs = vec![vec![Vec::new(); dts.len()]; nm];
-    let mut reference = Vec::new();
-    for seed in seeds {
-        let packed = packing(n, phi, delta, 1.0, seed)?;
-        reference.push(measure_cycle(
-            &packed,
-            IntegratorKind::Trapezoid,
-            dt_ref,
-            gamma0,
-            omega,
-        )?);
-        for (k, m) in METHODS.iter().enumerate() {
-            for (j, &dt) in dts.iter().enumerate() {
-                runs[k][j].push(measure_cycle(&packed, *m, dt, gamma0, omega)?);
-            }
-        }
-        if let Some(lmp) = lmp {
-            let lp = lammps::LammpsPacking::write(
-                &packed,
-                law,
-                1.0,
-                &work.join(format!("plastic_d{delta}_phi{phi}_s{seed}")),
-            )?;
-            for (j, &dt) in dts.iter().enumerate() {
-                runs[nm - 1][j].push(lammps::measure_cycle(&lp, lmp, dt, gamma0, omega)?);
-            }
-        }
-        log(format!(
-            "plastic Delta {delta} phi {phi} seed {seed}: reference G' {:.6e}",
-            reference.last().map_or(f64::NAN, |r| r.0)
-        ));
-    }
-    let summarise =
-        |method: &str, dt: f64, rs: &[(f64, f64, f64, f64)], r: Option<&PlasticPoint>| {
-            let ok: Vec<_> = rs.iter().filter(|x| x.0.is_finite()).collect();
-            let q = |f: fn(&(f64, f64, f64, f64)) -> f64| {
-                MeanSe::of(&ok.iter().map(|x| f(x)).collect::<Vec<_>>())
-            };
-            let (g1, g2, p) = (q(|x| x.0), q(|x| x.1), q(|x| x.2));
-            let (mut err, mut floor) = ([0.0; 3], [0.0; 3]);
-            if let Some(r) = r {
-                for (i, (a, b)) in [(g1, r.g_storage), (g2, r.g_loss), (p, r.pressure)]
-                    .iter()
-                    .enumerate()
-                {
-                    (err[i], floor[i]) = a.rel_err(b);
-                }
-            }
-            PlasticPoint {
-                method: method.into(),
-                delta,
-                phi,
-                dt,
-                seeds: ok.len(),
-                g_storage: g1,
-                g_loss: g2,
-                pressure: p,
-                err,
-                floor,
-                wall_per_cycle: rs.iter().map(|x| x.3).sum::<f64>() / rs.len() as f64,
-            }
-        };
-    let refp = summarise("trapezoid", dt_ref, &reference, None);
-    let mut out = Vec::new();
-    for (k, per_dt) in runs.iter().enumerate() {
-        let name = if k < METHODS.len() {
-            method_name(METHODS[k])
-        } else {
-            LAMMPS
-        };
-        for (j, rs) in per_dt.iter().enumerate() {
-            if rs.is_empty() {
-                continue;
-            }
-            out.push(summarise(name, dts[j], rs, Some(&refp)));
+/// One (method, Δt) over its seeds' runs `rs` (G′, G″, P, wall per cycle; NaN for a failed
+/// run), against the reference `r` (None: this is the reference).
+pub fn summarise(
+    method: &str,
+    (delta, phi, dt): (f64, f64, f64),
+    rs: &[(f64, f64, f64, f64)],
+    r: Option<&PlasticPoint>,
+) -> PlasticPoint {
+    let ok: Vec<_> = rs.iter().filter(|x| x.0.is_finite()).collect();
+    let q = |f: fn(&(f64, f64, f64, f64)) -> f64| {
+        MeanSe::of(&ok.iter().map(|x| f(x)).collect::<Vec<_>>())
+    };
+    let (g1, g2, p) = (q(|x| x.0), q(|x| x.1), q(|x| x.2));
+    let (mut err, mut floor) = ([0.0; 3], [0.0; 3]);
+    if let Some(r) = r {
+        for (i, (a, b)) in [(g1, r.g_storage), (g2, r.g_loss), (p, r.pressure)]
+            .iter()
+            .enumerate()
+        {
+            (err[i], floor[i]) = a.rel_err(b);
         }
     }
-    Ok((refp, out))
+    PlasticPoint {
+        method: method.into(),
+        delta,
+        phi,
+        dt,
+        seeds: ok.len(),
+        g_storage: g1,
+        g_loss: g2,
+        pressure: p,
+        err,
+        floor,
+        wall_per_cycle: rs.iter().map(|x| x.3).sum::<f64>() / rs.len() as f64,
+    }
 }
 
 #[cfg(test)]

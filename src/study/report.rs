@@ -145,8 +145,28 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
     let _ = writeln!(
         md,
         "N = {}, φ ∈ {:?}, Δ ∈ {:?}, η = 1, cosine shear at γ0 = {:e}, ωτ = {:e}: one warm-up and one measured cycle per run, \
-         Δt ∈ {:?}. Reference: the trapezoidal scheme at Δt = {} on the same packing. Study wall time {:.0} s.\n",
-        c.n, c.phis, c.laws, c.gamma0, c.omega, c.dts, a.reference_dt, a.wall_s
+         Δt ∈ {:?}. Reference: {} on the same packing. {} Study wall time {:.0} s.\n",
+        c.n,
+        c.phis,
+        c.laws,
+        c.gamma0,
+        c.omega,
+        c.dts,
+        if a.reference.is_empty() {
+            format!("the trapezoidal scheme at Δt = {}", a.reference_dt)
+        } else {
+            a.reference.clone()
+        },
+        if c.jobs > 1 {
+            format!(
+                "Runs went {} at a time, each on one core (N = {} runs inline on one thread; LAMMPS on one rank), \
+                 each timed by its own step loop.",
+                c.jobs, c.n
+            )
+        } else {
+            "One run at a time.".to_string()
+        },
+        a.wall_s
     );
     let list = |v: &[f64]| {
         v.iter()
@@ -156,7 +176,7 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
     };
     let _ = writeln!(
         md,
-        "Command: `granshear study accuracy --n {} --omega {} --phi {} --delta {} --dt {}{}{}`.\n",
+        "Command: `granshear study accuracy --n {} --omega {} --phi {} --delta {} --dt {}{}{} --jobs {}`.\n",
         c.n,
         c.omega,
         list(&c.phis),
@@ -181,7 +201,8 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
             )
         } else {
             " --plastic-seeds 0".into()
-        }
+        },
+        c.jobs
     );
     let _ = writeln!(
         md,
@@ -496,7 +517,7 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
         c.n,
         c.plastic_seeds,
         c.seed,
-        a.reference_dt
+        a.plastic_reference.first().map_or(f64::NAN, |p| p.dt)
     );
     let _ = writeln!(
         md,

@@ -39,7 +39,7 @@ use rayon::prelude::*;
 
 use super::{StepObs, StrainPath};
 use crate::md::engine::Engine;
-use crate::md::forces::touching_pairs;
+use crate::md::forces::touching;
 use crate::md::neighbor::NeighborError;
 use crate::md::par::{self, CHUNK, MIN_TASK_CHUNKS};
 
@@ -48,6 +48,12 @@ const CG_TOL: f64 = 1e-13;
 /// A cap far above what the system needs (its condition number is at most
 /// `1 + Δt λ_max(C)/(2m)`, a few tens at η = 10, Δt = 0.5).
 const CG_MAX_ITER: usize = 2000;
+
+/// Fewest contact chunks a parallel task over contacts takes: a grain has about three
+/// contacts of its own (half its Z), so this splits the contact loops at the same system
+/// size as the grain loops ([`MIN_TASK_CHUNKS`]); below it, waking a second thread for a
+/// pass of a few microseconds costs more than the pass.
+const CONTACT_MIN_CHUNKS: usize = 3 * MIN_TASK_CHUNKS;
 
 /// One touching pair for the solve.
 #[derive(Debug, Clone, Copy, Default)]
@@ -81,13 +87,26 @@ struct Scratch {
     /// `2·c + (1 if i is the pair's j)`, in contact order.
     inc_start: Vec<u32>,
     inc: Vec<u32>,
+    /// Per incidence entry (same order as `inc`): the other grain and the pair's normal,
+    /// so the CG product runs grain by grain over contiguous memory.
+    inc_j: Vec<u32>,
+    inc_n: Vec<[f64; 3]>,
     fill: Vec<u32>,
     old: Vec<[f64; 3]>,
     b: Vec<[f64; 3]>,
     r: Vec<[f64; 3]>,
     d: Vec<[f64; 3]>,
     q: Vec<[f64; 3]>,
+    /// Preconditioned residual `M⁻¹ r`.
+    z: Vec<[f64; 3]>,
+    /// Inverse of each grain's 3×3 diagonal block `I + k Σ_{c ∋ i} n_c n_cᵀ` (xx, yy, zz,
+    /// xy, xz, yz): the block-Jacobi preconditioner.
+    dinv: Vec<[f64; 6]>,
+    /// The last solve's correction `u − b` per grain (the dashpot's impulse), the start
+    /// of the next solve; empty before the first.
+    corr: Vec<[f64; 3]>,
     dots: Vec<f64>,
+    dots2: Vec<f64>,
     kin: Vec<[f64; 6]>,
     vir: Vec<[f64; 6]>,
 }
@@ -159,9 +178,20 @@ impl TrapezoidLeapfrog {
                 [p[0] + dt * f[0], p[1] + dt * f[1], p[2] + dt * f[2]]
             });
         }
-        // Solve (I + kd Σ ...) u = b, u in eng.sys.mom, starting from u = b.
-        eng.sys.mom.copy_from_slice(&s.b);
+        // Solve (I + kd Σ ...) u = b, u in eng.sys.mom, starting from b plus the last
+        // step's dashpot impulse (which changes by O(Δt) between steps).
+        if s.corr.len() == n_atoms {
+            for ((u, b), c) in eng.sys.mom.iter_mut().zip(&s.b).zip(&s.corr) {
+                *u = [b[0] + c[0], b[1] + c[1], b[2] + c[2]];
+            }
+        } else {
+            eng.sys.mom.copy_from_slice(&s.b);
+        }
         let (its, res) = cg(s, &mut eng.sys.mom, kd);
+        s.corr.resize(n_atoms, [0.0; 3]);
+        for ((c, u), b) in s.corr.iter_mut().zip(&eng.sys.mom).zip(&s.b) {
+            *c = [u[0] - b[0], u[1] - b[1], u[2] - b[2]];
+        }
         self.cg_iterations += its as u64;
         self.steps += 1;
         self.worst_residual = self.worst_residual.max(res);
@@ -180,7 +210,7 @@ impl TrapezoidLeapfrog {
             .par_chunks(CHUNK)
             .zip(s.sc.par_chunks(CHUNK))
             .zip(s.vir.par_iter_mut())
-            .with_min_len(MIN_TASK_CHUNKS)
+            .with_min_len(CONTACT_MIN_CHUNKS)
             .for_each(|((pc, sc), v)| {
                 let mut w = [0.0; 6];
                 for (p, &f) in pc.iter().zip(sc) {
@@ -265,22 +295,38 @@ impl TrapezoidLeapfrog {
     }
 }
 
-/// Touching pairs of the current neighbour list (list order) and the grain→contact
+/// Touching pairs of the current neighbour list (list order, the arithmetic of
+/// [`crate::md::forces::touching_pairs`] over the raw rows) and the grain→contact
 /// incidence, into reused buffers.
 fn gather_contacts(eng: &Engine, s: &mut Scratch) {
     let sys = &eng.sys;
-    s.pairs.clear();
-    for t in touching_pairs(sys, &eng.nl) {
-        let inv = 1.0 / t.rsq.sqrt();
-        let rij = t.rij;
-        s.pairs.push(Pair {
-            i: t.i as u32,
-            j: t.j as u32,
-            n: [rij[0] * inv, rij[1] * inv, rij[2] * inv],
-            rij,
-        });
-    }
+    let nl = &eng.nl;
+    let shift = nl.shift_table(&sys.space);
     let n = sys.n();
+    s.pairs.clear();
+    for i in 0..n {
+        let (pi, di) = (sys.pos[i], sys.diam[i]);
+        for &v in nl.row(i) {
+            let j = (v >> 5) as usize;
+            let sh = shift[(v & 31) as usize];
+            let pj = sys.pos[j];
+            let rij = [
+                pi[0] - pj[0] - sh[0],
+                pi[1] - pj[1] - sh[1],
+                pi[2] - pj[2] - sh[2],
+            ];
+            let rsq = rij[0] * rij[0] + rij[1] * rij[1] + rij[2] * rij[2];
+            if touching(rsq, 0.5 * (di + sys.diam[j])) {
+                let inv = 1.0 / rsq.sqrt();
+                s.pairs.push(Pair {
+                    i: i as u32,
+                    j: j as u32,
+                    n: [rij[0] * inv, rij[1] * inv, rij[2] * inv],
+                    rij,
+                });
+            }
+        }
+    }
     s.inc_start.clear();
     s.inc_start.resize(n + 1, 0);
     for p in &s.pairs {
@@ -292,14 +338,53 @@ fn gather_contacts(eng: &Engine, s: &mut Scratch) {
     }
     s.fill.clear();
     s.fill.extend_from_slice(&s.inc_start[..n]);
-    s.inc.resize(2 * s.pairs.len(), 0);
+    let ni = 2 * s.pairs.len();
+    s.inc.resize(ni, 0);
+    s.inc_j.resize(ni, 0);
+    s.inc_n.resize(ni, [0.0; 3]);
     for (c, p) in s.pairs.iter().enumerate() {
         let (i, j) = (p.i as usize, p.j as usize);
-        s.inc[s.fill[i] as usize] = 2 * c as u32;
+        let (a, b) = (s.fill[i] as usize, s.fill[j] as usize);
+        s.inc[a] = 2 * c as u32;
+        s.inc_j[a] = p.j;
+        s.inc_n[a] = p.n;
+        s.inc[b] = 2 * c as u32 + 1;
+        s.inc_j[b] = p.i;
+        s.inc_n[b] = p.n;
         s.fill[i] += 1;
-        s.inc[s.fill[j] as usize] = 2 * c as u32 + 1;
         s.fill[j] += 1;
     }
+}
+
+/// `q_i = x_i + k Σ_{c ∋ i} (n_c·(x_i − x_other)) n_c`: the CG product `A x`, grain by
+/// grain. Bit for bit [`pair_pass`] (g = 0) then [`gather`] (sign +1): the j side's
+/// `n·(x_j − x_i)` is exactly `−n·(x_i − x_j)`, and each grain sums in contact order.
+fn apply(
+    inc_start: &[u32],
+    inc_j: &[u32],
+    inc_n: &[[f64; 3]],
+    x: &[[f64; 3]],
+    k: f64,
+    q: &mut [[f64; 3]],
+) {
+    par::chunks_mut(q).enumerate().for_each(|(c, qch)| {
+        par::mark_worker();
+        for (kk, out) in qch.iter_mut().enumerate() {
+            let i = c * CHUNK + kk;
+            let xi = x[i];
+            let mut a = [0.0; 3];
+            let (lo, hi) = (inc_start[i] as usize, inc_start[i + 1] as usize);
+            for (&j, n) in inc_j[lo..hi].iter().zip(&inc_n[lo..hi]) {
+                let xj = &x[j as usize];
+                let dn = n[0] * (xi[0] - xj[0]) + n[1] * (xi[1] - xj[1]) + n[2] * (xi[2] - xj[2]);
+                let v = k * dn;
+                a[0] += v * n[0];
+                a[1] += v * n[1];
+                a[2] += v * n[2];
+            }
+            *out = [xi[0] + a[0], xi[1] + a[1], xi[2] + a[2]];
+        }
+    });
 }
 
 /// Per contact `sc_c = k n_c·(x_i − x_j) + g n_c,x y_ij`.
@@ -307,7 +392,7 @@ fn pair_pass(pairs: &[Pair], x: &[[f64; 3]], k: f64, g: f64, sc: &mut [f64]) {
     pairs
         .par_chunks(CHUNK)
         .zip(sc.par_chunks_mut(CHUNK))
-        .with_min_len(MIN_TASK_CHUNKS)
+        .with_min_len(CONTACT_MIN_CHUNKS)
         .for_each(|(pc, scc)| {
             par::mark_worker();
             for (p, o) in pc.iter().zip(scc.iter_mut()) {
@@ -373,55 +458,142 @@ fn dot(a: &[[f64; 3]], b: &[[f64; 3]], parts: &mut Vec<f64>) -> f64 {
     parts.iter().sum()
 }
 
-/// Conjugate gradients for `(I + k Σ_c (e_i − e_j)(e_i − e_j)ᵀ ⊗ n nᵀ) u = s.b`, `u` holding
-/// the start vector. Returns (iterations, |r|/|b|).
+/// `Σ a·b` and `Σ a·c` over grains in one sweep, chunk partials added in chunk order.
+fn dot2(
+    a: &[[f64; 3]],
+    b: &[[f64; 3]],
+    c: &[[f64; 3]],
+    p1: &mut Vec<f64>,
+    p2: &mut Vec<f64>,
+) -> (f64, f64) {
+    let nch = a.len().div_ceil(CHUNK);
+    p1.resize(nch, 0.0);
+    p2.resize(nch, 0.0);
+    par::chunks(a)
+        .zip(b.par_chunks(CHUNK))
+        .zip(c.par_chunks(CHUNK))
+        .zip(p1.par_iter_mut().zip(p2.par_iter_mut()))
+        .for_each(|(((ac, bc), cc), (o1, o2))| {
+            let (mut s1, mut s2) = (0.0, 0.0);
+            for ((x, y), w) in ac.iter().zip(bc).zip(cc) {
+                s1 += x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+                s2 += x[0] * w[0] + x[1] * w[1] + x[2] * w[2];
+            }
+            *o1 = s1;
+            *o2 = s2;
+        });
+    (p1.iter().sum(), p2.iter().sum())
+}
+
+/// The inverse of each grain's diagonal block `I + k Σ_{c ∋ i} n_c n_cᵀ` (symmetric,
+/// eigenvalues ≥ 1, so the adjugate formula is well conditioned).
+fn block_inverses(inc_start: &[u32], inc_n: &[[f64; 3]], k: f64, dinv: &mut [[f64; 6]]) {
+    par::chunks_mut(dinv).enumerate().for_each(|(c, ch)| {
+        for (kk, out) in ch.iter_mut().enumerate() {
+            let i = c * CHUNK + kk;
+            let mut a = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0];
+            for n in &inc_n[inc_start[i] as usize..inc_start[i + 1] as usize] {
+                a[0] += k * n[0] * n[0];
+                a[1] += k * n[1] * n[1];
+                a[2] += k * n[2] * n[2];
+                a[3] += k * n[0] * n[1];
+                a[4] += k * n[0] * n[2];
+                a[5] += k * n[1] * n[2];
+            }
+            let [xx, yy, zz, xy, xz, yz] = a;
+            let c00 = yy * zz - yz * yz;
+            let c01 = xz * yz - xy * zz;
+            let c02 = xy * yz - xz * yy;
+            let det = xx * c00 + xy * c01 + xz * c02;
+            let inv = 1.0 / det;
+            *out = [
+                c00 * inv,
+                (xx * zz - xz * xz) * inv,
+                (xx * yy - xy * xy) * inv,
+                c01 * inv,
+                c02 * inv,
+                (xy * xz - xx * yz) * inv,
+            ];
+        }
+    });
+}
+
+/// `z = M⁻¹ r` for the block-Jacobi preconditioner.
+fn precondition(dinv: &[[f64; 6]], r: &[[f64; 3]], z: &mut [[f64; 3]]) {
+    par::chunks_mut(z)
+        .zip(r.par_chunks(CHUNK))
+        .zip(dinv.par_chunks(CHUNK))
+        .for_each(|((zc, rc), dc)| {
+            for ((z, r), m) in zc.iter_mut().zip(rc).zip(dc) {
+                *z = [
+                    m[0] * r[0] + m[3] * r[1] + m[4] * r[2],
+                    m[3] * r[0] + m[1] * r[1] + m[5] * r[2],
+                    m[4] * r[0] + m[5] * r[1] + m[2] * r[2],
+                ];
+            }
+        });
+}
+
+/// Block-Jacobi preconditioned conjugate gradients for
+/// `(I + k Σ_c (e_i − e_j)(e_i − e_j)ᵀ ⊗ n nᵀ) u = s.b`, `u` holding the start vector;
+/// stops when `|r| ≤ CG_TOL |b|`. Returns (iterations, |r|/|b|).
 fn cg(s: &mut Scratch, u: &mut [[f64; 3]], k: f64) -> (usize, f64) {
     let Scratch {
         pairs,
-        sc,
         inc_start,
-        inc,
+        inc_j,
+        inc_n,
         b,
         r,
         d,
         q,
+        z,
+        dinv,
         dots,
+        dots2,
         ..
     } = s;
     let bb = dot(b, b, dots);
     if bb == 0.0 || pairs.is_empty() {
+        // A = I (or b = 0): the solution is b, whatever the start vector.
+        u.copy_from_slice(b);
         return (0, 0.0);
     }
     let tol2 = CG_TOL * CG_TOL * bb;
     // r = b − A u.
-    pair_pass(pairs, u, k, 0.0, sc);
-    gather(inc_start, inc, pairs, sc, 1.0, q, |i| u[i]);
+    apply(inc_start, inc_j, inc_n, u, k, q);
     for ((ri, bi), qi) in r.iter_mut().zip(b.iter()).zip(q.iter()) {
         *ri = [bi[0] - qi[0], bi[1] - qi[1], bi[2] - qi[2]];
     }
-    d.copy_from_slice(r);
     let mut rr = dot(r, r, dots);
+    if rr <= tol2 {
+        return (0, (rr / bb).sqrt());
+    }
+    dinv.resize(u.len(), [0.0; 6]);
+    z.resize(u.len(), [0.0; 3]);
+    block_inverses(inc_start, inc_n, k, dinv);
+    precondition(dinv, r, z);
+    d.copy_from_slice(z);
+    let mut rz = dot(r, z, dots);
     let mut it = 0;
     while rr > tol2 && it < CG_MAX_ITER {
-        pair_pass(pairs, d, k, 0.0, sc);
-        {
-            let dd = &*d;
-            gather(inc_start, inc, pairs, sc, 1.0, q, |i| dd[i]);
-        }
+        apply(inc_start, inc_j, inc_n, d, k, q);
         let dq = dot(d, q, dots);
-        let alpha = rr / dq;
+        let alpha = rz / dq;
         for ((ui, di), (ri, qi)) in u.iter_mut().zip(d.iter()).zip(r.iter_mut().zip(q.iter())) {
             for c in 0..3 {
                 ui[c] += alpha * di[c];
                 ri[c] -= alpha * qi[c];
             }
         }
-        let rr_new = dot(r, r, dots);
-        let beta = rr_new / rr;
+        precondition(dinv, r, z);
+        let (rr_new, rz_new) = dot2(r, r, z, dots, dots2);
+        let beta = rz_new / rz;
         rr = rr_new;
-        for (di, ri) in d.iter_mut().zip(r.iter()) {
+        rz = rz_new;
+        for (di, zi) in d.iter_mut().zip(z.iter()) {
             for c in 0..3 {
-                di[c] = ri[c] + beta * di[c];
+                di[c] = zi[c] + beta * di[c];
             }
         }
         it += 1;

@@ -1,0 +1,287 @@
+//! The accuracy study's runs as one list: every (packing, method, Δt) is an independent
+//! task, so they run `jobs` at a time, and each finished run is appended to a checkpoint
+//! file, so that an interrupted study resumes where it stopped instead of starting over.
+//!
+//! Why a list: at N = 1000 every loop of the step runs inline on one thread (the packing is
+//! below the engine's split size, `md::par::MIN_TASK_CHUNKS`), and LAMMPS runs on one rank,
+//! so a single run uses one core; two runs side by side on the two cores double the
+//! throughput without sharing a core. Each run's wall time is still measured on its own
+//! (it is the time of its own step loop, or LAMMPS' own loop time), and the report says how
+//! many ran at a time. Results do not depend on the order or the number of jobs: each run
+//! starts from its own copy of its packing.
+//!
+//! Longest runs first (steps × a per-method cost factor), so that the last runs to finish
+//! are short ones and the two cores stay busy to the end.
+
+use std::collections::HashMap;
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+
+use serde::{Deserialize, Serialize};
+
+use super::{lammps, measure_cycle, method_name, StudyError, LAMMPS};
+use crate::md::engine::Engine;
+use crate::run::scene::IntegratorKind;
+
+/// A granshear integrator or LAMMPS itself.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    Gran(IntegratorKind),
+    Lammps,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Gran(m) => method_name(m),
+            Method::Lammps => LAMMPS,
+        }
+    }
+    /// Cost of a step relative to `sllod` (measured at N = 1000, docs/accuracy): only the
+    /// order of the runs depends on it.
+    fn cost_factor(self) -> f64 {
+        match self {
+            Method::Gran(IntegratorKind::Trapezoid) => 6.0,
+            Method::Gran(_) => 1.0,
+            Method::Lammps => 7.0,
+        }
+    }
+}
+
+/// A packing the runs start from, with its LAMMPS copy when LAMMPS runs on it.
+pub struct Packing {
+    /// None when every run on it came from the checkpoint.
+    pub eng: Option<Engine>,
+    pub lammps: Option<lammps::LammpsPacking>,
+}
+
+/// One run: packing, method, Δt, amplitude; `key` names it in the checkpoint.
+#[derive(Debug, Clone)]
+pub struct Task {
+    pub packing: usize,
+    pub method: Method,
+    pub dt: f64,
+    pub gamma0: f64,
+    pub omega: f64,
+    pub key: String,
+}
+
+impl Task {
+    fn cost(&self) -> f64 {
+        self.method.cost_factor() / (self.dt * self.omega)
+    }
+}
+
+/// What a run measured: G′, G″, P of the measured cycle (NaN if it failed), wall seconds
+/// per cycle, mean CG iterations per step (trapezoid; else 0).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Outcome {
+    pub g_storage: f64,
+    pub g_loss: f64,
+    pub pressure: f64,
+    pub wall_per_cycle: f64,
+    pub cg_per_step: f64,
+}
+
+impl Outcome {
+    pub fn tuple(&self) -> (f64, f64, f64, f64) {
+        (
+            self.g_storage,
+            self.g_loss,
+            self.pressure,
+            self.wall_per_cycle,
+        )
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct Line {
+    key: String,
+    /// The outcome's five values as IEEE bit patterns: exact through the text file (a
+    /// decimal float may not parse back to the same bits) and NaN-safe.
+    bits: [u64; 5],
+}
+
+fn to_line(key: &str, o: &Outcome) -> Line {
+    Line {
+        key: key.to_string(),
+        bits: [
+            o.g_storage,
+            o.g_loss,
+            o.pressure,
+            o.wall_per_cycle,
+            o.cg_per_step,
+        ]
+        .map(f64::to_bits),
+    }
+}
+
+fn from_line(l: &Line) -> Outcome {
+    let [g_storage, g_loss, pressure, wall_per_cycle, cg_per_step] = l.bits.map(f64::from_bits);
+    Outcome {
+        g_storage,
+        g_loss,
+        pressure,
+        wall_per_cycle,
+        cg_per_step,
+    }
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StudyError + '_ {
+    move |source| StudyError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// The runs finished by an earlier, interrupted study with the same configuration
+/// (`header`, the configuration as JSON, is the checkpoint's first line; a checkpoint of
+/// another configuration is ignored and overwritten). A torn last line is dropped.
+pub fn load_checkpoint(path: &Path, header: &str) -> HashMap<String, Outcome> {
+    let mut done = HashMap::new();
+    let Ok(f) = std::fs::File::open(path) else {
+        return done;
+    };
+    let mut lines = std::io::BufReader::new(f).lines();
+    match lines.next() {
+        Some(Ok(h)) if h == header => {}
+        _ => return done,
+    }
+    for l in lines.map_while(Result::ok) {
+        if let Ok(line) = serde_json::from_str::<Line>(&l) {
+            done.insert(line.key.clone(), from_line(&line));
+        }
+    }
+    done
+}
+
+fn run_one(t: &Task, packings: &[Packing], lmp: Option<&Path>) -> Result<Outcome, StudyError> {
+    let p = &packings[t.packing];
+    Ok(match t.method {
+        Method::Gran(m) => {
+            let eng = p
+                .eng
+                .as_ref()
+                .ok_or_else(|| StudyError::Prep(format!("{}: packing not built", t.key)))?;
+            let (a, b, c, w) = measure_cycle(eng, m, t.dt, t.gamma0, t.omega)?;
+            Outcome {
+                g_storage: a,
+                g_loss: b,
+                pressure: c,
+                wall_per_cycle: w,
+                cg_per_step: super::last_cg_per_step(),
+            }
+        }
+        Method::Lammps => {
+            let (lp, lmp) = match (&p.lammps, lmp) {
+                (Some(lp), Some(lmp)) => (lp, lmp),
+                _ => return Err(StudyError::Lammps("no LAMMPS packing or binary".into())),
+            };
+            let (a, b, c, w) = lammps::measure_cycle(lp, lmp, t.dt, t.gamma0, t.omega)?;
+            Outcome {
+                g_storage: a,
+                g_loss: b,
+                pressure: c,
+                wall_per_cycle: w,
+                cg_per_step: 0.0,
+            }
+        }
+    })
+}
+
+/// Run every task not already in `done`, `jobs` at a time (longest first), appending each
+/// result to `checkpoint` (whose first line is `header`) and logging it; returns the
+/// outcome of every task by key.
+pub fn run_tasks(
+    tasks: &[Task],
+    packings: &[Packing],
+    lmp: Option<&Path>,
+    jobs: usize,
+    checkpoint: Option<(&PathBuf, &str)>,
+    mut done: HashMap<String, Outcome>,
+    log: &mut dyn FnMut(String),
+) -> Result<HashMap<String, Outcome>, StudyError> {
+    let mut todo: Vec<&Task> = tasks
+        .iter()
+        .filter(|t| !done.contains_key(&t.key))
+        .collect();
+    todo.sort_by(|a, b| b.cost().total_cmp(&a.cost()));
+    let total = tasks.len();
+    log(format!(
+        "{} runs, {} from the checkpoint, {} to do, {jobs} at a time",
+        total,
+        total - todo.len(),
+        todo.len()
+    ));
+    let mut file = match checkpoint {
+        Some((path, header)) => {
+            let mut f = std::fs::File::create(path).map_err(io(path))?;
+            writeln!(f, "{header}").map_err(io(path))?;
+            let mut keys: Vec<&String> = done.keys().collect();
+            keys.sort();
+            for k in keys {
+                let l = serde_json::to_string(&to_line(k, &done[k])).expect("serialisable");
+                writeln!(f, "{l}").map_err(io(path))?;
+            }
+            f.flush().map_err(io(path))?;
+            Some((f, path))
+        }
+        None => None,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| StudyError::Prep(format!("thread pool: {e}")))?;
+    let (tx, rx) = mpsc::channel::<(String, Result<Outcome, String>)>();
+    let t0 = std::time::Instant::now();
+    let mut first_err = None;
+    std::thread::scope(|sc| -> Result<(), StudyError> {
+        let todo = &todo;
+        sc.spawn(move || {
+            pool.install(|| {
+                use rayon::prelude::*;
+                todo.par_iter().with_max_len(1).for_each(|t| {
+                    let r = run_one(t, packings, lmp).map_err(|e| e.to_string());
+                    let _ = tx.send((t.key.clone(), r));
+                });
+            })
+        });
+        let mut k = total - todo.len();
+        for (key, r) in rx {
+            k += 1;
+            match r {
+                Ok(o) => {
+                    log(format!(
+                        "[{k}/{total}, {:.0} s] {key}: G' {:.6e} G'' {:.6e} P {:.6e}, {:.3} s/cycle{}",
+                        t0.elapsed().as_secs_f64(),
+                        o.g_storage,
+                        o.g_loss,
+                        o.pressure,
+                        o.wall_per_cycle,
+                        if o.cg_per_step > 0.0 {
+                            format!(", CG {:.1}/step", o.cg_per_step)
+                        } else {
+                            String::new()
+                        }
+                    ));
+                    if let Some((f, path)) = &mut file {
+                        let l = serde_json::to_string(&to_line(&key, &o)).expect("serialisable");
+                        writeln!(f, "{l}").map_err(io(path))?;
+                        f.flush().map_err(io(path))?;
+                    }
+                    done.insert(key, o);
+                }
+                Err(e) => {
+                    log(format!("[{k}/{total}] {key}: failed: {e}"));
+                    first_err.get_or_insert(StudyError::Prep(format!("{key}: {e}")));
+                }
+            }
+        }
+        Ok(())
+    })?;
+    match first_err {
+        Some(e) => Err(e),
+        None => Ok(done),
+    }
+}
