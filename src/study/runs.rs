@@ -239,13 +239,22 @@ pub fn run_tasks(
     std::thread::scope(|sc| -> Result<(), StudyError> {
         let todo = &todo;
         sc.spawn(move || {
-            pool.install(|| {
-                use rayon::prelude::*;
-                todo.par_iter().with_max_len(1).for_each(|t| {
-                    let r = run_one(t, packings, lmp).map_err(|e| e.to_string());
-                    let _ = tx.send((t.key.clone(), r));
-                });
-            })
+            // A shared queue in cost order: each worker takes the next run when it is
+            // free (rayon's splitting of a parallel iterator would start the second
+            // worker in the middle of the list).
+            let next = std::sync::atomic::AtomicUsize::new(0);
+            pool.scope(|s| {
+                for _ in 0..jobs.max(1) {
+                    let (tx, next) = (tx.clone(), &next);
+                    s.spawn(move |_| loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(t) = todo.get(i) else { break };
+                        let r = run_one(t, packings, lmp).map_err(|e| e.to_string());
+                        let _ = tx.send((t.key.clone(), r));
+                    });
+                }
+            });
+            drop(tx);
         });
         let mut k = total - todo.len();
         for (key, r) in rx {
