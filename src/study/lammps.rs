@@ -93,7 +93,8 @@ pub fn measure_cycle(
     gamma0: f64,
     omega: f64,
 ) -> Result<(f64, f64, f64, f64), StudyError> {
-    let dir = p.dir.join(format!("dt{dt}"));
+    // One folder per (Δt, amplitude): runs of the same packing may go side by side.
+    let dir = p.dir.join(format!("dt{dt}_gamma{gamma0}"));
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
     let (deck, hook) = write_deck(&dir).map_err(lerr)?;
     let sched = Schedule::new(
