@@ -221,3 +221,78 @@ fn small_cost_study() {
         md.contains("## Other axes of cost") && out.join("figures/cost_size_omega.png").exists()
     );
 }
+
+/// The accuracy study's run list: two runs at a time give the same numbers as one at a
+/// time, and a study interrupted after some runs resumes from its checkpoint (the runs
+/// already in it are not redone) to the same numbers, bit for bit. Also Richardson's
+/// reference: exact for an error that is exactly quadratic in Δt.
+#[test]
+fn accuracy_runs_resume_and_do_not_depend_on_jobs() {
+    use granshear::study::{accuracy, richardson, AccuracyCfg, Reference};
+    let x = |h: f64| 3.0 + 0.7 * h * h;
+    assert!((richardson(x(0.01), 0.01, x(0.02), 0.02) - 3.0).abs() < 1e-15);
+    assert!((richardson(x(0.05), 0.05, x(0.2), 0.2) - 3.0).abs() < 1e-15);
+    let cfg = AccuracyCfg {
+        n: 64,
+        phis: vec![0.7],
+        laws: vec![1.0],
+        omega: 0.2,
+        gamma0: 1e-4,
+        dts: vec![0.05, 0.1, 0.2],
+        seed: 1,
+        lammps: false,
+        plastic_gamma0: 0.1,
+        plastic_dts: vec![0.2],
+        plastic_seeds: 2,
+        plastic_laws: Vec::new(),
+        plastic_phis: Vec::new(),
+        reference: Reference::Richardson,
+        jobs: 1,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("ckpt.jsonl");
+    let strip = |r: &granshear::study::AccuracyResult| {
+        let mut v: Vec<u64> = Vec::new();
+        for p in &r.points {
+            v.extend([p.g_storage, p.g_loss, p.pressure, p.err_g_storage].map(f64::to_bits));
+        }
+        for p in r.plastic.iter().chain(&r.plastic_reference) {
+            v.extend([p.g_storage.mean, p.g_loss.mean, p.pressure.mean].map(f64::to_bits));
+        }
+        v
+    };
+    let mut quiet = |_: String| {};
+    let one = accuracy(&cfg, Some(&ckpt), &mut quiet).unwrap();
+    // 9 elastic runs + 2 seeds × (reference + 3 methods).
+    let lines = std::fs::read_to_string(&ckpt).unwrap();
+    assert_eq!(
+        lines.lines().count(),
+        1 + 9 + 8,
+        "header + one line per run"
+    );
+    // Keep the header and the first 5 runs, as if the study had been stopped there.
+    let cut: Vec<&str> = lines.lines().take(6).collect();
+    std::fs::write(&ckpt, cut.join("\n") + "\n").unwrap();
+    let mut log = Vec::new();
+    let resumed = accuracy(
+        &AccuracyCfg {
+            jobs: 2,
+            ..cfg.clone()
+        },
+        Some(&ckpt),
+        &mut |l: String| log.push(l),
+    )
+    .unwrap();
+    assert!(
+        log.iter()
+            .any(|l| l.contains("5 from the checkpoint, 12 to do")),
+        "{log:?}"
+    );
+    assert_eq!(
+        strip(&one),
+        strip(&resumed),
+        "a resumed study gives the same numbers"
+    );
+    let two = accuracy(&AccuracyCfg { jobs: 2, ..cfg }, None, &mut quiet).unwrap();
+    assert_eq!(strip(&one), strip(&two), "2 jobs give the same numbers");
+}

@@ -61,8 +61,16 @@ impl LammpsPacking {
     }
 }
 
+/// The study's hook (included just before `run`): the trace's contact count is not used
+/// here, and `compute contact/atom` every sampled step would be timed as LAMMPS' cost
+/// (measured: 6000 steps at N = 1000 with the trace every step, 2.21–2.41 s with the count
+/// against 2.10–2.13 s without; every 150 steps 1.83–1.86 s either way).
+const STUDY_HOOK: &str =
+    "# granshear study accuracy: no contact count in the trace (see src/study/lammps.rs)\n\
+variable ncontacts equal 0\n";
+
 /// The largest divisor of `n` not above `n / 200` (at least 1).
-fn stride(n: u64) -> u64 {
+pub fn stride(n: u64) -> u64 {
     (1..=(n / 200).max(1))
         .rev()
         .find(|d| n.is_multiple_of(*d))
@@ -96,7 +104,9 @@ pub fn measure_cycle(
     // One folder per (Δt, amplitude): runs of the same packing may go side by side.
     let dir = p.dir.join(format!("dt{dt}_gamma{gamma0}"));
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
-    let (deck, hook) = write_deck(&dir).map_err(lerr)?;
+    let (deck, _) = write_deck(&dir).map_err(lerr)?;
+    let hook = dir.join("hook_study.in");
+    crate::io::atomic::write_string_atomic(&hook, STUDY_HOOK).map_err(io(&hook))?;
     let sched = Schedule::new(
         dt,
         &[StageSpec {

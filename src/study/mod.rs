@@ -518,7 +518,12 @@ pub fn accuracy(
             }
         }
     }
-    let header = serde_json::to_string(cfg).expect("serialisable");
+    // The checkpoint belongs to a configuration; the number of jobs does not change results.
+    let header = serde_json::to_string(&AccuracyCfg {
+        jobs: 1,
+        ..cfg.clone()
+    })
+    .expect("serialisable");
     let done = checkpoint.map_or_else(HashMap::new, |p| runs::load_checkpoint(p, &header));
     let needed: std::collections::HashSet<usize> = tasks
         .iter()

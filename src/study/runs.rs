@@ -294,3 +294,46 @@ pub fn run_tasks(
         None => Ok(done),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checkpoint_lines_are_exact_and_keep_nan() {
+        let o = Outcome {
+            g_storage: 0.1 + 0.2,
+            g_loss: f64::NAN,
+            pressure: 1e-300,
+            wall_per_cycle: 2.0 / 3.0,
+            cg_per_step: 0.0,
+        };
+        let text = serde_json::to_string(&to_line("k", &o)).unwrap();
+        let back = from_line(&serde_json::from_str(&text).unwrap());
+        assert_eq!(back.g_storage.to_bits(), o.g_storage.to_bits());
+        assert!(back.g_loss.is_nan());
+        assert_eq!(back.pressure, o.pressure);
+        assert_eq!(back.wall_per_cycle, o.wall_per_cycle);
+    }
+
+    #[test]
+    fn a_checkpoint_of_another_configuration_or_a_torn_line_is_not_used() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.jsonl");
+        let o = Outcome {
+            g_storage: 1.0,
+            g_loss: 2.0,
+            pressure: 3.0,
+            wall_per_cycle: 4.0,
+            cg_per_step: 5.0,
+        };
+        let a = serde_json::to_string(&to_line("a", &o)).unwrap();
+        let b = serde_json::to_string(&to_line("b", &o)).unwrap();
+        std::fs::write(&path, format!("{{\"n\":1}}\n{a}\n{}", &b[..b.len() / 2])).unwrap();
+        let done = load_checkpoint(&path, "{\"n\":1}");
+        assert_eq!(done.len(), 1, "the torn line is dropped");
+        assert_eq!(done["a"], o);
+        assert!(load_checkpoint(&path, "{\"n\":2}").is_empty());
+        assert!(load_checkpoint(&dir.path().join("none"), "{\"n\":1}").is_empty());
+    }
+}

@@ -600,3 +600,122 @@ fn cg(s: &mut Scratch, u: &mut [[f64; 3]], k: f64) -> (usize, f64) {
     }
     (it, (rr / bb).sqrt())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::md::contact::Normal;
+    use crate::md::forces::{touching_pairs, ForceField};
+
+    /// A random dense packing (overlapping, so that most listed pairs touch) and its
+    /// contacts gathered into the scratch.
+    fn contacts() -> (Engine, Scratch) {
+        let sys = crate::prep::random_system(400, 0.70, &[0.7, 0.8, 0.9, 1.0], 7);
+        let mut eng = Engine::new(sys, ForceField::paper(Normal::Hooke, 1.0, 1.0), 0.2);
+        eng.refresh_neighbors().unwrap();
+        let mut s = Scratch::default();
+        gather_contacts(&eng, &mut s);
+        (eng, s)
+    }
+
+    fn vector(n: usize, seed: u64) -> Vec<[f64; 3]> {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand::rngs::StdRng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| {
+                [
+                    r.gen_range(-1.0..1.0),
+                    r.gen_range(-1.0..1.0),
+                    r.gen_range(-1.0..1.0),
+                ]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn contacts_are_those_of_touching_pairs_bit_for_bit() {
+        let (eng, s) = contacts();
+        let t: Vec<_> = touching_pairs(&eng.sys, &eng.nl).collect();
+        assert!(t.len() > 400, "a dense packing ({} contacts)", t.len());
+        assert_eq!(t.len(), s.pairs.len());
+        for (a, b) in t.iter().zip(&s.pairs) {
+            assert_eq!((a.i as u32, a.j as u32), (b.i, b.j));
+            assert_eq!(a.rij.map(f64::to_bits), b.rij.map(f64::to_bits));
+        }
+    }
+
+    /// The grain-centred product equals the contact pass + gather it replaced, bit for bit.
+    #[test]
+    fn grain_centred_product_is_pair_pass_then_gather() {
+        let (eng, mut s) = contacts();
+        let n = eng.sys.n();
+        let x = vector(n, 3);
+        let k = 0.1;
+        let mut q1 = vec![[0.0; 3]; n];
+        apply(&s.inc_start, &s.inc_j, &s.inc_n, &x, k, &mut q1);
+        s.sc.resize(s.pairs.len(), 0.0);
+        pair_pass(&s.pairs, &x, k, 0.0, &mut s.sc);
+        let mut q2 = vec![[0.0; 3]; n];
+        gather(&s.inc_start, &s.inc, &s.pairs, &s.sc, 1.0, &mut q2, |i| {
+            x[i]
+        });
+        assert!(q1 != x, "the product does something");
+        for (a, b) in q1.iter().zip(&q2) {
+            assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits));
+        }
+    }
+
+    /// Each block inverse times its block is the identity; PCG from any start vector
+    /// reaches the solution of the explicit product (|A u − b| ≤ 1e-13 |b|).
+    #[test]
+    fn block_jacobi_pcg_solves_from_any_start() {
+        let (eng, mut s) = contacts();
+        let n = eng.sys.n();
+        let k = 0.3;
+        let mut dinv = vec![[0.0; 6]; n];
+        block_inverses(&s.inc_start, &s.inc_n, k, &mut dinv);
+        let mut worst: f64 = 0.0;
+        for (i, m) in dinv.iter().enumerate() {
+            let mut a = [[0.0; 3]; 3];
+            (0..3).for_each(|c| a[c][c] = 1.0);
+            for nn in &s.inc_n[s.inc_start[i] as usize..s.inc_start[i + 1] as usize] {
+                for r in 0..3 {
+                    for c in 0..3 {
+                        a[r][c] += k * nn[r] * nn[c];
+                    }
+                }
+            }
+            let mi = [[m[0], m[3], m[4]], [m[3], m[1], m[5]], [m[4], m[5], m[2]]];
+            for r in 0..3 {
+                for c in 0..3 {
+                    let v: f64 = (0..3).map(|t| a[r][t] * mi[t][c]).sum();
+                    worst = worst.max((v - if r == c { 1.0 } else { 0.0 }).abs());
+                }
+            }
+        }
+        // Measured: 2.2e-16.
+        assert!(worst < 1e-13, "block inverse error {worst:e}");
+        let b = vector(n, 5);
+        s.b = b.clone();
+        s.r.resize(n, [0.0; 3]);
+        s.d.resize(n, [0.0; 3]);
+        s.q.resize(n, [0.0; 3]);
+        for start in [b.clone(), vector(n, 9)] {
+            let mut u = start;
+            let (its, res) = cg(&mut s, &mut u, k);
+            let mut au = vec![[0.0; 3]; n];
+            apply(&s.inc_start, &s.inc_j, &s.inc_n, &u, k, &mut au);
+            let (mut e2, mut b2) = (0.0, 0.0);
+            for (x, y) in au.iter().zip(&b) {
+                for c in 0..3 {
+                    e2 += (x[c] - y[c]).powi(2);
+                    b2 += y[c] * y[c];
+                }
+            }
+            let rel = (e2 / b2).sqrt();
+            println!("PCG: {its} iterations, recursive residual {res:e}, true {rel:e}");
+            assert!(its > 0 && its < 60, "{its} iterations");
+            assert!(rel < 1e-12, "true residual {rel:e}");
+        }
+    }
+}
