@@ -159,7 +159,7 @@ impl AccuracyCfg {
     /// schemes' limit, inside the trapezoid's), all four methods on Δ ∈ {1, 3/2} ×
     /// φ ∈ {0.66, 0.70}; at the plastic amplitude 8 packings per (Δ, φ) at the paper's
     /// Δt = 0.2 against the trapezoid at 0.1. The elastic reference is Richardson's (no
-    /// extra run) and the runs go two at a time: about 95 min on this machine's two cores,
+    /// extra run) and the runs go two at a time: 97 min (5836 s) on this machine's two cores,
     /// within the 2 hours (more plastic Δt would not be: each adds ~40 min).
     pub fn full() -> Self {
         Self {

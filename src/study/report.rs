@@ -108,12 +108,23 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
         md,
         "Regenerate: `granshear study accuracy` and `granshear study stability` (each rewrites its JSON here and \
          this report; `granshear study report` redraws from the JSON). Without options they run the issue's full \
-         study: accuracy at N = 1000, ωτ = 1e-3, Δt ∈ {{0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3}}, Δ ∈ {{1, 3/2}}, \
-         φ ∈ {{0.66, 0.70}} (20× the steps of the ωτ = 2e-2 study below: hours, not run here); stability at N = 1000 over the whole (Δ, φ, η) grid with 1e5 steps at rest. `--small` is the \
-         test suite's version; each section below names the command that produced it.\n\n\
+         study: accuracy at N = 1000, ωτ = 1e-3, Δt ∈ {{0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3, 0.4, 0.5}}, \
+         Δ ∈ {{1, 3/2}}, φ ∈ {{0.66, 0.70}}, all four methods, and at the plastic amplitude 8 packings per (Δ, φ) at \
+         Δt = 0.2, two runs at a time (about 95 min on this machine's 2 cores; an interrupted study resumes from \
+         `accuracy.partial.jsonl` in its folder); stability at N = 1000 over the whole (Δ, φ, η) grid with 1e5 \
+         steps at rest. `--small` is the test suite's version; each section below names the command that \
+         produced it.\n\n\
          `granshear study cost` adds G′ against N and ω beside the Hessian G_lr, the skin against time and FIRE \
          against damped preparation.\n"
     );
+    if dir.join("omega_2e-2").join("REPORT.md").exists() {
+        let _ = writeln!(
+            md,
+            "The earlier study at ωτ = 2e-2 (20× fewer steps per run, with the plastic amplitude at Δt ∈ {{0.05, 0.1, \
+             0.2}}) is kept in [omega_2e-2/REPORT.md](omega_2e-2/REPORT.md); its trapezoid times predate the \
+             solver's speed-up (docs/physics.md).\n"
+        );
+    }
     if let Some(a) = &acc {
         accuracy_section(dir, a, &mut md)?;
     }
@@ -136,6 +147,23 @@ fn method_names(a: &AccuracyResult) -> Vec<&'static str> {
         v.push(LAMMPS);
     }
     v
+}
+
+/// Steps per cycle of a study run at (ω, Δt), as both codes snap it.
+fn lammps_cycle_steps(omega: f64, dt: f64) -> u64 {
+    use crate::shear::protocol::{Schedule, StageSpec, Waveform};
+    Schedule::new(
+        dt,
+        &[StageSpec {
+            waveform: Waveform::Cosine,
+            gamma0: 1e-4,
+            omega,
+            cycles: 1,
+            warmup: 0,
+        }],
+    )
+    .stages[0]
+        .steps_per_cycle
 }
 
 fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(), StudyError> {
@@ -204,6 +232,30 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
         },
         c.jobs
     );
+    if c.lammps {
+        let every_step: Vec<String> = c
+            .dts
+            .iter()
+            .filter(|&&dt| {
+                let n = lammps_cycle_steps(c.omega, dt);
+                n / super::lammps::stride(n) > 400
+            })
+            .map(|dt| dt.to_string())
+            .collect();
+        let _ = writeln!(
+            md,
+            "LAMMPS' time is its own loop time, which includes writing its trace. The trace is written every `s` steps, \
+             `s` the largest divisor of the cycle's n steps not above n/200, so that the cycle integrals are exact; where n \
+             has no divisor near n/200 the trace is written (nearly) every step{}. That costs LAMMPS ≈ 15 % more per step \
+             (6000 steps at N = 1000, Δt = 0.2: 2.10–2.13 s with the trace every step against 1.83–1.86 s every 150 steps; \
+             the study's hook leaves out the trace's contact count, which cost another 5–13 %).\n",
+            if every_step.is_empty() {
+                ": at none of this study's Δt".to_string()
+            } else {
+                format!(": here at Δt ∈ {{{}}}", every_step.join(", "))
+            }
+        );
+    }
     let _ = writeln!(
         md,
         "![error against cost](figures/accuracy.png)\n\nOne row per (Δ, φ); runs with an error above 50 % (unstable) are in the table only.\n"

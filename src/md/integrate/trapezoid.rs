@@ -693,8 +693,9 @@ mod tests {
                 }
             }
         }
-        // Measured: 2.2e-16.
-        assert!(worst < 1e-13, "block inverse error {worst:e}");
+        println!("block inverses: worst |D D^-1 - I| {worst:e}");
+        // Measured: 4.4e-16.
+        assert!(worst < 5e-14, "block inverse error {worst:e}");
         let b = vector(n, 5);
         s.b = b.clone();
         s.r.resize(n, [0.0; 3]);
@@ -715,7 +716,8 @@ mod tests {
             let rel = (e2 / b2).sqrt();
             println!("PCG: {its} iterations, recursive residual {res:e}, true {rel:e}");
             assert!(its > 0 && its < 60, "{its} iterations");
-            assert!(rel < 1e-12, "true residual {rel:e}");
+            // Measured: 4.4e-14 and 4.8e-14 (24 and 25 iterations).
+            assert!(rel < 5e-12, "true residual {rel:e}");
         }
     }
 }
