@@ -183,6 +183,31 @@ fn bad_study_options_are_refused() {
     assert_eq!(o.status.code(), Some(2));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("--dt 0") && e.contains("allowed range"), "{e}");
+    for (args, want) in [
+        (&["--jobs", "0"][..], "--jobs 0: allowed range 1..16"),
+        (&["--jobs", "17"][..], "--jobs 17: allowed range 1..16"),
+        (
+            &["--methods", "sllod,verlet"][..],
+            "--methods verlet: allowed values sllod, lammps, trapezoid, LAMMPS",
+        ),
+        (
+            &["--methods", "LAMMPS", "--no-lammps"][..],
+            "contradicts --no-lammps",
+        ),
+        (
+            &["--plastic-ref-dt", "0"][..],
+            "--plastic-ref-dt 0: allowed range",
+        ),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_granshear"))
+            .args(["study", "accuracy", "--small"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert_ne!(o.status.code(), Some(0), "{args:?}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(want), "{args:?}: {e}");
+    }
 }
 
 /// `study cost --small`: the skin changes the cost, not the answer (measured |ΔG′|/G′ =
@@ -248,6 +273,8 @@ fn accuracy_runs_resume_and_do_not_depend_on_jobs() {
         plastic_phis: Vec::new(),
         reference: Reference::Richardson,
         jobs: 1,
+        methods: Vec::new(),
+        plastic_ref_dt: None,
     };
     let dir = tempfile::tempdir().unwrap();
     let ckpt = dir.path().join("ckpt.jsonl");
@@ -293,6 +320,50 @@ fn accuracy_runs_resume_and_do_not_depend_on_jobs() {
         strip(&resumed),
         "a resumed study gives the same numbers"
     );
-    let two = accuracy(&AccuracyCfg { jobs: 2, ..cfg }, None, &mut quiet).unwrap();
+    let two = accuracy(
+        &AccuracyCfg {
+            jobs: 2,
+            ..cfg.clone()
+        },
+        None,
+        &mut quiet,
+    )
+    .unwrap();
     assert_eq!(strip(&one), strip(&two), "2 jobs give the same numbers");
+    // A focused study: one method, the plastic reference at a chosen Δt. The Richardson
+    // reference still gets its trapezoid runs, so the chosen method's errors are the full
+    // study's, bit for bit; and the plastic reference at Δt = 0.1 is the full study's
+    // reference run (0.2 / 2).
+    let focused = accuracy(
+        &AccuracyCfg {
+            methods: vec!["sllod".into()],
+            plastic_ref_dt: Some(0.1),
+            ..cfg
+        },
+        None,
+        &mut quiet,
+    )
+    .unwrap();
+    assert!(focused.points.iter().all(|p| p.method == "sllod"));
+    assert!(focused.plastic.iter().all(|p| p.method == "sllod"));
+    let sl = |r: &granshear::study::AccuracyResult| {
+        r.points
+            .iter()
+            .filter(|p| p.method == "sllod")
+            .map(|p| {
+                (
+                    p.dt.to_bits(),
+                    p.err_g_storage.to_bits(),
+                    p.err_pressure.to_bits(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(sl(&focused).len(), 3);
+    assert_eq!(sl(&focused), sl(&one));
+    assert_eq!(focused.plastic_reference[0].dt, 0.1);
+    assert_eq!(
+        focused.plastic_reference[0].g_storage.mean.to_bits(),
+        one.plastic_reference[0].g_storage.mean.to_bits()
+    );
 }

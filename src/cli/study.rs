@@ -64,6 +64,14 @@ pub struct StudyArgs {
     /// An interrupted accuracy study resumes from OUT/accuracy.partial.jsonl.
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Accuracy: only these methods (comma list of sllod, lammps, trapezoid, LAMMPS; default
+    /// all four). The trapezoid runs a reference needs are made anyway.
+    #[arg(long, value_delimiter = ',')]
+    pub methods: Option<Vec<String>>,
+    /// Accuracy: the Δt of the plastic reference, the trapezoid (0.001..1; default half the
+    /// smallest --plastic-dt).
+    #[arg(long)]
+    pub plastic_ref_dt: Option<f64>,
     /// Stability: override the dashpot coefficients (comma list, each in 0.001..1000).
     #[arg(long, value_delimiter = ',')]
     pub eta: Option<Vec<f64>>,
@@ -123,6 +131,20 @@ fn validate(a: &StudyArgs) -> Result<()> {
             bail!("--jobs {j}: allowed range 1..16");
         }
     }
+    for m in a.methods.as_deref().unwrap_or(&[]) {
+        let known = study::METHODS
+            .iter()
+            .map(|&k| study::method_name(k))
+            .chain([study::LAMMPS]);
+        if !known.clone().any(|k| k == m) {
+            let list: Vec<_> = known.collect();
+            bail!("--methods {m}: allowed values {}", list.join(", "));
+        }
+        if m == study::LAMMPS && a.no_lammps {
+            bail!("--methods {m} contradicts --no-lammps");
+        }
+    }
+    check("plastic-ref-dt", a.plastic_ref_dt.as_slice(), 0.001, 1.0)?;
     if let Some(s) = a.steps {
         if !(10..=10_000_000).contains(&s) {
             bail!("--steps {s}: allowed range 10..10000000");
@@ -152,6 +174,8 @@ pub fn run(c: StudyCmd) -> Result<()> {
             cfg.plastic_phis = a.plastic_phi.clone().unwrap_or_default();
             cfg.plastic_laws = a.plastic_delta.clone().unwrap_or_default();
             cfg.jobs = a.jobs.unwrap_or(cfg.jobs);
+            cfg.methods = a.methods.clone().unwrap_or_default();
+            cfg.plastic_ref_dt = a.plastic_ref_dt.or(cfg.plastic_ref_dt);
             std::fs::create_dir_all(&a.out)
                 .with_context(|| format!("creating {}", a.out.display()))?;
             let ckpt = a.out.join("accuracy.partial.jsonl");

@@ -144,6 +144,14 @@ pub struct AccuracyCfg {
     /// Runs at a time (each on one core at N = 1000: `runs.rs`).
     #[serde(default = "one")]
     pub jobs: usize,
+    /// Only these methods, by their chart names ([`method_name`], [`LAMMPS`]; empty: all
+    /// four). The trapezoid runs a reference needs are made whatever this says; a focused
+    /// study (one cell, many seeds) leaves out what it does not ask about.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub methods: Vec<String>,
+    /// The plastic reference's Δt (None: half the smallest plastic Δt).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plastic_ref_dt: Option<f64>,
 }
 
 fn one() -> usize {
@@ -178,6 +186,8 @@ impl AccuracyCfg {
             plastic_phis: Vec::new(),
             reference: Reference::Richardson,
             jobs: 2,
+            methods: Vec::new(),
+            plastic_ref_dt: None,
         }
     }
     /// The version the test suite runs (well under 2 minutes).
@@ -198,6 +208,8 @@ impl AccuracyCfg {
             plastic_phis: Vec::new(),
             reference: Reference::HalfStep,
             jobs: 1,
+            methods: Vec::new(),
+            plastic_ref_dt: None,
         }
     }
 }
@@ -428,8 +440,9 @@ pub fn accuracy(
         Reference::HalfStep => smallest / 2.0,
         Reference::Richardson => smallest,
     };
+    let wanted = |name: &str| cfg.methods.is_empty() || cfg.methods.iter().any(|m| m == name);
     // LAMMPS is looked up before the first run, so that a missing one fails at once.
-    let lmp = if cfg.lammps {
+    let lmp = if cfg.lammps && wanted(LAMMPS) {
         Some(crate::lammps::deck::find_lmp().map_err(|e| StudyError::Lammps(e.to_string()))?)
     } else {
         None
@@ -448,12 +461,13 @@ pub fn accuracy(
     } else {
         Vec::new()
     };
-    let plastic_ref_dt = cfg
-        .plastic_dts
-        .iter()
-        .cloned()
-        .fold(f64::INFINITY, f64::min)
-        / 2.0;
+    let plastic_ref_dt = cfg.plastic_ref_dt.unwrap_or(
+        cfg.plastic_dts
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min)
+            / 2.0,
+    );
     let seeds = cfg.seed..cfg.seed + cfg.plastic_seeds;
 
     // The packings: (Δ, φ, seed), the elastic ones first; a plastic seed equal to the
@@ -483,7 +497,11 @@ pub fn accuracy(
             key: key(kind, m, d, p, s, dt),
         });
     };
-    let mut methods: Vec<Method> = METHODS.iter().map(|&m| Method::Gran(m)).collect();
+    let mut methods: Vec<Method> = METHODS
+        .iter()
+        .map(|&m| Method::Gran(m))
+        .filter(|m| wanted(m.name()))
+        .collect();
     if lmp.is_some() {
         methods.push(Method::Lammps);
     }
@@ -497,6 +515,11 @@ pub fn accuracy(
             for &m in &methods {
                 for &dt in &cfg.dts {
                     push("elastic", m, cell, dt, cfg.gamma0);
+                }
+            }
+            if reference == Reference::Richardson && !methods.contains(&trap) {
+                for &dt in &sorted_dts[..2] {
+                    push("elastic", trap, cell, dt, cfg.gamma0);
                 }
             }
         }

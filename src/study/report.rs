@@ -140,13 +140,17 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
     std::fs::rename(&tmp, &path).map_err(io(&path))
 }
 
-/// The methods of an accuracy result: granshear's integrators, then LAMMPS if it ran.
+/// The methods of an accuracy result that have runs (a study may pick a few): granshear's
+/// integrators, then LAMMPS.
 fn method_names(a: &AccuracyResult) -> Vec<&'static str> {
-    let mut v: Vec<&'static str> = METHODS.iter().map(|m| method_name(*m)).collect();
-    if a.points.iter().any(|p| p.method == LAMMPS) {
-        v.push(LAMMPS);
-    }
-    v
+    METHODS
+        .iter()
+        .map(|m| method_name(*m))
+        .chain([LAMMPS])
+        .filter(|n| {
+            a.points.iter().any(|p| p.method == *n) || a.plastic.iter().any(|p| p.method == *n)
+        })
+        .collect()
 }
 
 /// Steps per cycle of a study run at (ω, Δt), as both codes snap it.
