@@ -172,6 +172,10 @@ fn small_studies_measure_order_and_stable_dt() {
             && out.join("figures/plastic.png").exists()
     );
     assert!(md.contains("## The plastic amplitude") && md.contains("sllod` against LAMMPS"));
+    // LAMMPS ran with the study's hook, and the report says so (an older study's JSON, with
+    // `lammps_hook: false`, gets the other sentence).
+    assert_eq!(acc["lammps_hook"], true);
+    assert!(md.contains("the study's hook leaves out the trace's contact count"));
 }
 
 #[test]

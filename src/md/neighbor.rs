@@ -56,6 +56,13 @@ pub enum NeighborError {
     BoxTooSmall { l: f64, cut: f64 },
 }
 
+/// A stored slot's neighbour `j` and image code (a slot packs `j << 5 | code`, [`code_of`]).
+/// Every reader of the list decodes through here, so the packing lives in one place.
+#[inline(always)]
+pub fn slot_parts(v: u32) -> (usize, usize) {
+    ((v >> 5) as usize, (v & 31) as usize)
+}
+
 /// Decode an image code.
 #[inline]
 pub fn image_of(code: u32) -> Image {
@@ -177,7 +184,7 @@ impl NeighborList {
         t
     }
 
-    /// Grain i's stored slots, each `j << 5 | image code` (decode with `>> 5` and
+    /// Grain i's stored slots, each `j << 5 | image code` (decode with [`slot_parts`] and
     /// [`image_of`]`(v & 31)`): the raw rows, for loops where [`Self::pairs`]' decoding per
     /// pair shows in a profile.
     #[inline]
@@ -191,9 +198,10 @@ impl NeighborList {
         (0..self.count.len()).flat_map(move |i| {
             let c = self.count[i] as usize;
             let b = self.row_start[i] as usize;
-            self.slots[b..b + c]
-                .iter()
-                .map(move |&v| (i, (v >> 5) as usize, image_of(v & 31)))
+            self.slots[b..b + c].iter().map(move |&v| {
+                let (j, c) = slot_parts(v);
+                (i, j, image_of(c as u32))
+            })
         })
     }
 
@@ -389,7 +397,7 @@ impl NeighborList {
         for i in 0..n {
             let b = self.row_start[i] as usize;
             for &v in &self.slots[b..b + self.count[i] as usize] {
-                self.col_start[(v >> 5) as usize + 1] += 1;
+                self.col_start[slot_parts(v).0 + 1] += 1;
             }
         }
         for i in 0..n {
@@ -401,7 +409,7 @@ impl NeighborList {
         for i in 0..n {
             let b = self.row_start[i] as usize;
             for (s, &v) in self.slots[b..b + self.count[i] as usize].iter().enumerate() {
-                let j = (v >> 5) as usize;
+                let j = slot_parts(v).0;
                 self.col_slot[fill[j] as usize] = (b + s) as u32;
                 fill[j] += 1;
             }

@@ -297,6 +297,15 @@ pub struct AccuracyResult {
     /// Commit, versions, CPU and threads of the run (`report::provenance`).
     #[serde(default)]
     pub provenance: String,
+    /// LAMMPS' runs left the trace's unused contact count out of the timed loop
+    /// (`lammps::STUDY_HOOK`). Absent means yes: every study since the hook (ff9f288)
+    /// has it; the one older study kept, docs/accuracy/omega_2e-2, says false.
+    #[serde(default = "yes")]
+    pub lammps_hook: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// A FIRE-relaxed packing (k = 1, η = `eta`).
@@ -720,6 +729,7 @@ pub fn accuracy(
         plastic,
         wall_s: t0.elapsed().as_secs_f64(),
         provenance: report::provenance(),
+        lammps_hook: true,
     })
 }
 

@@ -117,13 +117,34 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
          `granshear study cost` adds G′ against N and ω beside the Hessian G_lr, the skin against time and FIRE \
          against damped preparation.\n"
     );
-    if dir.join("omega_2e-2").join("REPORT.md").exists() {
+    // Studies kept beside this one (each a folder with its own README.md and REPORT.md),
+    // listed by their README's title.
+    let mut kept: Vec<(String, String)> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            let readme = std::fs::read_to_string(e.path().join("README.md")).ok()?;
+            let title = readme
+                .lines()
+                .next()?
+                .trim_start_matches('#')
+                .trim()
+                .to_string();
+            Some((name, title))
+        })
+        .collect();
+    kept.sort();
+    if !kept.is_empty() {
         let _ = writeln!(
             md,
-            "The earlier study at ωτ = 2e-2 (20× fewer steps per run, with the plastic amplitude at Δt ∈ {{0.05, 0.1, \
-             0.2}}) is kept in [omega_2e-2/REPORT.md](omega_2e-2/REPORT.md); its trapezoid times predate the \
-             solver's speed-up (docs/physics.md).\n"
+            "Studies kept beside this one, each with its own report:"
         );
+        for (name, title) in &kept {
+            let _ = writeln!(md, "- [{title}]({name}/README.md)");
+        }
+        md.push('\n');
     }
     if let Some(a) = &acc {
         accuracy_section(dir, a, &mut md)?;
@@ -208,7 +229,7 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
     };
     let _ = writeln!(
         md,
-        "Command: `granshear study accuracy --n {} --omega {} --phi {} --delta {} --dt {}{}{} --jobs {}`.\n",
+        "Command: `granshear study accuracy --n {} --omega {} --phi {} --delta {} --dt {}{}{}{} --jobs {}`.\n",
         c.n,
         c.omega,
         list(&c.phis),
@@ -217,7 +238,7 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
         if c.lammps { "" } else { " --no-lammps" },
         if c.plastic_seeds > 0 {
             format!(
-                " --plastic-seeds {} --plastic-dt {}{}{}",
+                " --plastic-seeds {} --plastic-dt {}{}{}{}",
                 c.plastic_seeds,
                 list(&c.plastic_dts),
                 if c.plastic_phis.is_empty() {
@@ -229,10 +250,17 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
                     String::new()
                 } else {
                     format!(" --plastic-delta {}", list(&c.plastic_laws))
-                }
+                },
+                c.plastic_ref_dt
+                    .map_or(String::new(), |d| format!(" --plastic-ref-dt {d}"))
             )
         } else {
             " --plastic-seeds 0".into()
+        },
+        if c.methods.is_empty() {
+            String::new()
+        } else {
+            format!(" --methods {}", c.methods.join(","))
         },
         c.jobs
     );
@@ -252,11 +280,17 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
              `s` the largest divisor of the cycle's n steps not above n/200, so that the cycle integrals are exact; where n \
              has no divisor near n/200 the trace is written (nearly) every step{}. That costs LAMMPS ≈ 15 % more per step \
              (6000 steps at N = 1000, Δt = 0.2: 2.10–2.13 s with the trace every step against 1.83–1.86 s every 150 steps; \
-             the study's hook leaves out the trace's contact count, which cost another 5–13 %).\n",
+             {}).\n",
             if every_step.is_empty() {
                 ": at none of this study's Δt".to_string()
             } else {
                 format!(": here at Δt ∈ {{{}}}", every_step.join(", "))
+            },
+            if a.lammps_hook {
+                "the study's hook leaves out the trace's contact count, which cost another 5–13 %"
+            } else {
+                "this study predates the hook that leaves out the trace's contact count: its LAMMPS times include \
+                 `compute contact/atom` on every written step, another 5–13 %"
             }
         );
     }

@@ -26,6 +26,7 @@
 use std::arch::x86_64::*;
 
 use super::PairSums;
+use crate::md::neighbor::slot_parts;
 
 /// Read-only inputs of one chunk.
 pub(super) struct ChunkIn<'a> {
@@ -146,8 +147,7 @@ pub(super) unsafe fn chunk<const HERTZ: bool, const FULL: bool>(
         for l in 0..4 {
             let q = if l < live { s + l } else { s };
             let v = *a.slots.get_unchecked(q);
-            jj[l] = (v >> 5) as usize;
-            cc[l] = (v & 31) as usize;
+            (jj[l], cc[l]) = slot_parts(v);
             ii[l] = a.first + *owner.get_unchecked(q) as usize;
         }
         let sep = |l: usize| {

@@ -38,7 +38,7 @@ use crate::md::contact::{
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
-use crate::md::neighbor::{code_of, NeighborList, CHUNK, MIN_TASK_CHUNKS};
+use crate::md::neighbor::{slot_parts, NeighborList, CHUNK, MIN_TASK_CHUNKS};
 use crate::md::par;
 use crate::md::system::System;
 
@@ -451,8 +451,8 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
                     .zip(pf[base..base + m].iter_mut())
                     .enumerate()
                 {
-                    let j = (v >> 5) as usize;
-                    let sh = &img[(v & 31) as usize];
+                    let (j, c) = slot_parts(v);
+                    let sh = &img[c];
                     let rj = &pos[j];
                     let dx = ri[0] - rj[0] - sh[0];
                     let dy = ri[1] - rj[1] - sh[1];
@@ -689,27 +689,32 @@ pub struct Touch {
 }
 
 /// All touching pairs ([`touching`]) of the stored neighbour list, in list order
-/// (ascending i, then j). The list must be current for the positions.
+/// (ascending i, then j), read from the raw rows. The list must be current for the
+/// positions. The trapezoid's contact gather runs on this every step.
 pub fn touching_pairs<'a>(
     sys: &'a System,
     nl: &'a NeighborList,
 ) -> impl Iterator<Item = Touch> + 'a {
     let shift = nl.shift_table(&sys.space);
-    nl.pairs().filter_map(move |(i, j, img)| {
-        let sh = shift[code_of(img) as usize];
-        let rij = [
-            sys.pos[i][0] - sys.pos[j][0] - sh[0],
-            sys.pos[i][1] - sys.pos[j][1] - sh[1],
-            sys.pos[i][2] - sys.pos[j][2] - sh[2],
-        ];
-        let rsq = rij[0] * rij[0] + rij[1] * rij[1] + rij[2] * rij[2];
-        let dij = 0.5 * (sys.diam[i] + sys.diam[j]);
-        touching(rsq, dij).then_some(Touch {
-            i,
-            j,
-            rij,
-            rsq,
-            dij,
+    (0..sys.n()).flat_map(move |i| {
+        let (pi, di) = (sys.pos[i], sys.diam[i]);
+        nl.row(i).iter().filter_map(move |&v| {
+            let (j, c) = slot_parts(v);
+            let (sh, pj) = (shift[c], sys.pos[j]);
+            let rij = [
+                pi[0] - pj[0] - sh[0],
+                pi[1] - pj[1] - sh[1],
+                pi[2] - pj[2] - sh[2],
+            ];
+            let rsq = rij[0] * rij[0] + rij[1] * rij[1] + rij[2] * rij[2];
+            let dij = 0.5 * (di + sys.diam[j]);
+            touching(rsq, dij).then_some(Touch {
+                i,
+                j,
+                rij,
+                rsq,
+                dij,
+            })
         })
     })
 }
@@ -779,7 +784,7 @@ impl ForceWorkspace {
         for (i, (&c, &b)) in nl.counts().iter().zip(nl.row_starts()).enumerate() {
             for s in b as usize..b as usize + c as usize {
                 if self.touch[s] {
-                    out.push((i, (nl.slots()[s] >> 5) as usize));
+                    out.push((i, slot_parts(nl.slots()[s]).0));
                 }
             }
         }

@@ -40,6 +40,7 @@ use rayon::prelude::*;
 use super::{StepObs, StrainPath};
 use crate::md::engine::Engine;
 use crate::md::forces::touching;
+use crate::md::neighbor::slot_parts;
 use crate::md::neighbor::NeighborError;
 use crate::md::par::{self, CHUNK, MIN_TASK_CHUNKS};
 
@@ -295,9 +296,11 @@ impl TrapezoidLeapfrog {
     }
 }
 
-/// Touching pairs of the current neighbour list (list order, the arithmetic of
-/// [`crate::md::forces::touching_pairs`] over the raw rows) and the grain→contact
-/// incidence, into reused buffers.
+/// Touching pairs of the current neighbour list and the grain→contact incidence, into
+/// reused buffers. The pairs are [`crate::md::forces::touching_pairs`]'s, in its order and
+/// with its bits (tested), but gathered by a plain loop over the raw rows: through the
+/// iterator the whole trapezoid step took 1.25–1.33× as long (examples/trapezoid_timing,
+/// N = 1000, ωτ = 0.1, Δt 0.02–0.2; docs/physics.md).
 fn gather_contacts(eng: &Engine, s: &mut Scratch) {
     let sys = &eng.sys;
     let nl = &eng.nl;
@@ -307,9 +310,8 @@ fn gather_contacts(eng: &Engine, s: &mut Scratch) {
     for i in 0..n {
         let (pi, di) = (sys.pos[i], sys.diam[i]);
         for &v in nl.row(i) {
-            let j = (v >> 5) as usize;
-            let sh = shift[(v & 31) as usize];
-            let pj = sys.pos[j];
+            let (j, c) = slot_parts(v);
+            let (sh, pj) = (shift[c], sys.pos[j]);
             let rij = [
                 pi[0] - pj[0] - sh[0],
                 pi[1] - pj[1] - sh[1],
@@ -632,11 +634,45 @@ mod tests {
             .collect()
     }
 
+    /// The contacts are every touching pair (against a brute-force minimum-image search and,
+    /// bit for bit, against `touching_pairs`), and the incidence lists each contact once under both of its grains, with the other
+    /// grain and the contact's normal.
     #[test]
-    fn contacts_are_those_of_touching_pairs_bit_for_bit() {
+    fn contacts_are_the_touching_pairs_and_incidence_is_complete() {
         let (eng, s) = contacts();
-        let t: Vec<_> = touching_pairs(&eng.sys, &eng.nl).collect();
-        assert!(t.len() > 400, "a dense packing ({} contacts)", t.len());
+        let sys = &eng.sys;
+        let mut brute = Vec::new();
+        for i in 0..sys.n() {
+            for j in i + 1..sys.n() {
+                let (r, _) = sys.space.min_image(sys.pos[i], sys.pos[j]);
+                let rsq = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+                if crate::md::forces::touching(rsq, 0.5 * (sys.diam[i] + sys.diam[j])) {
+                    brute.push((i as u32, j as u32));
+                }
+            }
+        }
+        let mut got: Vec<_> = s.pairs.iter().map(|p| (p.i, p.j)).collect();
+        got.sort_unstable();
+        assert!(
+            brute.len() > 400,
+            "a dense packing ({} contacts)",
+            brute.len()
+        );
+        assert_eq!(got, brute);
+        for (c, p) in s.pairs.iter().enumerate() {
+            for (a, other, side) in [(p.i, p.j, 0), (p.j, p.i, 1)] {
+                let r = s.inc_start[a as usize] as usize..s.inc_start[a as usize + 1] as usize;
+                let k = r
+                    .clone()
+                    .find(|&k| s.inc[k] == 2 * c as u32 + side)
+                    .expect("contact listed under its grain");
+                assert_eq!(s.inc_j[k], other);
+                assert_eq!(s.inc_n[k].map(f64::to_bits), p.n.map(f64::to_bits));
+            }
+        }
+        assert_eq!(s.inc.len(), 2 * s.pairs.len());
+        // The raw-row loop is `touching_pairs` bit for bit (pairs, r_ij).
+        let t: Vec<_> = touching_pairs(sys, &eng.nl).collect();
         assert_eq!(t.len(), s.pairs.len());
         for (a, b) in t.iter().zip(&s.pairs) {
             assert_eq!((a.i as u32, a.j as u32), (b.i, b.j));
