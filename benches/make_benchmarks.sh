@@ -5,7 +5,9 @@
 #   benches/vs_lammps.sh                   -> benches/results/vs_lammps.md   (~25 min)
 #   benches/vs_base.sh base=... head=...   -> benches/results/vs_base.md     (~5 min)
 #   benches/profile.sh  base=... head=...  -> benches/results/profile.md     (~4 min)
-#   benches/fire_vs_lammps.sh              -> benches/results/fire_vs_lammps.md (~10 min)
+#   N=4000 benches/fire_vs_lammps.sh       -> benches/results/fire_vs_lammps.md (~10 min)
+#   benches/fire_vs_lammps.sh (N = 16000)  -> benches/results/fire_vs_lammps_16000.md (~50 min)
+#   benches/cache.sh                       -> benches/results/cache.md       (~8 min)
 # usage: benches/make_benchmarks.sh [--paste-only] BASE_BINARY [PRE_BINARY]
 #   BASE_BINARY: granshear built from 742f740 (before the contact models of issue 9),
 #   PRE_BINARY: granshear built from the commit this branch started from (9853536);
@@ -25,9 +27,11 @@ if [[ $paste_only == no ]]; then
     benches/vs_lammps.sh
     benches/vs_base.sh "${specs[@]}"
     benches/profile.sh "${specs[@]}"
-    benches/fire_vs_lammps.sh
+    N=4000 benches/fire_vs_lammps.sh
+    OUT=benches/results/fire_vs_lammps_16000.md benches/fire_vs_lammps.sh
+    benches/cache.sh "$head"
 fi
-for name in vs_lammps vs_lammps_16000_rerun vs_base profile fire_vs_lammps; do
+for name in vs_lammps vs_lammps_16000_rerun vs_base profile fire_vs_lammps fire_vs_lammps_16000 cache; do
     f=benches/results/$name.md
     [[ -f $f ]] || continue
     awk -v name="$name" -v file="$f" '

@@ -371,3 +371,42 @@ fn accuracy_runs_resume_and_do_not_depend_on_jobs() {
         one.plastic_reference[0].g_storage.mean.to_bits()
     );
 }
+
+/// The stability study's bisections run as independent tasks: two at a time give the same
+/// stable, sheared and completing Δt (bits) and the same failure reasons as one at a time.
+#[test]
+fn stability_does_not_depend_on_jobs() {
+    use granshear::study::{stability, StabilityCfg};
+    let cfg = StabilityCfg {
+        n: 64,
+        phis: vec![0.7],
+        laws: vec![1.0],
+        etas: vec![1.0, 10.0],
+        steps: 500,
+        seed: 1,
+        shear_gamma0: 0.1,
+        shear_omega: 0.2,
+        shear_tolerance: 0.05,
+        jobs: 1,
+    };
+    let mut quiet = |_: String| {};
+    let key = |r: &granshear::study::StabilityResult| {
+        r.points
+            .iter()
+            .map(|p| {
+                (
+                    p.method.clone(),
+                    p.eta.to_bits(),
+                    [p.dt_stable, p.dt_unstable, p.dt_sheared, p.dt_completes].map(f64::to_bits),
+                    p.sheared_fail_reason.clone(),
+                    p.completes_fail_reason.clone(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let one = stability(&cfg, &mut quiet).unwrap();
+    let two = stability(&StabilityCfg { jobs: 2, ..cfg }, &mut quiet).unwrap();
+    assert_eq!(one.points.len(), 2 * 3, "2 cells x 3 methods");
+    assert!(one.points.iter().all(|p| p.dt_stable.is_finite()));
+    assert_eq!(key(&one), key(&two));
+}

@@ -60,8 +60,8 @@ pub struct StudyArgs {
     /// Accuracy: only these contact exponents at the plastic amplitude (default: all of --delta).
     #[arg(long, value_delimiter = ',')]
     pub plastic_delta: Option<Vec<f64>>,
-    /// Accuracy: runs at a time (1 to 16; default 2 for the full study, 1 for --small).
-    /// An interrupted accuracy study resumes from OUT/accuracy.partial.jsonl.
+    /// Accuracy and stability: runs at a time (1 to 16; default 2 for the full study, 1 for
+    /// --small). An interrupted accuracy study resumes from OUT/accuracy.partial.jsonl.
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Accuracy: only these methods (comma list of sllod, lammps, trapezoid, LAMMPS; default
@@ -197,6 +197,7 @@ pub fn run(c: StudyCmd) -> Result<()> {
             cfg.laws = a.delta.clone().unwrap_or(cfg.laws);
             cfg.etas = a.eta.clone().unwrap_or(cfg.etas);
             cfg.steps = a.steps.unwrap_or(cfg.steps);
+            cfg.jobs = a.jobs.unwrap_or(cfg.jobs);
             let r = granshear::md::par::on_pool(|| study::stability(&cfg, log))
                 .context("stability study")?;
             report::save(&a.out, "stability.json", &r)?;

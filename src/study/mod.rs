@@ -752,6 +752,14 @@ pub struct StabilityCfg {
     pub shear_omega: f64,
     #[serde(default)]
     pub shear_tolerance: f64,
+    /// Bisections at a time (each (Δ, φ, η, method) runs on one core at N = 1000); the
+    /// results do not depend on it.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub jobs: usize,
+}
+
+fn is_one(j: &usize) -> bool {
+    *j == 1
 }
 
 impl StabilityCfg {
@@ -768,6 +776,7 @@ impl StabilityCfg {
             shear_gamma0: 0.1,
             shear_omega: 1e-2,
             shear_tolerance: 0.05,
+            jobs: 2,
         }
     }
     pub fn small() -> Self {
@@ -781,6 +790,7 @@ impl StabilityCfg {
             shear_gamma0: 0.1,
             shear_omega: 0.05,
             shear_tolerance: 0.05,
+            jobs: 1,
         }
     }
 }
@@ -912,91 +922,146 @@ pub fn stability(
     log: &mut dyn FnMut(String),
 ) -> Result<StabilityResult, StudyError> {
     let t0 = Instant::now();
-    let mut points = Vec::new();
+    let jobs = cfg.jobs.max(1);
+    let mut specs = Vec::new();
     for &delta in &cfg.laws {
         for &phi in &cfg.phis {
             for &eta in &cfg.etas {
-                let mut packed = packing(cfg.n, phi, delta, eta, cfg.seed)?;
-                // The sheared criterion starts from the packing at rest (before the kick).
-                let sheared = if cfg.shear_omega > 0.0 {
-                    Some(sheared::Sheared::new(
-                        &packed,
-                        delta,
-                        eta,
-                        cfg.shear_gamma0,
-                        cfg.shear_omega,
-                        cfg.shear_tolerance,
-                        &std::env::temp_dir().join(format!(
-                            "granshear-sheared-{}-d{delta}-phi{phi}-eta{eta}",
-                            std::process::id()
-                        )),
-                    )?)
-                } else {
-                    None
-                };
-                if let Some(sh) = &sheared {
-                    log(format!(
-                        "Delta {delta} phi {phi} eta {eta}: sheared reference (trapezoid, dt {}) G' {:.6e} P {:.6e}",
-                        sheared::REFERENCE_DT, sh.reference.0, sh.reference.1
-                    ));
-                }
-                // A small deterministic kick (zero net momentum is not needed: the test
-                // only asks whether the kinetic energy grows).
-                for (i, p) in packed.sys.mom.iter_mut().enumerate() {
-                    let t = i as f64;
-                    *p = [
-                        1e-4 * (1.3 * t + 0.1).sin(),
-                        1e-4 * (2.1 * t + 0.7).cos(),
-                        1e-4 * (0.7 * t + 1.9).sin(),
-                    ];
-                }
-                let (w2, g) = crate::modulus::stability::extreme_rates(&packed)?;
-                for m in METHODS {
-                    let centred = m == IntegratorKind::Trapezoid;
-                    let bound =
-                        crate::modulus::stability::dt_from_rates(w2, if centred { 0.0 } else { g })
-                            .unwrap_or(f64::NAN);
-                    let (s, u) = largest_stable_dt(&packed, m, bound, cfg.steps)?;
-                    let none = || (f64::NAN, f64::NAN, String::new());
-                    let (cs, cu, cwhy) = match &sheared {
-                        Some(sh) => sh.largest(m, s, false)?,
-                        None => none(),
-                    };
-                    let (ss, su, why) = match &sheared {
-                        Some(sh) => sh.largest(m, cs.min(s), true)?,
-                        None => none(),
-                    };
-                    log(format!(
-                        "Delta {delta} phi {phi} eta {eta} {}: stable dt {s:.4} (unstable {u:.4}), bound {bound:.4} (w2_max {w2:.3}, gamma_max {g:.3})",
-                        method_name(m)
-                    ));
-                    if ss.is_finite() {
-                        log(format!(
-                            "  sheared (gamma0 {}): completes up to dt {cs:.4} (fails at {cu:.4}: {cwhy}); within {:.0} % up to {ss:.4} (fails at {su:.4}: {why})",
-                            cfg.shear_gamma0, 100.0 * cfg.shear_tolerance
-                        ));
-                    }
-                    points.push(StabilityPoint {
-                        method: method_name(m).into(),
-                        delta,
-                        phi,
-                        eta,
-                        w2_max: w2,
-                        gamma_max: g,
-                        dt_bound: bound,
-                        dt_stable: s,
-                        dt_unstable: u,
-                        dt_sheared: ss,
-                        dt_sheared_fail: su,
-                        sheared_fail_reason: why,
-                        dt_completes: cs,
-                        dt_completes_fail: cu,
-                        completes_fail_reason: cwhy,
-                    });
-                }
+                specs.push((delta, phi, eta));
             }
         }
     }
+    // Each (Δ, φ, η): its packing at rest (kicked), the sheared criterion's reference from
+    // the packing before the kick, and its extreme rates. Then every (cell, method)
+    // bisection is an independent task; both lists run `jobs` at a time, and the results
+    // do not depend on how many (each task starts from its own copy of its packing).
+    struct Cell {
+        packed: Engine,
+        sheared: Option<sheared::Sheared>,
+        w2: f64,
+        g: f64,
+    }
+    let make_cell = |&(delta, phi, eta): &(f64, f64, f64)| -> Result<Cell, StudyError> {
+        let mut packed = packing(cfg.n, phi, delta, eta, cfg.seed)?;
+        let sheared = if cfg.shear_omega > 0.0 {
+            Some(sheared::Sheared::new(
+                &packed,
+                delta,
+                eta,
+                cfg.shear_gamma0,
+                cfg.shear_omega,
+                cfg.shear_tolerance,
+                &std::env::temp_dir().join(format!(
+                    "granshear-sheared-{}-d{delta}-phi{phi}-eta{eta}",
+                    std::process::id()
+                )),
+            )?)
+        } else {
+            None
+        };
+        // A small deterministic kick (zero net momentum is not needed: the test only asks
+        // whether the kinetic energy grows).
+        for (i, p) in packed.sys.mom.iter_mut().enumerate() {
+            let t = i as f64;
+            *p = [
+                1e-4 * (1.3 * t + 0.1).sin(),
+                1e-4 * (2.1 * t + 0.7).cos(),
+                1e-4 * (0.7 * t + 1.9).sin(),
+            ];
+        }
+        let (w2, g) = crate::modulus::stability::extreme_rates(&packed)?;
+        Ok(Cell {
+            packed,
+            sheared,
+            w2,
+            g,
+        })
+    };
+    let mut cells: Vec<Option<Cell>> = specs.iter().map(|_| None).collect();
+    runs::par_queue(&specs, jobs, make_cell, |k, c| {
+        let c = c?;
+        let (delta, phi, eta) = specs[k];
+        if let Some(sh) = &c.sheared {
+            log(format!(
+                "Delta {delta} phi {phi} eta {eta}: sheared reference (trapezoid, dt {}) G' {:.6e} P {:.6e}",
+                sheared::REFERENCE_DT, sh.reference.0, sh.reference.1
+            ));
+        }
+        cells[k] = Some(c);
+        Ok(())
+    })?;
+    let cells: Vec<Cell> = cells
+        .into_iter()
+        .map(|c| c.expect("every cell ran"))
+        .collect();
+    let tasks: Vec<(usize, IntegratorKind)> = (0..specs.len())
+        .flat_map(|k| METHODS.map(|m| (k, m)))
+        .collect();
+    let point = |&(k, m): &(usize, IntegratorKind)| -> Result<StabilityPoint, StudyError> {
+        let ((delta, phi, eta), c) = (specs[k], &cells[k]);
+        let (w2, g) = (c.w2, c.g);
+        let centred = m == IntegratorKind::Trapezoid;
+        let bound = crate::modulus::stability::dt_from_rates(w2, if centred { 0.0 } else { g })
+            .unwrap_or(f64::NAN);
+        let (s, u) = largest_stable_dt(&c.packed, m, bound, cfg.steps)?;
+        let none = || (f64::NAN, f64::NAN, String::new());
+        let (cs, cu, cwhy) = match &c.sheared {
+            Some(sh) => sh.largest(m, s, false)?,
+            None => none(),
+        };
+        let (ss, su, why) = match &c.sheared {
+            Some(sh) => sh.largest(m, cs.min(s), true)?,
+            None => none(),
+        };
+        Ok(StabilityPoint {
+            method: method_name(m).into(),
+            delta,
+            phi,
+            eta,
+            w2_max: w2,
+            gamma_max: g,
+            dt_bound: bound,
+            dt_stable: s,
+            dt_unstable: u,
+            dt_sheared: ss,
+            dt_sheared_fail: su,
+            sheared_fail_reason: why,
+            dt_completes: cs,
+            dt_completes_fail: cu,
+            completes_fail_reason: cwhy,
+        })
+    };
+    let mut found: Vec<Option<StabilityPoint>> = tasks.iter().map(|_| None).collect();
+    let total = tasks.len();
+    let mut n_done = 0;
+    runs::par_queue(&tasks, jobs, point, |t, p| {
+        let p = p?;
+        n_done += 1;
+        log(format!(
+            "[{n_done}/{total}, {:.0} s] Delta {} phi {} eta {} {}: stable dt {:.4} (unstable {:.4}), bound {:.4} (w2_max {:.3}, gamma_max {:.3})",
+            t0.elapsed().as_secs_f64(),
+            p.delta, p.phi, p.eta, p.method, p.dt_stable, p.dt_unstable, p.dt_bound, p.w2_max, p.gamma_max
+        ));
+        if p.dt_sheared.is_finite() {
+            log(format!(
+                "  sheared (gamma0 {}): completes up to dt {:.4} (fails at {:.4}: {}); within {:.0} % up to {:.4} (fails at {:.4}: {})",
+                cfg.shear_gamma0,
+                p.dt_completes,
+                p.dt_completes_fail,
+                p.completes_fail_reason,
+                100.0 * cfg.shear_tolerance,
+                p.dt_sheared,
+                p.dt_sheared_fail,
+                p.sheared_fail_reason
+            ));
+        }
+        found[t] = Some(p);
+        Ok(())
+    })?;
+    let points: Vec<StabilityPoint> = found
+        .into_iter()
+        .map(|p| p.expect("every task ran"))
+        .collect();
     Ok(StabilityResult {
         cfg: cfg.clone(),
         points,

@@ -174,6 +174,63 @@ fn method_names(a: &AccuracyResult) -> Vec<&'static str> {
         .collect()
 }
 
+/// The accuracy results of the studies kept in subfolders of `dir`, by folder name.
+fn kept_accuracy_results(dir: &Path) -> Vec<(String, AccuracyResult)> {
+    let mut v: Vec<(String, AccuracyResult)> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let text = std::fs::read_to_string(e.path().join("accuracy.json")).ok()?;
+            let r = serde_json::from_str(&text).ok()?;
+            Some((e.file_name().to_string_lossy().to_string(), r))
+        })
+        .collect();
+    v.sort_by(|x, y| x.0.cmp(&y.0));
+    v
+}
+
+/// `sllod` against LAMMPS at Δt = 0.2 in one (Δ, φ) cell of the plastic amplitude: the
+/// seed counts, and G′, G″, P as means ± s.e. with their difference in combined s.e.
+fn sllod_vs_lammps(a: &AccuracyResult, delta: f64, phi: f64) -> Option<(String, String)> {
+    let find = |m: &str| {
+        a.plastic.iter().find(|p| {
+            p.method == m && p.delta == delta && p.phi == phi && (p.dt - 0.2).abs() < 1e-12
+        })
+    };
+    let (g, l) = (find("sllod")?, find(LAMMPS)?);
+    let line: Vec<String> = [
+        ("G′", g.g_storage, l.g_storage),
+        ("G″", g.g_loss, l.g_loss),
+        ("P", g.pressure, l.pressure),
+    ]
+    .iter()
+    .map(|(n, x, y)| {
+        let d = (x.mean - y.mean).abs();
+        let se = (x.se.powi(2) + y.se.powi(2)).sqrt();
+        format!(
+            "{n}: {:.5e} ± {:.1e} against {:.5e} ± {:.1e}, |Δ| = {:.2} combined s.e. ({})",
+            x.mean,
+            x.se,
+            y.mean,
+            y.se,
+            d / se,
+            if d <= se {
+                "within"
+            } else if d <= 2.0 * se {
+                "within 2"
+            } else {
+                "outside 2"
+            }
+        )
+    })
+    .collect();
+    Some((
+        format!("{} and {} seeds", g.seeds, l.seeds),
+        line.join("; "),
+    ))
+}
+
 /// Steps per cycle of a study run at (ω, Δt), as both codes snap it.
 fn lammps_cycle_steps(omega: f64, dt: f64) -> u64 {
     use crate::shear::protocol::{Schedule, StageSpec, Waveform};
@@ -638,43 +695,30 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
             p.wall_per_cycle
         );
     }
-    // granshear's sllod against LAMMPS at Δt = 0.2, statistically.
+    // granshear's sllod against LAMMPS at Δt = 0.2, statistically; a cell that a study kept
+    // beside this one ran with more packings gets that study's comparison too.
     let _ = writeln!(md, "\n### granshear `sllod` against LAMMPS at Δt = 0.2\n");
+    let kept = kept_accuracy_results(dir);
     for &delta in &c.laws {
         for &phi in &c.phis {
-            let find = |m: &str| {
-                a.plastic.iter().find(|p| {
-                    p.method == m && p.delta == delta && p.phi == phi && (p.dt - 0.2).abs() < 1e-12
-                })
-            };
-            if let (Some(g), Some(l)) = (find("sllod"), find(LAMMPS)) {
-                let line: Vec<String> = [
-                    ("G′", g.g_storage, l.g_storage),
-                    ("G″", g.g_loss, l.g_loss),
-                    ("P", g.pressure, l.pressure),
-                ]
-                .iter()
-                .map(|(n, x, y)| {
-                    let d = (x.mean - y.mean).abs();
-                    let se = (x.se.powi(2) + y.se.powi(2)).sqrt();
-                    format!(
-                        "{n}: {:.5e} ± {:.1e} against {:.5e} ± {:.1e}, |Δ| = {:.2} combined s.e. ({})",
-                        x.mean,
-                        x.se,
-                        y.mean,
-                        y.se,
-                        d / se,
-                        if d <= se { "within" } else if d <= 2.0 * se { "within 2" } else { "outside 2" }
-                    )
-                })
-                .collect();
-                let _ = writeln!(
-                    md,
-                    "- Δ = {delta}, φ = {phi} ({} and {} seeds): {}",
-                    g.seeds,
-                    l.seeds,
-                    line.join("; ")
-                );
+            if let Some((seeds, line)) = sllod_vs_lammps(a, delta, phi) {
+                let _ = writeln!(md, "- Δ = {delta}, φ = {phi} ({seeds}): {line}");
+                for (name, k) in &kept {
+                    if let Some((more, line)) = sllod_vs_lammps(k, delta, phi) {
+                        let n = |r: &AccuracyResult| {
+                            r.plastic
+                                .iter()
+                                .find(|p| p.delta == delta && p.phi == phi)
+                                .map_or(0, |p| p.seeds)
+                        };
+                        if n(k) > n(a) {
+                            let _ = writeln!(
+                                md,
+                                "  - with more packings in [{name}/]({name}/README.md) ({more}): {line}"
+                            );
+                        }
+                    }
+                }
             }
         }
     }

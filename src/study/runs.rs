@@ -229,35 +229,15 @@ pub fn run_tasks(
         }
         None => None,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs.max(1))
-        .build()
-        .map_err(|e| StudyError::Prep(format!("thread pool: {e}")))?;
-    let (tx, rx) = mpsc::channel::<(String, Result<Outcome, String>)>();
     let t0 = std::time::Instant::now();
     let mut first_err = None;
-    std::thread::scope(|sc| -> Result<(), StudyError> {
-        let todo = &todo;
-        sc.spawn(move || {
-            // A shared queue in cost order: each worker takes the next run when it is
-            // free (rayon's splitting of a parallel iterator would start the second
-            // worker in the middle of the list).
-            let next = std::sync::atomic::AtomicUsize::new(0);
-            pool.scope(|s| {
-                for _ in 0..jobs.max(1) {
-                    let (tx, next) = (tx.clone(), &next);
-                    s.spawn(move |_| loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(t) = todo.get(i) else { break };
-                        let r = run_one(t, packings, lmp).map_err(|e| e.to_string());
-                        let _ = tx.send((t.key.clone(), r));
-                    });
-                }
-            });
-            drop(tx);
-        });
-        let mut k = total - todo.len();
-        for (key, r) in rx {
+    let mut k = total - todo.len();
+    par_queue(
+        &todo,
+        jobs,
+        |t| run_one(t, packings, lmp).map_err(|e| e.to_string()),
+        |i, r| {
+            let key = todo[i].key.clone();
             k += 1;
             match r {
                 Ok(o) => {
@@ -286,13 +266,57 @@ pub fn run_tasks(
                     first_err.get_or_insert(StudyError::Prep(format!("{key}: {e}")));
                 }
             }
-        }
-        Ok(())
-    })?;
+            Ok(())
+        },
+    )?;
     match first_err {
         Some(e) => Err(e),
         None => Ok(done),
     }
+}
+
+/// Run `work` on every item, `jobs` at a time, from a shared queue in the items' order
+/// (each worker takes the next item when it is free: rayon's splitting of a parallel
+/// iterator would start the second worker in the middle of the list), and hand each
+/// result to `done` on the calling thread as it arrives, with the item's index. An error
+/// from `done` stops the queue (runs in flight finish) and is returned.
+pub fn par_queue<T: Sync, R: Send>(
+    items: &[T],
+    jobs: usize,
+    work: impl Fn(&T) -> R + Sync,
+    mut done: impl FnMut(usize, R) -> Result<(), StudyError>,
+) -> Result<(), StudyError> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let jobs = jobs.max(1);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| StudyError::Prep(format!("thread pool: {e}")))?;
+    let (tx, rx) = mpsc::channel::<(usize, R)>();
+    let next = AtomicUsize::new(0);
+    std::thread::scope(|sc| {
+        let (work, next) = (&work, &next);
+        sc.spawn(move || {
+            pool.scope(|s| {
+                for _ in 0..jobs {
+                    let tx = tx.clone();
+                    s.spawn(move |_| loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(t) = items.get(i) else { break };
+                        let _ = tx.send((i, work(t)));
+                    });
+                }
+            });
+            drop(tx);
+        });
+        for (i, r) in rx {
+            if let Err(e) = done(i, r) {
+                next.store(items.len(), Ordering::Relaxed);
+                return Err(e);
+            }
+        }
+        Ok(())
+    })
 }
 
 #[cfg(test)]
