@@ -112,7 +112,7 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
          Δ ∈ {{1, 3/2}}, φ ∈ {{0.66, 0.70}}, all four methods, and at the plastic amplitude 8 packings per (Δ, φ) at \
          Δt = 0.2, two runs at a time (about 95 min on this machine's 2 cores; an interrupted study resumes from \
          `accuracy.partial.jsonl` in its folder); stability at N = 1000 over the whole (Δ, φ, η) grid with 1e5 \
-         steps at rest. `--small` is the test suite's version; each section below names the command that \
+         steps at rest, two bisections at a time. `--small` is the test suite's version; each section below names the command that \
          produced it.\n\n\
          `granshear study cost` adds G′ against N and ω beside the Hessian G_lr, the skin against time and FIRE \
          against damped preparation.\n"
@@ -801,8 +801,18 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
         "N = {}, Δ ∈ {:?}, φ ∈ {:?}, η ∈ {:?}. Criterion: a FIRE packing at rest, kicked with momenta of size 1e-4, \
          keeps its kinetic energy after {} steps finite and at most 10× its start; bisection to 2 %. \
          Bound: `γΔt < 2` and `ω²Δt² + 2γΔt < 4` (lagged dashpot: sllod, lammps), `ω²Δt² < 4` (trapezoid), \
-         from ω²_max and γ_max by power iteration (`modulus::stability`). Study wall time {:.0} s.\n",
-        c.n, c.laws, c.phis, c.etas, c.steps, s.wall_s
+         from ω²_max and γ_max by power iteration (`modulus::stability`). Study wall time {:.0} s{}.\n",
+        c.n,
+        c.laws,
+        c.phis,
+        c.etas,
+        c.steps,
+        s.wall_s,
+        if c.jobs > 1 {
+            format!(", {} bisections at a time (one core each; the results do not depend on it)", c.jobs)
+        } else {
+            String::new()
+        }
     );
     if c.shear_omega > 0.0 {
         let _ = writeln!(
