@@ -30,22 +30,7 @@ git diff --quiet HEAD -- src 2>/dev/null || commit="$commit, uncommitted changes
     for n in $SIZES; do
         d="$work/n$n"
         bench_packing "$bin" "$n" "$d" "$omega"
-        cat >"$d/run.toml" <<TOML
-name = "cache"
-delta = 1
-[preparation]
-method = "file"
-file = "lmp/packing.data"
-[neighbor]
-skin = 0.1
-[[stage]]
-gamma0 = 1e-2
-omega = $omega
-cycles = 1
-[output]
-sample_every = 100
-plots = false
-TOML
+        bench_scene "$d/run.toml" cache sllod 1e-2 1 1 "$omega"
         f="$d/cg.out"
         rm -rf "$d/out"
         RAYON_NUM_THREADS=1 valgrind --tool=callgrind --cache-sim=yes --D1=49152,12,64 --LL=2097152,16,64 \

@@ -23,3 +23,27 @@ omega = $omega
 TOML
     "$bin" lammps export "$dir/prep.toml" --out "$dir/lmp" >/dev/null
 }
+
+# bench_scene FILE NAME INTEGRATOR GAMMA0 CYCLES DELTA OMEGA [TOP-LEVEL LINE]: the benchmarks'
+# shear scene on the packing of bench_packing (DIR/lmp/packing.data, relative to FILE's
+# folder): skin 0.1, cosine stage, samples every 100 steps, no plots.
+bench_scene() {
+    cat >"$1" <<TOML
+name = "$2"
+integrator = "$3"
+delta = $6
+${8:-}
+[preparation]
+method = "file"
+file = "lmp/packing.data"
+[neighbor]
+skin = 0.1
+[[stage]]
+gamma0 = $4
+omega = $7
+cycles = $5
+[output]
+sample_every = 100
+plots = false
+TOML
+}

@@ -19,23 +19,7 @@ omega=$(awk 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (2000 * 0.2) }
 first_bin=${1#*=}
 bench_packing "$first_bin" "$N" "$work" "$omega"
 for integ in sllod lammps; do
-    cat >"$work/$integ.toml" <<TOML
-name = "profile"
-integrator = "$integ"
-delta = 1
-[preparation]
-method = "file"
-file = "lmp/packing.data"
-[neighbor]
-skin = 0.1
-[[stage]]
-gamma0 = 1e-2
-omega = $omega
-cycles = 1
-[output]
-sample_every = 100
-plots = false
-TOML
+    bench_scene "$work/$integ.toml" profile "$integ" 1e-2 1 1 "$omega"
 done
 {
     echo "<!-- written by benches/profile.sh; do not edit by hand -->"

@@ -23,23 +23,7 @@ omega=$(awk 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (2000 * 0.2) }
 first=${1%%=*}
 first_bin=${1#*=}
 bench_packing "$first_bin" "$N" "$work" "$omega"
-cat >"$work/run.toml" <<TOML
-name = "bench"
-integrator = "$INTEGRATOR"
-delta = 1
-[preparation]
-method = "file"
-file = "lmp/packing.data"
-[neighbor]
-skin = 0.1
-[[stage]]
-gamma0 = 1e-2
-omega = $omega
-cycles = $CYCLES
-[output]
-sample_every = 100
-plots = false
-TOML
+bench_scene "$work/run.toml" bench "$INTEGRATOR" 1e-2 "$CYCLES" 1 "$omega"
 declare -A t=() ld=()
 for r in $(seq "$REPEAT"); do
     for spec in "$@"; do

@@ -69,26 +69,6 @@ declare -A est=(
 )
 declare -A cycles=()
 
-scene() { # file name integrator gamma0 cycles delta [top-level line]
-    cat >"$1" <<TOML
-name = "$2"
-integrator = "$3"
-delta = $6
-${7:-}
-[preparation]
-method = "file"
-file = "lmp/packing.data"
-[neighbor]
-skin = 0.1
-[[stage]]
-gamma0 = $4
-omega = $omega
-cycles = $5
-[output]
-sample_every = 100
-plots = false
-TOML
-}
 
 # run_one N KEY: one timed run of code KEY on the packing of N; appends to $raw.
 run_one() {
@@ -132,7 +112,7 @@ run_one() {
         local mode=sllod th=${key##*_t} delta=1
         [[ $key == *gs_lammps* ]] && mode=lammps
         [[ $law == hertz ]] && delta=1.5
-        scene "$d/$key.toml" "bench_$key" "$mode" $g0 "$c" $delta
+        bench_scene "$d/$key.toml" "bench_$key" "$mode" $g0 "$c" $delta "$omega"
         rm -rf "$d/out_$key"
         RAYON_NUM_THREADS=$th "$GS" run "$d/$key.toml" --out "$d/out_$key" >/dev/null
         t=$(grep -m1 '"shear_s"' "$d/out_$key/summary.json" | sed -E 's/.*: *([0-9.eE+-]+),?.*/\1/')
@@ -187,7 +167,7 @@ for n in $SIZES; do
         rm -rf "$d/an_$k"
         "$GS" analyze "$d/lmp/check_$k.txt" --out "$d/an_$k" >/dev/null
     done
-    scene "$d/check.toml" check lammps 1e-2 1 1 "lammps_body_force = false"
+    bench_scene "$d/check.toml" check lammps 1e-2 1 1 "$omega" "lammps_body_force = false"
     rm -rf "$d/out_check"
     "$GS" run "$d/check.toml" --out "$d/out_check" >/dev/null
 done
