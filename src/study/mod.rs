@@ -764,9 +764,10 @@ fn is_one(j: &usize) -> bool {
 
 impl StabilityCfg {
     /// The grid (Δ ∈ {1, 3/2}, φ ∈ {0.64, 0.66, 0.70}, η ∈ {0.1, 1, 10}) with its
-    /// 1e5 steps at rest, at N = 256: at N = 1000 the study takes about 85 min on this
-    /// machine's two cores (measured: 14 of its 54 bisections in 29 min, the trapezoid's at
-    /// ~6 min each), which with the accuracy study's 97 min is over the 2 hours.
+    /// 1e5 steps at rest, at N = 256 (2717 s on this machine's two cores): at N = 1000 it
+    /// would take 1.5 h or more (measured: 14 of its 54 bisections in 29 min, partly beside
+    /// a CI run; the trapezoid's at 5–7 min each), which with the accuracy study's 97 min is
+    /// far over the 2 hours.
     pub fn full() -> Self {
         Self {
             n: 256,
