@@ -299,7 +299,7 @@ impl TrapezoidLeapfrog {
 /// Touching pairs of the current neighbour list and the grain→contact incidence, into
 /// reused buffers. The pairs are [`crate::md::forces::touching_pairs`]'s, in its order and
 /// with its bits (tested), but gathered by a plain loop over the raw rows: through the
-/// iterator the whole trapezoid step took 1.25–1.33× as long (examples/trapezoid_timing,
+/// iterator the whole trapezoid step took 1.19–1.35× as long (examples/trapezoid_timing,
 /// N = 1000, ωτ = 0.1, Δt 0.02–0.2; docs/physics.md).
 fn gather_contacts(eng: &Engine, s: &mut Scratch) {
     let sys = &eng.sys;
