@@ -257,7 +257,7 @@ fn small_cost_study() {
 /// reference: exact for an error that is exactly quadratic in Δt.
 #[test]
 fn accuracy_runs_resume_and_do_not_depend_on_jobs() {
-    use granshear::study::{accuracy, richardson, AccuracyCfg, Reference};
+    use granshear::study::{accuracy, richardson, AccuracyCfg, AccuracyResult, Reference};
     let x = |h: f64| 3.0 + 0.7 * h * h;
     assert!((richardson(x(0.01), 0.01, x(0.02), 0.02) - 3.0).abs() < 1e-15);
     assert!((richardson(x(0.05), 0.05, x(0.2), 0.2) - 3.0).abs() < 1e-15);
@@ -342,7 +342,7 @@ fn accuracy_runs_resume_and_do_not_depend_on_jobs() {
         &AccuracyCfg {
             methods: vec!["sllod".into()],
             plastic_ref_dt: Some(0.1),
-            ..cfg
+            ..cfg.clone()
         },
         None,
         &mut quiet,
@@ -370,6 +370,59 @@ fn accuracy_runs_resume_and_do_not_depend_on_jobs() {
         focused.plastic_reference[0].g_storage.mean.to_bits(),
         one.plastic_reference[0].g_storage.mean.to_bits()
     );
+
+    // A focused study kept in a subfolder with a plastic Δt the main study lacks: the main
+    // report lists it with the study's link and, since its reference is the main one bit
+    // for bit, says so (and charts it). A kept study at another ω is left out.
+    let more_dt = accuracy(
+        &AccuracyCfg {
+            methods: vec!["sllod".into()],
+            dts: vec![0.2],
+            plastic_dts: vec![0.25],
+            plastic_ref_dt: Some(0.1),
+            ..cfg.clone()
+        },
+        None,
+        &mut quiet,
+    )
+    .unwrap();
+    let other_omega = AccuracyResult {
+        cfg: AccuracyCfg {
+            omega: 0.4,
+            ..more_dt.cfg.clone()
+        },
+        ..more_dt.clone()
+    };
+    let report = tempfile::tempdir().unwrap();
+    let save = |sub: &str, r: &AccuracyResult, title: &str| {
+        let d = report.path().join(sub);
+        granshear::study::report::save(&d, "accuracy.json", r).unwrap();
+        if !sub.is_empty() {
+            std::fs::write(d.join("README.md"), format!("# {title}\n")).unwrap();
+        }
+    };
+    save("", &one, "");
+    save("plastic_dt", &more_dt, "More plastic time steps");
+    save("omega_other", &other_omega, "Another frequency");
+    granshear::study::report::write_report(report.path(), "test").unwrap();
+    let md = std::fs::read_to_string(report.path().join("REPORT.md")).unwrap();
+    let section = md
+        .split("### Time steps measured in the studies kept beside this one")
+        .nth(1)
+        .expect("the kept studies' time steps are listed");
+    let rows: Vec<&str> = section
+        .lines()
+        .filter(|l| l.starts_with("| ") && l.contains("README.md) |"))
+        .collect();
+    assert_eq!(rows.len(), 1, "{section}");
+    assert!(
+        rows[0].contains("| sllod | 0.25 | 2 |")
+            && rows[0].contains("[plastic_dt/](plastic_dt/README.md)")
+            && rows[0].ends_with("| this study's |"),
+        "{}",
+        rows[0]
+    );
+    assert!(!section.contains("omega_other/README.md) |"), "{section}");
 }
 
 /// The stability study's bisections run as independent tasks: two at a time give the same

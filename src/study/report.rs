@@ -86,6 +86,8 @@ fn or_unrecorded(s: &str) -> &str {
 
 /// Regenerate REPORT.md and the figures in `dir` from whatever results it holds.
 pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
+    // A folder may hold only the JSON (copied from a study run elsewhere).
+    std::fs::create_dir_all(dir.join("figures")).map_err(io(dir))?;
     let acc: Option<AccuracyResult> = load(&dir.join("accuracy.json"))?;
     let stab: Option<StabilityResult> = load(&dir.join("stability.json"))?;
     let cost: Option<super::cost::CostResult> = load(&dir.join("cost.json"))?;
@@ -188,6 +190,56 @@ fn kept_accuracy_results(dir: &Path) -> Vec<(String, AccuracyResult)> {
         .collect();
     v.sort_by(|x, y| x.0.cmp(&y.0));
     v
+}
+
+/// Whether a kept study's plastic runs are comparable with this one's: the same grains,
+/// amplitude and frequency (a kept study at another ω answers another question).
+fn same_plastic_setup(a: &AccuracyResult, k: &AccuracyResult) -> bool {
+    k.cfg.n == a.cfg.n && k.cfg.omega == a.cfg.omega && k.cfg.plastic_gamma0 == a.cfg.plastic_gamma0
+}
+
+/// Whether a kept study's plastic reference in (Δ, φ) is this study's own: the same Δt and
+/// packings, and the same bits of every mean (the runs are deterministic).
+fn same_plastic_reference(a: &AccuracyResult, k: &AccuracyResult, delta: f64, phi: f64) -> bool {
+    let find = |r: &AccuracyResult| {
+        r.plastic_reference
+            .iter()
+            .find(|p| p.delta == delta && p.phi == phi)
+            .map(|p| {
+                (
+                    p.dt.to_bits(),
+                    p.seeds,
+                    [p.g_storage.mean, p.g_loss.mean, p.pressure.mean].map(f64::to_bits),
+                )
+            })
+    };
+    a.cfg.seed == k.cfg.seed && find(a).is_some() && find(a) == find(k)
+}
+
+/// One row of the plastic table (the reference's errors are zero and it says so).
+fn plastic_row(p: &super::PlasticPoint) -> String {
+    format!(
+        "| {} | {} | {}{} | {} | {} | {:.5e} ± {:.1e} | {:.2e} ({:.1e}) | {:.5e} ± {:.1e} | {:.2e} ({:.1e}) | {:.5e} ± {:.1e} | {:.2e} ({:.1e}) | {:.3} |",
+        p.delta,
+        p.phi,
+        p.method,
+        if p.err == [0.0; 3] && p.floor == [0.0; 3] { " (reference)" } else { "" },
+        p.dt,
+        p.seeds,
+        p.g_storage.mean,
+        p.g_storage.se,
+        p.err[0],
+        p.floor[0],
+        p.g_loss.mean,
+        p.g_loss.se,
+        p.err[1],
+        p.floor[1],
+        p.pressure.mean,
+        p.pressure.se,
+        p.err[2],
+        p.floor[2],
+        p.wall_per_cycle
+    )
 }
 
 /// `sllod` against LAMMPS at Δt = 0.2 in one (Δ, φ) cell of the plastic amplitude: the
@@ -671,39 +723,57 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
         "| Δ | φ | method | Δt | seeds | G′ | err G′ (floor) | G″ | err G″ (floor) | P | err P (floor) | s/cycle |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for p in a.plastic_reference.iter().chain(a.plastic.iter()) {
+        let _ = writeln!(md, "{}", plastic_row(p));
+    }
+    // Time steps that studies kept beside this one ran at the same amplitude, frequency and
+    // size, so that every plastic Δt measured is in one table; those whose reference is
+    // this study's own (the same packings and reference run, hence the same bits) also go
+    // on the chart.
+    let kept = kept_accuracy_results(dir);
+    let mut extra = String::new();
+    let mut charted: Vec<super::PlasticPoint> = a.plastic.clone();
+    for (name, k) in kept.iter().filter(|(_, k)| same_plastic_setup(a, k)) {
+        for p in k.plastic.iter().filter(|p| {
+            !a.plastic.iter().any(|q| {
+                q.method == p.method && q.delta == p.delta && q.phi == p.phi && q.dt == p.dt
+            })
+        }) {
+            let same = same_plastic_reference(a, k, p.delta, p.phi);
+            let _ = writeln!(
+                extra,
+                "{} [{name}/]({name}/README.md) | {} |",
+                plastic_row(p),
+                if same { "this study's" } else { "its own" }
+            );
+            let key = |q: &super::PlasticPoint| (q.method.clone(), q.delta, q.phi, q.dt);
+            if same && !charted.iter().any(|q| key(q) == key(p)) {
+                charted.push(p.clone());
+            }
+        }
+    }
+    charted.sort_by(|x, y| x.dt.total_cmp(&y.dt));
+    if !extra.is_empty() {
         let _ = writeln!(
             md,
-            "| {} | {} | {}{} | {} | {} | {:.5e} ± {:.1e} | {:.2e} ({:.1e}) | {:.5e} ± {:.1e} | {:.2e} ({:.1e}) | {:.5e} ± {:.1e} | {:.2e} ({:.1e}) | {:.3} |",
-            p.delta,
-            p.phi,
-            p.method,
-            if p.err == [0.0; 3] && p.floor == [0.0; 3] { " (reference)" } else { "" },
-            p.dt,
-            p.seeds,
-            p.g_storage.mean,
-            p.g_storage.se,
-            p.err[0],
-            p.floor[0],
-            p.g_loss.mean,
-            p.g_loss.se,
-            p.err[1],
-            p.floor[1],
-            p.pressure.mean,
-            p.pressure.se,
-            p.err[2],
-            p.floor[2],
-            p.wall_per_cycle
+            "\n### Time steps measured in the studies kept beside this one\n\n\
+             The same γ0, ω and N, each against its own study's reference (the trapezoid at its \
+             Δt on that study's packings); where that reference is this study's, bit for bit (the \
+             same packings and reference run), the points are also on the chart below.\n"
         );
+        let _ = writeln!(
+            md,
+            "| Δ | φ | method | Δt | seeds | G′ | err G′ (floor) | G″ | err G″ (floor) | P | err P (floor) | s/cycle | study | reference |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        );
+        md.push_str(&extra);
     }
     // granshear's sllod against LAMMPS at Δt = 0.2, statistically; a cell that a study kept
     // beside this one ran with more packings gets that study's comparison too.
     let _ = writeln!(md, "\n### granshear `sllod` against LAMMPS at Δt = 0.2\n");
-    let kept = kept_accuracy_results(dir);
     for &delta in &c.laws {
         for &phi in &c.phis {
             if let Some((seeds, line)) = sllod_vs_lammps(a, delta, phi) {
                 let _ = writeln!(md, "- Δ = {delta}, φ = {phi} ({seeds}): {line}");
-                for (name, k) in &kept {
+                for (name, k) in kept.iter().filter(|(_, k)| same_plastic_setup(a, k)) {
                     if let Some((more, line)) = sllod_vs_lammps(k, delta, phi) {
                         let n = |r: &AccuracyResult| {
                             r.plastic
@@ -743,8 +813,7 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
             )
             .log_x()
             .log_y();
-            let here: Vec<&super::PlasticPoint> = a
-                .plastic
+            let here: Vec<&super::PlasticPoint> = charted
                 .iter()
                 .filter(|p| p.delta == delta && p.phi == phi && p.err[q] > 0.0 && p.err[q] < 0.5)
                 .collect();
