@@ -309,19 +309,31 @@ fn one_and_two_threads_give_identical_bits() {
         })
     };
     let one = run(1);
-    let two = run(2);
-    println!(
-        "CG iterations: {} over 40 steps; pool threads that ran chunks {}",
-        one.3,
-        granshear::md::par::workers_seen()
-    );
     assert!(one.3 > 40, "the solve did work");
-    assert!(granshear::md::par::workers_seen() >= 2, "the work split");
-    assert_eq!(one.2, two.2);
-    assert!(
-        one.0 == two.0 && one.1 == two.1,
-        "positions and momenta differ"
-    );
+    // On a loaded machine (the other tests of this file run beside it) the pool's second
+    // thread may not be scheduled during a whole 2-thread run, so that the first one runs
+    // every chunk: such a run proves nothing about the split and is repeated, each run's
+    // bits checked (as tests/threads.rs does).
+    let mut tries = 0;
+    loop {
+        granshear::md::par::reset_workers_seen();
+        let two = run(2);
+        let seen = granshear::md::par::workers_seen();
+        tries += 1;
+        assert_eq!(one.2, two.2, "2 threads, run {tries}: traces differ");
+        assert!(
+            one.0 == two.0 && one.1 == two.1,
+            "2 threads, run {tries}: positions and momenta differ"
+        );
+        println!(
+            "CG iterations: {} over 40 steps; run {tries}: pool threads that ran chunks {seen}",
+            one.3
+        );
+        if seen >= 2 {
+            break;
+        }
+        assert!(tries < 10, "the work did not split in {tries} runs");
+    }
 }
 
 /// `granshear run` with `integrator = "trapezoid"`: the stability estimate drops the
