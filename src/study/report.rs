@@ -213,7 +213,8 @@ fn same_plastic_reference(a: &AccuracyResult, k: &AccuracyResult, delta: f64, ph
                 )
             })
     };
-    a.cfg.seed == k.cfg.seed && find(a).is_some() && find(a) == find(k)
+    let own = find(a);
+    a.cfg.seed == k.cfg.seed && own.is_some() && own == find(k)
 }
 
 /// One row of the plastic table (the reference's errors are zero and it says so).
@@ -730,14 +731,17 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
     // this study's own (the same packings and reference run, hence the same bits) also go
     // on the chart.
     let kept = kept_accuracy_results(dir);
+    let same_run = |p: &super::PlasticPoint, q: &super::PlasticPoint| {
+        (&p.method, p.delta, p.phi, p.dt) == (&q.method, q.delta, q.phi, q.dt)
+    };
     let mut extra = String::new();
     let mut charted: Vec<super::PlasticPoint> = a.plastic.clone();
     for (name, k) in kept.iter().filter(|(_, k)| same_plastic_setup(a, k)) {
-        for p in k.plastic.iter().filter(|p| {
-            !a.plastic.iter().any(|q| {
-                q.method == p.method && q.delta == p.delta && q.phi == p.phi && q.dt == p.dt
-            })
-        }) {
+        for p in k
+            .plastic
+            .iter()
+            .filter(|p| !a.plastic.iter().any(|q| same_run(p, q)))
+        {
             let same = same_plastic_reference(a, k, p.delta, p.phi);
             let _ = writeln!(
                 extra,
@@ -745,8 +749,7 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
                 plastic_row(p),
                 if same { "this study's" } else { "its own" }
             );
-            let key = |q: &super::PlasticPoint| (q.method.clone(), q.delta, q.phi, q.dt);
-            if same && !charted.iter().any(|q| key(q) == key(p)) {
+            if same && !charted.iter().any(|q| same_run(p, q)) {
                 charted.push(p.clone());
             }
         }
