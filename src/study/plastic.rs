@@ -62,6 +62,18 @@ pub struct PlasticPoint {
     pub floor: [f64; 3],
     #[serde(deserialize_with = "super::null_as_nan")]
     pub wall_per_cycle: f64,
+    /// (G′, G″, P) of each packing in seed order (NaN for a failed run), kept so that a
+    /// later reading can pool packings across studies or pair methods on one packing.
+    /// Empty in studies written before it was kept.
+    #[serde(default, deserialize_with = "per_seed_nan")]
+    pub per_seed: Vec<[f64; 3]>,
+}
+
+fn per_seed_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[f64; 3]>, D::Error> {
+    Ok(<Vec<[Option<f64>; 3]>>::deserialize(d)?
+        .into_iter()
+        .map(|r| r.map(|x| x.unwrap_or(f64::NAN)))
+        .collect())
 }
 
 /// One (method, Δt) over its seeds' runs `rs` (G′, G″, P, wall per cycle; NaN for a failed
@@ -98,6 +110,7 @@ pub fn summarise(
         err,
         floor,
         wall_per_cycle: rs.iter().map(|x| x.3).sum::<f64>() / rs.len() as f64,
+        per_seed: rs.iter().map(|x| [x.0, x.1, x.2]).collect(),
     }
 }
 
@@ -113,5 +126,26 @@ mod tests {
         assert!((m.se - (5.0f64 / 12.0).sqrt()).abs() < 1e-15);
         let (e, f) = MeanSe { mean: 2.0, se: 0.3 }.rel_err(&MeanSe { mean: 2.5, se: 0.4 });
         assert!((e - 0.2).abs() < 1e-15 && (f - 0.2).abs() < 1e-15);
+    }
+
+    #[test]
+    fn per_seed_values_survive_json_with_a_failed_run() {
+        let rs = [
+            (1.0, 2.0, 3.0, 0.5),
+            (f64::NAN, f64::NAN, f64::NAN, 0.5),
+            (3.0, 4.0, 5.0, 0.5),
+        ];
+        let p = summarise("sllod", (1.0, 0.66, 0.2), &rs, None);
+        assert_eq!(p.seeds, 2);
+        assert_eq!(p.g_storage.mean, 2.0);
+        let back: PlasticPoint = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
+        assert_eq!(back.per_seed.len(), 3);
+        assert_eq!(back.per_seed[2], [3.0, 4.0, 5.0]);
+        assert!(back.per_seed[1].iter().all(|x| x.is_nan()));
+        // A study written before per-seed values were kept still reads.
+        let mut v = serde_json::to_value(&p).unwrap();
+        v.as_object_mut().unwrap().remove("per_seed");
+        let old: PlasticPoint = serde_json::from_value(v).unwrap();
+        assert!(old.per_seed.is_empty());
     }
 }
