@@ -458,8 +458,74 @@ fn stability_does_not_depend_on_jobs() {
             .collect::<Vec<_>>()
     };
     let one = stability(&cfg, &mut quiet).unwrap();
-    let two = stability(&StabilityCfg { jobs: 2, ..cfg }, &mut quiet).unwrap();
+    let two = stability(
+        &StabilityCfg {
+            jobs: 2,
+            ..cfg.clone()
+        },
+        &mut quiet,
+    )
+    .unwrap();
     assert_eq!(one.points.len(), 2 * 3, "2 cells x 3 methods");
     assert!(one.points.iter().all(|p| p.dt_stable.is_finite()));
     assert_eq!(key(&one), key(&two));
+
+    // A stability study kept beside this one at another N (η = 1 only) is paired row by
+    // row with this one's in the report; its η = 10 rows have no counterpart there.
+    let other = stability(
+        &StabilityCfg {
+            n: 96,
+            etas: vec![1.0],
+            ..cfg
+        },
+        &mut quiet,
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("granshear-kept-stab-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let save = |d: &std::path::Path, r: &granshear::study::StabilityResult| {
+        std::fs::create_dir_all(d).unwrap();
+        std::fs::write(d.join("stability.json"), serde_json::to_string(r).unwrap()).unwrap();
+    };
+    save(&dir, &one);
+    save(&dir.join("n96"), &other);
+    std::fs::write(dir.join("n96/README.md"), "# N = 96\n").unwrap();
+    // A kept study at the same N adds nothing to this table.
+    save(&dir.join("same_n"), &two);
+    granshear::study::report::write_report(&dir, "test").unwrap();
+    let md = std::fs::read_to_string(dir.join("REPORT.md")).unwrap();
+    let section = md
+        .split("### Other sizes, from the studies kept beside this one")
+        .nth(1)
+        .expect("kept stability table")
+        .split("\n\n")
+        .take(3)
+        .collect::<Vec<_>>()
+        .join("\n\n");
+    let rows: Vec<&str> = section
+        .lines()
+        .filter(|l| l.starts_with("| [n96/](n96/README.md) | 96 |"))
+        .collect();
+    assert_eq!(rows.len(), 3, "{section}");
+    assert!(!section.contains("same_n/"), "{section}");
+    for q in &other.points {
+        let own = one
+            .points
+            .iter()
+            .find(|p| p.method == q.method && p.eta == 1.0)
+            .unwrap();
+        let row = rows
+            .iter()
+            .find(|r| r.contains(&format!("| {} |", q.method)))
+            .unwrap();
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        // | study | N | Δ | φ | η | method | ω²_max | ratio | bound | stable | ratio | ...
+        assert_eq!(cells[10], format!("{:.4}", q.dt_stable), "{row}");
+        assert_eq!(
+            cells[11],
+            format!("{:.3}", q.dt_stable / own.dt_stable),
+            "{row}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

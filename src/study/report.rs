@@ -946,6 +946,7 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
         );
     }
     md.push('\n');
+    kept_stability_table(dir, s, md);
     let mut panels = Vec::new();
     for (k, m) in METHODS.iter().enumerate() {
         let mut pan = Panel::new(
@@ -1023,6 +1024,91 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
         (560, 460),
     )?;
     Ok(())
+}
+
+/// The stability results of the studies kept in subfolders of `dir`, by folder name.
+fn kept_stability_results(dir: &Path) -> Vec<(String, StabilityResult)> {
+    let mut v: Vec<(String, StabilityResult)> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let text = std::fs::read_to_string(e.path().join("stability.json")).ok()?;
+            let r = serde_json::from_str(&text).ok()?;
+            Some((e.file_name().to_string_lossy().to_string(), r))
+        })
+        .collect();
+    v.sort_by(|x, y| x.0.cmp(&y.0));
+    v
+}
+
+/// Kept stability studies at another N, row by row beside this study's (Δ, φ, η, method):
+/// the stiffest mode and the stable Δt are properties of the packing's stiffest local
+/// cluster, and a larger packing samples more clusters, so a user running at the larger N
+/// needs to know how far the limits move. Rows with no counterpart here are not listed.
+fn kept_stability_table(dir: &Path, s: &StabilityResult, md: &mut String) {
+    let rows: Vec<(String, usize, &super::StabilityPoint, super::StabilityPoint)> =
+        kept_stability_results(dir)
+            .into_iter()
+            .filter(|(_, k)| k.cfg.n != s.cfg.n)
+            .flat_map(|(name, k)| {
+                let n = k.cfg.n;
+                k.points
+                    .into_iter()
+                    .filter_map(|q| {
+                        let own = s.points.iter().find(|p| {
+                            p.method == q.method
+                                && p.delta == q.delta
+                                && p.phi == q.phi
+                                && p.eta == q.eta
+                        })?;
+                        Some((name.clone(), n, own, q))
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "### Other sizes, from the studies kept beside this one
+"
+    );
+    let _ = writeln!(
+        md,
+        "Each row pairs a (Δ, φ, η, method) of a kept study at another N with this study's (N = {}).          \"ratio\" is the kept study's value over this one's.\n",
+        s.cfg.n
+    );
+    let _ = writeln!(
+        md,
+        "| study | N | Δ | φ | η | method | ω²_max | ratio | bound Δt | stable Δt | ratio | stable/bound | sheared: completes to | ratio | within tolerance to | ratio |"
+    );
+    let _ = writeln!(
+        md,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for (name, n, own, q) in &rows {
+        let _ = writeln!(
+            md,
+            "| [{name}/]({name}/README.md) | {n} | {} | {} | {} | {} | {:.3} | {:.3} | {:.4} | {:.4} | {:.3} | {:.3} | {:.4} | {:.3} | {:.4} | {:.3} |",
+            q.delta,
+            q.phi,
+            q.eta,
+            q.method,
+            q.w2_max,
+            q.w2_max / own.w2_max,
+            q.dt_bound,
+            q.dt_stable,
+            q.dt_stable / own.dt_stable,
+            q.dt_stable / q.dt_bound,
+            q.dt_completes,
+            q.dt_completes / own.dt_completes,
+            q.dt_sheared,
+            q.dt_sheared / own.dt_sheared,
+        );
+    }
+    md.push('\n');
 }
 
 fn cost_section(
