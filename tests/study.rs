@@ -401,8 +401,40 @@ fn accuracy_runs_resume_and_do_not_depend_on_jobs() {
             std::fs::write(d.join("README.md"), format!("# {title}\n")).unwrap();
         }
     };
+    // A kept study with the main study's plastic Δt over one more packing: its packings
+    // 1–2 are the main study's runs bit for bit, and the report lists its reference and
+    // its Δt = 0.2 row (more packings than here) against its own reference.
+    let more_seeds = accuracy(
+        &AccuracyCfg {
+            methods: vec!["sllod".into()],
+            dts: vec![0.2],
+            plastic_seeds: 3,
+            plastic_ref_dt: Some(0.1),
+            ..cfg.clone()
+        },
+        None,
+        &mut quiet,
+    )
+    .unwrap();
+    let per_seed = |r: &AccuracyResult, m: &str| {
+        r.plastic
+            .iter()
+            .chain(&r.plastic_reference)
+            .find(|p| p.method == m && (m != "trapezoid" || p.dt == 0.1))
+            .unwrap()
+            .per_seed
+            .iter()
+            .map(|x| x.map(f64::to_bits))
+            .collect::<Vec<_>>()
+    };
+    for m in ["sllod", "trapezoid"] {
+        let (a, b) = (per_seed(&one, m), per_seed(&more_seeds, m));
+        assert_eq!((a.len(), b.len()), (2, 3), "{m}");
+        assert_eq!(a[..], b[..2], "{m}: packings 1-2 are the same runs");
+    }
     save("", &one, "");
     save("plastic_dt", &more_dt, "More plastic time steps");
+    save("plastic_more", &more_seeds, "More packings");
     save("omega_other", &other_omega, "Another frequency");
     granshear::study::report::write_report(report.path(), "test").unwrap();
     let md = std::fs::read_to_string(report.path().join("REPORT.md")).unwrap();
@@ -414,13 +446,25 @@ fn accuracy_runs_resume_and_do_not_depend_on_jobs() {
         .lines()
         .filter(|l| l.starts_with("| ") && l.contains("README.md) |"))
         .collect();
-    assert_eq!(rows.len(), 1, "{section}");
+    assert_eq!(rows.len(), 3, "{section}");
     assert!(
         rows[0].contains("| sllod | 0.25 | 2 |")
             && rows[0].contains("[plastic_dt/](plastic_dt/README.md)")
             && rows[0].ends_with("| this study's |"),
         "{}",
         rows[0]
+    );
+    assert!(
+        rows[1].contains("| trapezoid (reference) | 0.1 | 3 |")
+            && rows[1].contains("[plastic_more/](plastic_more/README.md)")
+            && rows[1].ends_with("| its own |"),
+        "{}",
+        rows[1]
+    );
+    assert!(
+        rows[2].contains("| sllod | 0.2 | 3 |") && rows[2].ends_with("| its own |"),
+        "{}",
+        rows[2]
     );
     assert!(!section.contains("omega_other/README.md) |"), "{section}");
 }

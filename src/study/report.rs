@@ -736,11 +736,26 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
     };
     let mut extra = String::new();
     let mut charted: Vec<super::PlasticPoint> = a.plastic.clone();
+    // A kept point is listed when this study lacks its (method, Δt) or has it over fewer
+    // packings; a kept reference when it is over more packings than this one's (the
+    // 8-packing means are good only to their 2–5 % standard error, docs/accuracy/plastic_24).
+    let seeds_here = |p: &super::PlasticPoint, v: &[super::PlasticPoint]| {
+        v.iter()
+            .filter(|q| same_run(p, q))
+            .map(|q| q.seeds)
+            .max()
+            .unwrap_or(0)
+    };
     for (name, k) in kept.iter().filter(|(_, k)| same_plastic_setup(a, k)) {
         for p in k
-            .plastic
+            .plastic_reference
             .iter()
-            .filter(|p| !a.plastic.iter().any(|q| same_run(p, q)))
+            .filter(|p| p.seeds > seeds_here(p, &a.plastic_reference))
+            .chain(
+                k.plastic
+                    .iter()
+                    .filter(|p| p.seeds > seeds_here(p, &a.plastic)),
+            )
         {
             let same = same_plastic_reference(a, k, p.delta, p.phi);
             let _ = writeln!(
@@ -759,9 +774,11 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
         let _ = writeln!(
             md,
             "\n### Time steps measured in the studies kept beside this one\n\n\
-             The same γ0, ω and N, each against its own study's reference (the trapezoid at its \
-             Δt on that study's packings); where that reference is this study's, bit for bit (the \
-             same packings and reference run), the points are also on the chart below.\n"
+             The same γ0, ω and N: every (method, Δt) this study lacks, or has over fewer packings, \
+             and every reference over more packings than this one's. Each is against its own \
+             study's reference (the trapezoid at its Δt on that study's packings); where that \
+             reference is this study's, bit for bit (the same packings and reference run), the \
+             points are also on the chart below.\n"
         );
         let _ = writeln!(
             md,
