@@ -552,6 +552,11 @@ fn stability_does_not_depend_on_jobs() {
         .collect();
     assert_eq!(rows.len(), 3, "{section}");
     assert!(!section.contains("same_n/"), "{section}");
+    assert!(md.contains("![stable dt at two sizes](figures/stability_sizes.png)"));
+    assert!(dir.join("figures/stability_sizes.png").exists());
+    // The kept study has one η: its own report draws the limits against φ instead.
+    granshear::study::report::write_report(&dir.join("n96"), "test").unwrap();
+    assert!(dir.join("n96/figures/stability.png").exists());
     for q in &other.points {
         let own = one
             .points

@@ -963,7 +963,10 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
         );
     }
     md.push('\n');
-    kept_stability_table(dir, s, md);
+    kept_stability_table(dir, s, md)?;
+    if c.etas.len() == 1 {
+        return stability_by_phi(dir, s);
+    }
     let mut panels = Vec::new();
     for (k, m) in METHODS.iter().enumerate() {
         let mut pan = Panel::new(
@@ -1063,7 +1066,11 @@ fn kept_stability_results(dir: &Path) -> Vec<(String, StabilityResult)> {
 /// the stiffest mode and the stable Δt are properties of the packing's stiffest local
 /// cluster, and a larger packing samples more clusters, so a user running at the larger N
 /// needs to know how far the limits move. Rows with no counterpart here are not listed.
-fn kept_stability_table(dir: &Path, s: &StabilityResult, md: &mut String) {
+fn kept_stability_table(
+    dir: &Path,
+    s: &StabilityResult,
+    md: &mut String,
+) -> Result<(), StudyError> {
     let rows: Vec<(String, usize, &super::StabilityPoint, super::StabilityPoint)> =
         kept_stability_results(dir)
             .into_iter()
@@ -1085,7 +1092,7 @@ fn kept_stability_table(dir: &Path, s: &StabilityResult, md: &mut String) {
             })
             .collect();
     if rows.is_empty() {
-        return;
+        return Ok(());
     }
     let _ = writeln!(
         md,
@@ -1094,7 +1101,10 @@ fn kept_stability_table(dir: &Path, s: &StabilityResult, md: &mut String) {
     );
     let _ = writeln!(
         md,
-        "Each row pairs a (Δ, φ, η, method) of a kept study at another N with this study's (N = {}).          \"ratio\" is the kept study's value over this one's.\n",
+        "Each row pairs a (Δ, φ, η, method) of a kept study at another N with this study's (N = {}); \
+         each \"ratio\" is the kept study's value over this one's. The bound is drawn from each \
+         study's own packing (ω²_max, γ_max), so the two rows compare both the bound and \
+         how closely the measured limit follows it.\n",
         s.cfg.n
     );
     let _ = writeln!(
@@ -1126,6 +1136,133 @@ fn kept_stability_table(dir: &Path, s: &StabilityResult, md: &mut String) {
         );
     }
     md.push('\n');
+    // Each kept row against its counterpart here: on the diagonal, the limit does not
+    // depend on N.
+    let mut panels = Vec::new();
+    for m in METHODS {
+        let name = method_name(m);
+        let mine: Vec<_> = rows.iter().filter(|r| r.3.method == name).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let mut pan = Panel::new(
+            format!("{name}: largest dt, N = {} against another N", s.cfg.n),
+            format!("dt at N = {} [tau]", s.cfg.n),
+            "dt at the kept study's N [tau]",
+        )
+        .log_x()
+        .log_y()
+        .legend_outside();
+        let mut ns: Vec<usize> = mine.iter().map(|r| r.1).collect();
+        ns.sort();
+        ns.dedup();
+        let ns = ns
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+            .join(", ");
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for (k, what) in ["at rest", "sheared run completes"].into_iter().enumerate() {
+            let pts: Vec<(f64, f64)> = mine
+                .iter()
+                .map(|(_, _, own, q)| {
+                    if k == 0 {
+                        (own.dt_stable, q.dt_stable)
+                    } else {
+                        (own.dt_completes, q.dt_completes)
+                    }
+                })
+                .filter(|(x, y)| x.is_finite() && y.is_finite() && *x > 0.0 && *y > 0.0)
+                .collect();
+            for &(x, y) in &pts {
+                lo = lo.min(x.min(y));
+                hi = hi.max(x.max(y));
+            }
+            pan.push(Series::new(format!("{what} (N = {ns})"), pts, Style::Points).with_color(k));
+        }
+        if hi > 0.0 {
+            // Whole decades: the log axes label their ticks only when a decade is inside.
+            let (a, b) = (
+                10f64.powf((lo / 1.2).log10().floor()) * 0.999_999,
+                10f64.powf((hi * 1.2).log10().ceil()) * 1.000_001,
+            );
+            pan.push(Series::guide("same dt at both N", vec![(a, a), (b, b)]));
+            pan.x_range = Some((a, b));
+            pan.y_range = Some((a, b));
+        }
+        panels.push(pan);
+    }
+    if !panels.is_empty() {
+        write_figure(
+            &dir.join("figures").join("stability_sizes.png"),
+            &panels,
+            3,
+            (620, 420),
+        )?;
+        let _ = writeln!(
+            md,
+            "![stable dt at two sizes](figures/stability_sizes.png)\n"
+        );
+    }
+    Ok(())
+}
+
+/// A stability study at one η has no η axis to draw: its limits are drawn against φ, one
+/// line per Δ, with the bound beside each.
+fn stability_by_phi(dir: &Path, s: &StabilityResult) -> Result<(), StudyError> {
+    let mut panels = Vec::new();
+    for m in METHODS {
+        let name = method_name(m);
+        let mut pan = Panel::new(
+            format!("{name}: largest stable dt at eta = {}", s.cfg.etas[0]),
+            "phi",
+            "dt [tau]",
+        )
+        .log_y()
+        .legend_outside();
+        for (col, &delta) in s.cfg.laws.iter().enumerate() {
+            let mut ps: Vec<&super::StabilityPoint> = s
+                .points
+                .iter()
+                .filter(|p| p.method == name && p.delta == delta)
+                .collect();
+            ps.sort_by(|a, b| a.phi.total_cmp(&b.phi));
+            let line = |f: fn(&super::StabilityPoint) -> f64| -> Vec<(f64, f64)> {
+                ps.iter()
+                    .map(|p| (p.phi, f(p)))
+                    .filter(|x| x.1.is_finite() && x.1 > 0.0)
+                    .collect()
+            };
+            pan.push(
+                Series::new(
+                    format!("at rest, Delta = {delta}"),
+                    line(|p| p.dt_stable),
+                    Style::LinePoints,
+                )
+                .with_color(col),
+            );
+            pan.push(
+                Series::new(
+                    format!("sheared run completes, Delta = {delta}"),
+                    line(|p| p.dt_completes),
+                    Style::Points,
+                )
+                .with_color(col),
+            );
+            pan.push(Series::guide(
+                format!("bound, Delta = {delta}"),
+                line(|p| p.dt_bound),
+            ));
+        }
+        panels.push(pan);
+    }
+    write_figure(
+        &dir.join("figures").join("stability.png"),
+        &panels,
+        3,
+        (620, 420),
+    )?;
+    Ok(())
 }
 
 fn cost_section(
