@@ -176,14 +176,16 @@ fn method_names(a: &AccuracyResult) -> Vec<&'static str> {
         .collect()
 }
 
-/// The accuracy results of the studies kept in subfolders of `dir`, by folder name.
-fn kept_accuracy_results(dir: &Path) -> Vec<(String, AccuracyResult)> {
-    let mut v: Vec<(String, AccuracyResult)> = std::fs::read_dir(dir)
+/// The results (`file`, e.g. `accuracy.json`) of the studies kept in subfolders of `dir`,
+/// by folder name; a subfolder without that file, or with one this build cannot read, is
+/// not a kept study of that kind.
+fn kept_results<T: serde::de::DeserializeOwned>(dir: &Path, file: &str) -> Vec<(String, T)> {
+    let mut v: Vec<(String, T)> = std::fs::read_dir(dir)
         .into_iter()
         .flatten()
         .flatten()
         .filter_map(|e| {
-            let text = std::fs::read_to_string(e.path().join("accuracy.json")).ok()?;
+            let text = std::fs::read_to_string(e.path().join(file)).ok()?;
             let r = serde_json::from_str(&text).ok()?;
             Some((e.file_name().to_string_lossy().to_string(), r))
         })
@@ -730,7 +732,7 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
     // size, so that every plastic Δt measured is in one table; those whose reference is
     // this study's own (the same packings and reference run, hence the same bits) also go
     // on the chart.
-    let kept = kept_accuracy_results(dir);
+    let kept = kept_results::<AccuracyResult>(dir, "accuracy.json");
     let same_run = |p: &super::PlasticPoint, q: &super::PlasticPoint| {
         (&p.method, p.delta, p.phi, p.dt) == (&q.method, q.delta, q.phi, q.dt)
     };
@@ -1046,22 +1048,6 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
     Ok(())
 }
 
-/// The stability results of the studies kept in subfolders of `dir`, by folder name.
-fn kept_stability_results(dir: &Path) -> Vec<(String, StabilityResult)> {
-    let mut v: Vec<(String, StabilityResult)> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| {
-            let text = std::fs::read_to_string(e.path().join("stability.json")).ok()?;
-            let r = serde_json::from_str(&text).ok()?;
-            Some((e.file_name().to_string_lossy().to_string(), r))
-        })
-        .collect();
-    v.sort_by(|x, y| x.0.cmp(&y.0));
-    v
-}
-
 /// Kept stability studies at another N, row by row beside this study's (Δ, φ, η, method):
 /// the stiffest mode and the stable Δt are properties of the packing's stiffest local
 /// cluster, and a larger packing samples more clusters, so a user running at the larger N
@@ -1072,7 +1058,7 @@ fn kept_stability_table(
     md: &mut String,
 ) -> Result<(), StudyError> {
     let rows: Vec<(String, usize, &super::StabilityPoint, super::StabilityPoint)> =
-        kept_stability_results(dir)
+        kept_results::<StabilityResult>(dir, "stability.json")
             .into_iter()
             .filter(|(_, k)| k.cfg.n != s.cfg.n)
             .flat_map(|(name, k)| {
@@ -1096,8 +1082,7 @@ fn kept_stability_table(
     }
     let _ = writeln!(
         md,
-        "### Other sizes, from the studies kept beside this one
-"
+        "### Other sizes, from the studies kept beside this one\n"
     );
     let _ = writeln!(
         md,
