@@ -276,28 +276,35 @@ impl NeighborList {
             atoms: &self.cell_atoms,
             cell_of: &self.cell_of,
         };
+        // Candidates come cell row by cell row with their x image known from the cell
+        // (`for_each_candidate`), so the test is the distance alone. Its arithmetic is the
+        // same expression, in the same order, as a nearest-image search would evaluate for
+        // every pair it can list, so the list does not depend on how candidates are found.
         let scan = |i: usize, emit: &mut dyn FnMut(u32)| {
             let ri = pos[i];
             let di = diam[i];
-            let mut test = |j: usize, ny: i32, nz: i32| {
-                let rj = pos[j];
-                let mut dx = ri[0] - rj[0] - ny as f64 * off;
-                // |dx| < 1.5 L (positions in [0, L), reduced offset in [-L/2, L/2]), so
-                // comparisons find the nearest x image without a call to `round`.
-                let nx = if dx > half_l {
-                    1.0
-                } else if dx < -half_l {
-                    -1.0
-                } else {
-                    0.0
-                };
-                dx -= nx * l;
-                debug_assert!(dx.abs() <= half_l * (1.0 + 1e-12), "x image not nearest");
-                let dy = ri[1] - rj[1] - ny as f64 * l;
-                let dz = ri[2] - rj[2] - nz as f64 * l;
-                let rc = 0.5 * (di + diam[j]) + skin;
-                if dx * dx + dy * dy + dz * dz < rc * rc {
-                    emit(((j as u32) << 5) | code_of([nx as i32, ny, nz]));
+            // The candidates `js` of one image (nx, ny, nz); the shifts are hoisted out of
+            // the loop but enter each difference as the same products as ever.
+            let mut test = |js: &[u32], nx: i32, ny: i32, nz: i32| {
+                let sx = ny as f64 * off;
+                let sxl = nx as f64 * l;
+                let sy = ny as f64 * l;
+                let sz = nz as f64 * l;
+                let code = code_of([nx, ny, nz]);
+                for &j in js {
+                    if j as usize <= i {
+                        continue;
+                    }
+                    let rj = pos[j as usize];
+                    let mut dx = ri[0] - rj[0] - sx;
+                    dx -= sxl;
+                    let dy = ri[1] - rj[1] - sy;
+                    let dz = ri[2] - rj[2] - sz;
+                    let rc = 0.5 * (di + diam[j as usize]) + skin;
+                    if dx * dx + dy * dy + dz * dz < rc * rc {
+                        debug_assert!(dx.abs() <= half_l * (1.0 + 1e-12), "x image not nearest");
+                        emit((j << 5) | code);
+                    }
                 }
             };
             if brute {
@@ -306,14 +313,20 @@ impl NeighborList {
                     let ny = (dy / l).round() as i32;
                     let dz = ri[2] - pos[j][2];
                     let nz = (dz / l).round() as i32;
-                    test(j, ny, nz);
+                    // |dx| < 1.5 L (positions in [0, L), reduced offset in [-L/2, L/2]),
+                    // so comparisons find the nearest x image without a call to `round`.
+                    let dx = ri[0] - pos[j][0] - ny as f64 * off;
+                    let nx = if dx > half_l {
+                        1
+                    } else if dx < -half_l {
+                        -1
+                    } else {
+                        0
+                    };
+                    test(&[j as u32], nx, ny, nz);
                 }
             } else {
-                cells.for_each_candidate(i, ri, off, cut, |j, ny, nz| {
-                    if j > i {
-                        test(j, ny, nz)
-                    }
-                });
+                cells.for_each_candidate(i, ri, off, cut, test);
             }
         };
 
@@ -462,43 +475,69 @@ struct CellView<'a> {
 
 impl CellView<'_> {
     /// Every grain `j` in the cells that can hold an image within `cut` of grain `i`,
-    /// with the y and z image counts of that cell row. Across the y boundary the row of
+    /// as slices of grains sharing the x, y and z image counts of their cells. Across the y boundary the row of
     /// cells is displaced by the image offset, so the x range is located from `x_i` shifted
-    /// by `n_y·offset` rather than from the cell index.
+    /// by `n_y·offset` rather than from the cell index. Cells along x are consecutive in
+    /// `atoms`, so each stretch of the range that does not cross the x boundary is one
+    /// slice: no loop per cell, and the x image of every candidate is that of its stretch.
+    /// The range spans fewer than `ncell` cells (L > 2 cut), so no grain comes twice, and
+    /// a grain within `cut` of `i` lies in the range at its nearest image.
     fn for_each_candidate(
         &self,
         i: usize,
         ri: [f64; 3],
         off: f64,
         cut: f64,
-        mut f: impl FnMut(usize, i32, i32),
+        mut f: impl FnMut(&[u32], i32, i32, i32),
     ) {
         let nc = self.ncell as i64;
         let bias = (4 * nc) as f64;
         let c = self.cell_of[i] as i64;
         let cy = (c / nc) % nc;
         let cz = c / (nc * nc);
-        for dz in -1..=1 {
-            let (z, nz) = wrap_cell(cz + dz, nc);
-            for dy in -1..=1 {
-                let (y, ny) = wrap_cell(cy + dy, nc);
+        // The x range depends on the row only through n_y: the stretches (first cell, last
+        // cell, x image) for n_y = −1, 0, +1, each found once, when a row first needs it.
+        let mut stretches: [Option<Stretches>; 3] = [None; 3];
+        let mut find = |ny: i32| {
+            *stretches[(ny + 1) as usize].get_or_insert_with(|| {
                 let xc = ri[0] - ny as f64 * off;
                 // floor of arguments above −4 nc, by truncation of a shifted value (no
                 // call to `floor`); |xc| < 1.5 L keeps them there.
                 let lo = ((xc - cut) / self.cs + bias) as i64 - 4 * nc;
                 let hi = ((xc + cut) / self.cs + bias) as i64 - 4 * nc;
-                for cxr in lo..=hi {
-                    let x = cxr.rem_euclid(nc);
-                    let cell = (x + nc * (y + nc * z)) as usize;
-                    for &j in &self.atoms[self.start[cell] as usize..self.start[cell + 1] as usize]
-                    {
-                        f(j as usize, ny, nz);
+                // lo ≥ −nc and hi < 2 nc: at most two of the images −1, 0, +1 occur.
+                let mut out = [(0, 0, 0); 2];
+                let mut k = 0;
+                for nx in -1..=1i64 {
+                    let a = lo.max(nx * nc);
+                    let b = hi.min(nx * nc + nc - 1);
+                    if a <= b {
+                        out[k] = (a - nx * nc, b - nx * nc, nx as i32);
+                        k += 1;
                     }
+                }
+                (out, k)
+            })
+        };
+        for dz in -1..=1 {
+            let (z, nz) = wrap_cell(cz + dz, nc);
+            for dy in -1..=1 {
+                let (y, ny) = wrap_cell(cy + dy, nc);
+                let row = nc * (y + nc * z);
+                let (st, k) = find(ny);
+                for &(a, b, nx) in &st[..k] {
+                    let first = self.start[(row + a) as usize] as usize;
+                    let last = self.start[(row + b + 1) as usize] as usize;
+                    f(&self.atoms[first..last], nx, ny, nz);
                 }
             }
         }
     }
 }
+
+/// Up to two stretches of a cell row's x range, `(first cell, last cell, x image)`, and
+/// how many there are.
+type Stretches = ([(i64, i64, i32); 2], usize);
 
 #[inline]
 fn wrap_cell(c: i64, nc: i64) -> (i64, i32) {
