@@ -7,18 +7,20 @@
 # (only the step calls are counted: no preparation, no output), and the instructions per
 # atom-step are written to benches/results/profile.md (OUT), with the share of the force
 # evaluation, the neighbour builds and the rebuild test. Needs valgrind (apt install valgrind).
+# INTEGRATORS (default "sllod lammps") picks the integrators, N the size.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # shellcheck source=benches/common.sh
 source benches/common.sh
 N=${N:-4000}
+INTEGRATORS=${INTEGRATORS:-sllod lammps}
 OUT=${OUT:-benches/results/profile.md}
 work=${WORK:-$(mktemp -d)}
 mkdir -p "$work" "$(dirname "$OUT")"
 omega=$(awk 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (2000 * 0.2) }')
 first_bin=${1#*=}
 bench_packing "$first_bin" "$N" "$work" "$omega"
-for integ in sllod lammps; do
+for integ in $INTEGRATORS; do
     bench_scene "$work/$integ.toml" profile "$integ" 1e-2 1 1 "$omega"
 done
 {
@@ -29,7 +31,7 @@ done
     echo "|---|---|---|---|---|---|---|"
     for spec in "$@"; do
         label=${spec%%=*} bin=${spec#*=}
-        for integ in sllod lammps; do
+        for integ in $INTEGRATORS; do
             f="$work/cg.$label.$integ"
             rm -rf "$work/out.$label.$integ"
             RAYON_NUM_THREADS=1 valgrind --tool=callgrind --callgrind-out-file="$f" \

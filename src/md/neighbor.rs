@@ -242,6 +242,12 @@ impl NeighborList {
 
     /// Wrap all positions into the primary cell and build the list.
     pub fn build(&mut self, sys: &mut System) -> Result<(), NeighborError> {
+        self.build_by(sys, true)
+    }
+
+    /// [`Self::build`], by the cell search where the box holds at least three cells per
+    /// edge (`cells`), else by testing every pair: both list the same slots (tested).
+    fn build_by(&mut self, sys: &mut System, cells: bool) -> Result<(), NeighborError> {
         let space = sys.space;
         let l = space.l;
         self.wrapped.clear();
@@ -261,7 +267,7 @@ impl NeighborList {
         // Cells no smaller than the cut-off, and no more of them than 8 per grain: a dilute
         // box (a hostile data file: L = 1e6) must not size a huge cell array.
         let ncell = ((l / cut).floor() as usize).min(((8 * n) as f64).cbrt() as usize);
-        let brute = ncell < 3;
+        let brute = !cells || ncell < 3;
         if !brute {
             self.bin(sys, ncell);
         }
@@ -547,5 +553,36 @@ fn wrap_cell(c: i64, nc: i64) -> (i64, i32) {
         (c - nc, 1)
     } else {
         (c, 0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The cell search takes each candidate's x image from its cell, the brute force from
+    /// the nearest image: the lists must agree slot for slot (same bits of every distance
+    /// test), including pairs across the sheared y boundary at any offset.
+    #[test]
+    fn cell_search_lists_the_same_slots_as_testing_every_pair() {
+        let mix = [0.7, 0.8, 0.9, 1.0];
+        for (n, phi, skin, gamma) in [
+            (400, 0.66, 0.1, 0.0),
+            (400, 0.66, 0.1, 0.31),
+            (1000, 0.62, 0.3, -0.77),
+            (300, 0.5, 0.05, 1.5),
+        ] {
+            let mut sys = crate::prep::random_system(n, phi, &mix, 11);
+            sys.space.offset = gamma * sys.space.l;
+            let mut by_cells = NeighborList::new(skin);
+            by_cells.build_by(&mut sys, true).unwrap();
+            let mut by_pairs = NeighborList::new(skin);
+            by_pairs.build_by(&mut sys, false).unwrap();
+            let ncell = (sys.space.l / (sys.max_diameter() + skin)).floor();
+            assert!(ncell >= 3.0, "n {n}: {ncell} cells per edge, no cell search");
+            assert!(by_cells.len() > n, "n {n}: too few pairs to test anything");
+            assert_eq!(by_cells.counts(), by_pairs.counts(), "n {n}, gamma {gamma}");
+            assert_eq!(by_cells.slots(), by_pairs.slots(), "n {n}, gamma {gamma}");
+        }
     }
 }
