@@ -481,9 +481,9 @@ struct CellView<'a> {
 
 impl CellView<'_> {
     /// Every grain `j` in the cells that can hold an image within `cut` of grain `i`,
-    /// as slices of grains sharing the x, y and z image counts of their cells. Across the y boundary the row of
-    /// cells is displaced by the image offset, so the x range is located from `x_i` shifted
-    /// by `n_y·offset` rather than from the cell index. Cells along x are consecutive in
+    /// as slices of grains sharing the x, y and z image counts of their cells. Across the
+    /// y boundary the row of cells is displaced by the image offset, so the x range is
+    /// located from `x_i` shifted by `n_y·offset` rather than from the cell index. Cells along x are consecutive in
     /// `atoms`, so each stretch of the range that does not cross the x boundary is one
     /// slice: no loop per cell, and the x image of every candidate is that of its stretch.
     /// The range spans fewer than `ncell` cells (L > 2 cut), so no grain comes twice, and
@@ -579,7 +579,10 @@ mod tests {
             let mut by_pairs = NeighborList::new(skin);
             by_pairs.build_by(&mut sys, false).unwrap();
             let ncell = (sys.space.l / (sys.max_diameter() + skin)).floor();
-            assert!(ncell >= 3.0, "n {n}: {ncell} cells per edge, no cell search");
+            assert!(
+                ncell >= 3.0,
+                "n {n}: {ncell} cells per edge, no cell search"
+            );
             assert!(by_cells.len() > n, "n {n}: too few pairs to test anything");
             assert_eq!(by_cells.counts(), by_pairs.counts(), "n {n}, gamma {gamma}");
             assert_eq!(by_cells.slots(), by_pairs.slots(), "n {n}, gamma {gamma}");
