@@ -47,11 +47,14 @@ done
             incl() { { printf '%s\n' "$ann" | grep -E -m1 -- "^ *[0-9,]+ .*:[^ ]*$1( \[.*)?\$" || true; } | awk '{ gsub(",", "", $1); print $1 }'; }
             fv=$(incl 'ContactModel::visit')
             nb=$(incl 'NeighborList::build')
-            # The rebuild test: refresh_neighbors (test + build) less the build (0 where an
-            # integrator fuses the test into its own sweep).
+            # The rebuild test: NeighborList::needs_rebuild where it is a function of its
+            # own, else refresh_neighbors (test + build) less the build; "–" where the
+            # compiler inlined both into the step, and 0 for the `lammps` integrator,
+            # which does its test inside its own drift sweep.
+            nr=$(incl 'NeighborList::needs_rebuild')
             rf=$(incl 'Engine::refresh_neighbors')
-            awk -v l="$label" -v i="$integ" -v t="$total" -v s="$steps" -v n="$N" -v fv="${fv:-0}" -v nb="${nb:-0}" -v rf="${rf:-0}" -v b="$builds" \
-                'BEGIN { nr = (rf > nb) ? rf - nb : 0; printf "| %s | %s | %.1f | %.1f%% | %.1f%% | %.1f%% | %s |\n", l, i, t / (s * n), 100 * fv / t, 100 * nb / t, 100 * nr / t, b }'
+            awk -v l="$label" -v i="$integ" -v t="$total" -v s="$steps" -v n="$N" -v fv="${fv:-0}" -v nb="${nb:-0}" -v nr="$nr" -v rf="$rf" -v b="$builds" \
+                'BEGIN { if (nr != "") r = sprintf("%.1f%%", 100 * nr / t); else if (rf != "") r = sprintf("%.1f%%", 100 * ((rf > nb) ? rf - nb : 0) / t); else r = (i == "lammps") ? "0.0%" : "–"; printf "| %s | %s | %.1f | %.1f%% | %.1f%% | %s | %s |\n", l, i, t / (s * n), 100 * fv / t, 100 * nb / t, r, b }'
         done
     done
 } >"$OUT"

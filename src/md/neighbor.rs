@@ -98,6 +98,11 @@ pub struct NeighborList {
     built: bool,
     /// Number of builds so far.
     pub builds: u64,
+    /// Which build of the process this list holds (0: not built here, e.g. read from a
+    /// checkpoint). Caches of per-slot data key on it, so that a cache is never reused
+    /// for another list's slots.
+    #[serde(skip)]
+    generation: u64,
     cell_start: Vec<u32>,
     cell_atoms: Vec<u32>,
     cell_of: Vec<u32>,
@@ -122,11 +127,18 @@ impl NeighborList {
             d_max: 0.0,
             built: false,
             builds: 0,
+            generation: 0,
             cell_start: Vec::new(),
             cell_atoms: Vec::new(),
             cell_of: Vec::new(),
             wrapped: Vec::new(),
         }
+    }
+
+    /// A process-wide unique id of the build this list holds, 0 when it was not built in
+    /// this process (then it names no build, and a cache keyed on it must be refilled).
+    pub fn generation(&self) -> u64 {
+        self.generation
     }
 
     /// Slots per chunk of [`CHUNK`] grains (module docs, layout).
@@ -439,6 +451,8 @@ impl NeighborList {
         self.off_ref = off;
         self.built = true;
         self.builds += 1;
+        static BUILDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        self.generation = BUILDS.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         Ok(())
     }
 

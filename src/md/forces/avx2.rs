@@ -17,7 +17,8 @@
 //!
 //! **Layout.** The slots of a chunk of rows are contiguous (`neighbor` module docs), so the
 //! chunk is one stream of pairs cut into groups of four whatever row they belong to; the
-//! owner of each slot (its row) is written into a scratch array first. Positions and
+//! owner of each slot (its row) and the pair's contact distance are written into scratch
+//! arrays once per neighbour build ([`label_rows`], [`contact_distances`]). Positions and
 //! momenta are packed as `[x, y, z, 0]` so that one 256-bit load brings a grain and a 4 × 4
 //! transpose turns four pairs into coordinate vectors.
 
@@ -30,18 +31,17 @@ use crate::md::neighbor::slot_parts;
 
 /// Read-only inputs of one chunk.
 pub(super) struct ChunkIn<'a> {
-    /// First grain of the chunk (`chunk index × CHUNK`).
-    pub first: usize,
-    /// Pairs per row of the chunk's grains, and each row's first slot (absolute).
-    pub counts: &'a [u32],
-    pub starts: &'a [u32],
-    /// The chunk's first slot (`chunk index × chunk width`).
-    pub slot0: usize,
+    /// Slots of the chunk in use (the sum of its rows' pair counts).
+    pub total: usize,
     /// The chunk's slots, `(j << 5) | image code`.
     pub slots: &'a [u32],
+    /// Per slot of the chunk: `4 i` for its row's grain `i` (the offset of `i` in
+    /// `pos4`, `mom4`; [`label_rows`]) and the pair's contact distance `0.5 (d_i + d_j)`
+    /// ([`contact_distances`]), both per build.
+    pub owner: &'a [u32],
+    pub dij: &'a [f64],
     pub pos4: &'a [[f64; 4]],
     pub mom4: &'a [[f64; 4]],
-    pub diam: &'a [f64],
     /// Per image code: shift (x, y, z) and the image's extra x velocity.
     pub img: &'a [[f64; 4]; 32],
     pub k: f64,
@@ -51,13 +51,44 @@ pub(super) struct ChunkIn<'a> {
     pub srate: f64,
 }
 
-/// Spare bytes per chunk of the owner scratch: rows are labelled eight slots at a time.
-pub(super) const OWNER_PAD: usize = 16;
-
 /// Whether this CPU runs the AVX2 path (checked once by std, then a cached load).
 #[inline]
 pub(super) fn available() -> bool {
     is_x86_feature_detected!("avx2")
+}
+
+/// Label each slot of one chunk (grains from `first`) with `4 i`, `i` the grain whose row
+/// holds it; returns the chunk's slot count. Once per build.
+pub(super) fn label_rows(
+    first: usize,
+    counts: &[u32],
+    starts: &[u32],
+    slot0: usize,
+    owner: &mut [u32],
+) -> usize {
+    let mut total = 0usize;
+    for (kk, (&m, &b)) in counts.iter().zip(starts).enumerate() {
+        let (b, m) = (b as usize - slot0, m as usize);
+        debug_assert_eq!(b, total, "rows of a chunk are contiguous");
+        owner[b..b + m].fill(4 * (first + kk) as u32);
+        total = b + m;
+    }
+    total
+}
+
+/// Each slot's contact distance `0.5 (d_i + d_j)`, the scalar kernel's expression, so the
+/// AVX2 loop reads one vector where it gathered eight diameters. Once per build.
+pub(super) fn contact_distances(
+    total: usize,
+    slots: &[u32],
+    owner: &[u32],
+    diam: &[f64],
+    dij: &mut [f64],
+) {
+    for q in 0..total {
+        let (j, _) = slot_parts(slots[q]);
+        dij[q] = 0.5 * (diam[owner[q] as usize / 4] + diam[j]);
+    }
 }
 
 /// Four rows `[x, y, z, w]` into four columns.
@@ -89,43 +120,35 @@ unsafe fn lanes(v: __m256d) -> [f64; 4] {
     a
 }
 
-/// One chunk's pair forces into `pf` (chunk-relative slots), touching flags into `tf`
-/// when `FULL`, and its partial sums. `owner` is scratch of at least the chunk's slot
-/// count.
+/// The running sums of one chunk. Each is added to in slot order (module docs).
+struct Acc {
+    /// `[W_xx, W_yy, W_zz, W_xy]`.
+    w: __m256d,
+    wxz: f64,
+    wyz: f64,
+    energy: f64,
+    /// Per lane: minus the number of touching pairs (a true mask lane is −1 as an integer).
+    neg_contacts: __m256i,
+    maxo: __m256d,
+}
+
+/// One group of four slots from `s`, of which the first `live` are in use (`LIVE` = 4 is
+/// the known count of every group but the last, which lets the compiler drop the tests).
 ///
 /// # Safety
-/// The CPU must support AVX2 ([`available`]); slot ids and image codes must be valid for
-/// `pos4`, `mom4`, `diam` (as the neighbour list guarantees).
+/// As [`chunk`]; `s + live` ≤ the chunk's slot count, and with `live` < 4 the lanes past it
+/// repeat slot `s`.
+#[inline]
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn chunk<const HERTZ: bool, const FULL: bool>(
+unsafe fn group<const HERTZ: bool, const FULL: bool, const ALL4: bool>(
     a: &ChunkIn<'_>,
+    s: usize,
+    live: usize,
     pf: &mut [[f64; 3]],
     tf: &mut [bool],
-    owner: &mut [u8],
-) -> PairSums {
-    let mut total = 0usize;
-    for (kk, (&m, &b)) in a.counts.iter().zip(a.starts).enumerate() {
-        let (b, m) = (b as usize - a.slot0, m as usize);
-        debug_assert_eq!(b, total, "rows of a chunk are contiguous");
-        // Eight labels per store (a row is ~5 slots: a call to memset per row cost more
-        // than the row's labels); the overshoot is relabelled by the next row or unused.
-        debug_assert!(b + m + 8 <= owner.len());
-        let word = u64::from_ne_bytes([kk as u8; 8]);
-        let mut q = b;
-        while q < b + m {
-            std::ptr::write_unaligned(owner.as_mut_ptr().add(q) as *mut u64, word);
-            q += 8;
-        }
-        total = b + m;
-    }
-    let (mut wxx, mut wyy, mut wzz, mut wxy, mut wxz, mut wyz) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    let mut energy = 0.0f64;
-    let mut contacts = 0u64;
-    let mut maxo = _mm256_setzero_pd();
-    if !FULL {
-        (wxz, wyz) = (f64::NAN, f64::NAN);
-    }
-    let half = _mm256_set1_pd(0.5);
+    acc: &mut Acc,
+) {
+    let live = if ALL4 { 4 } else { live };
     let one = _mm256_set1_pd(1.0);
     let k = _mm256_set1_pd(a.k);
     let c = _mm256_set1_pd(a.c);
@@ -136,156 +159,215 @@ pub(super) unsafe fn chunk<const HERTZ: bool, const FULL: bool>(
     let pos = a.pos4.as_ptr() as *const f64;
     let mom = a.mom4.as_ptr() as *const f64;
     let img = a.img.as_ptr() as *const f64;
+    let q = |l: usize| if l < live { s + l } else { s };
+    let mut ii = [0usize; 4];
+    let mut jj = [0usize; 4];
+    let mut cc = [0usize; 4];
+    for l in 0..4 {
+        let v = *a.slots.get_unchecked(q(l));
+        (jj[l], cc[l]) = slot_parts(v);
+        ii[l] = *a.owner.get_unchecked(q(l)) as usize;
+    }
+    let sep = |l: usize| {
+        let pi = _mm256_loadu_pd(pos.add(ii[l]));
+        let pj = _mm256_loadu_pd(pos.add(4 * jj[l]));
+        let sh = _mm256_loadu_pd(img.add(4 * cc[l]));
+        _mm256_sub_pd(_mm256_sub_pd(pi, pj), sh)
+    };
+    let rel = |l: usize| {
+        let pi = _mm256_loadu_pd(mom.add(ii[l]));
+        let pj = _mm256_loadu_pd(mom.add(4 * jj[l]));
+        _mm256_sub_pd(pi, pj)
+    };
+    let (dx, dy, dz, neg_vimg) = transpose(sep(0), sep(1), sep(2), sep(3));
+    let (ux, uy, uz, _) = transpose(rel(0), rel(1), rel(2), rel(3));
+    // `0.5 (d_i + d_j)` per slot; lanes past `live` take slot `s`'s, as they take its pair.
+    let dij = if ALL4 {
+        _mm256_loadu_pd(a.dij.as_ptr().add(s))
+    } else {
+        let d = |l: usize| *a.dij.get_unchecked(q(l));
+        _mm256_set_pd(d(3), d(2), d(1), d(0))
+    };
 
-    let mut s = 0usize;
-    while s < total {
-        let live = (total - s).min(4);
-        // Lanes past the end repeat the first slot of the group and are masked out.
-        let mut ii = [0usize; 4];
-        let mut jj = [0usize; 4];
-        let mut cc = [0usize; 4];
-        for l in 0..4 {
-            let q = if l < live { s + l } else { s };
-            let v = *a.slots.get_unchecked(q);
-            (jj[l], cc[l]) = slot_parts(v);
-            ii[l] = a.first + *owner.get_unchecked(q) as usize;
-        }
-        let sep = |l: usize| {
-            let pi = _mm256_loadu_pd(pos.add(4 * ii[l]));
-            let pj = _mm256_loadu_pd(pos.add(4 * jj[l]));
-            let sh = _mm256_loadu_pd(img.add(4 * cc[l]));
-            _mm256_sub_pd(_mm256_sub_pd(pi, pj), sh)
-        };
-        let rel = |l: usize| {
-            let pi = _mm256_loadu_pd(mom.add(4 * ii[l]));
-            let pj = _mm256_loadu_pd(mom.add(4 * jj[l]));
-            _mm256_sub_pd(pi, pj)
-        };
-        let (dx, dy, dz, neg_vimg) = transpose(sep(0), sep(1), sep(2), sep(3));
-        let (ux, uy, uz, _) = transpose(rel(0), rel(1), rel(2), rel(3));
-        let d = |v: usize| *a.diam.get_unchecked(v);
-        let di = _mm256_set_pd(d(ii[3]), d(ii[2]), d(ii[1]), d(ii[0]));
-        let dj = _mm256_set_pd(d(jj[3]), d(jj[2]), d(jj[1]), d(jj[0]));
-
-        let rsq = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-            _mm256_mul_pd(dz, dz),
-        );
-        let dij = _mm256_mul_pd(half, _mm256_add_pd(di, dj));
-        let touch = _mm256_cmp_pd::<_CMP_LT_OQ>(rsq, _mm256_mul_pd(dij, dij));
+    let rsq = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+        _mm256_mul_pd(dz, dz),
+    );
+    let touch = _mm256_cmp_pd::<_CMP_LT_OQ>(rsq, _mm256_mul_pd(dij, dij));
+    let mask = if ALL4 {
+        touch
+    } else {
         let valid = _mm256_castsi256_pd(_mm256_cmpgt_epi64(
             _mm256_set1_epi64x(live as i64),
             _mm256_set_epi64x(3, 2, 1, 0),
         ));
-        let mask = _mm256_and_pd(touch, valid);
-        let bits = _mm256_movemask_pd(mask) as u32;
+        _mm256_and_pd(touch, valid)
+    };
 
-        let r = _mm256_sqrt_pd(rsq);
-        let rinv = _mm256_div_pd(one, r);
-        let nx = _mm256_mul_pd(dx, rinv);
-        let ny = _mm256_mul_pd(dy, rinv);
-        let nz = _mm256_mul_pd(dz, rinv);
-        let overlap = _mm256_sub_pd(dij, r);
-        let vx = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(ux, inv_m), _mm256_mul_pd(srate, dy)),
-            neg_vimg,
-        );
-        let vy = _mm256_mul_pd(uy, inv_m);
-        let vz = _mm256_mul_pd(uz, inv_m);
-        let vn = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(vx, nx), _mm256_mul_pd(vy, ny)),
-            _mm256_mul_pd(vz, nz),
-        );
-        let kd = _mm256_mul_pd(k, overlap);
-        let (f_el, e_el) = if HERTZ {
-            let sq = _mm256_sqrt_pd(overlap);
-            (
-                _mm256_mul_pd(kd, sq),
-                _mm256_mul_pd(
-                    _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(ecoef, k), overlap), overlap),
-                    sq,
-                ),
-            )
-        } else {
-            (
-                kd,
+    let r = _mm256_sqrt_pd(rsq);
+    let rinv = _mm256_div_pd(one, r);
+    let nx = _mm256_mul_pd(dx, rinv);
+    let ny = _mm256_mul_pd(dy, rinv);
+    let nz = _mm256_mul_pd(dz, rinv);
+    let overlap = _mm256_sub_pd(dij, r);
+    let vx = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(ux, inv_m), _mm256_mul_pd(srate, dy)),
+        neg_vimg,
+    );
+    let vy = _mm256_mul_pd(uy, inv_m);
+    let vz = _mm256_mul_pd(uz, inv_m);
+    let vn = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(vx, nx), _mm256_mul_pd(vy, ny)),
+        _mm256_mul_pd(vz, nz),
+    );
+    let kd = _mm256_mul_pd(k, overlap);
+    let (f_el, e_el) = if HERTZ {
+        let sq = _mm256_sqrt_pd(overlap);
+        (
+            _mm256_mul_pd(kd, sq),
+            _mm256_mul_pd(
                 _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(ecoef, k), overlap), overlap),
-            )
-        };
-        let fmag = _mm256_sub_pd(f_el, _mm256_mul_pd(c, vn));
-        let fx = _mm256_and_pd(mask, _mm256_mul_pd(fmag, nx));
-        let fy = _mm256_and_pd(mask, _mm256_mul_pd(fmag, ny));
-        let fz = _mm256_and_pd(mask, _mm256_mul_pd(fmag, nz));
+                sq,
+            ),
+        )
+    } else {
+        (
+            kd,
+            _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(ecoef, k), overlap), overlap),
+        )
+    };
+    let fmag = _mm256_sub_pd(f_el, _mm256_mul_pd(c, vn));
+    let fx = _mm256_and_pd(mask, _mm256_mul_pd(fmag, nx));
+    let fy = _mm256_and_pd(mask, _mm256_mul_pd(fmag, ny));
+    let fz = _mm256_and_pd(mask, _mm256_mul_pd(fmag, nz));
 
-        let (r0, r1, r2, r3) = transpose(fx, fy, fz, zero);
-        for (l, row) in [r0, r1, r2, r3].into_iter().enumerate().take(live) {
-            let p = pf.as_mut_ptr().add(s + l) as *mut f64;
-            _mm_storeu_pd(p, _mm256_castpd256_pd128(row));
-            _mm_store_sd(p.add(2), _mm256_extractf128_pd::<1>(row));
-            if FULL {
-                *tf.get_unchecked_mut(s + l) = bits >> l & 1 == 1;
-            }
-        }
-
-        let txx = lanes(_mm256_and_pd(mask, _mm256_mul_pd(dx, fx)));
-        let tyy = lanes(_mm256_and_pd(mask, _mm256_mul_pd(dy, fy)));
-        let tzz = lanes(_mm256_and_pd(mask, _mm256_mul_pd(dz, fz)));
-        let txy = lanes(_mm256_and_pd(mask, _mm256_mul_pd(dx, fy)));
-        let te = lanes(_mm256_and_pd(mask, e_el));
-        for l in 0..4 {
-            wxx += txx[l];
-            wyy += tyy[l];
-            wzz += tzz[l];
-            wxy += txy[l];
-            energy += te[l];
-        }
+    let bits = _mm256_movemask_pd(mask) as u32;
+    let (r0, r1, r2, r3) = transpose(fx, fy, fz, zero);
+    for (l, row) in [r0, r1, r2, r3].into_iter().enumerate().take(live) {
+        let p = pf.as_mut_ptr().add(s + l) as *mut f64;
+        _mm_storeu_pd(p, _mm256_castpd256_pd128(row));
+        _mm_store_sd(p.add(2), _mm256_extractf128_pd::<1>(row));
         if FULL {
-            let txz = lanes(_mm256_and_pd(mask, _mm256_mul_pd(dx, fz)));
-            let tyz = lanes(_mm256_and_pd(mask, _mm256_mul_pd(dy, fz)));
-            for l in 0..4 {
-                wxz += txz[l];
-                wyz += tyz[l];
-            }
+            *tf.get_unchecked_mut(s + l) = bits >> l & 1 == 1;
         }
-        contacts += bits.count_ones() as u64;
-        maxo = _mm256_max_pd(maxo, _mm256_and_pd(mask, overlap));
+    }
+
+    // Per lane, `[W_xx, W_yy, W_zz, W_xy]` of its pair as one row: each component is then
+    // added in slot order, as in the scalar loop, four sums per vector add.
+    let (w0, w1, w2, w3) = transpose(
+        _mm256_and_pd(mask, _mm256_mul_pd(dx, fx)),
+        _mm256_and_pd(mask, _mm256_mul_pd(dy, fy)),
+        _mm256_and_pd(mask, _mm256_mul_pd(dz, fz)),
+        _mm256_and_pd(mask, _mm256_mul_pd(dx, fy)),
+    );
+    acc.w = _mm256_add_pd(_mm256_add_pd(acc.w, w0), w1);
+    acc.w = _mm256_add_pd(_mm256_add_pd(acc.w, w2), w3);
+    let te = lanes(_mm256_and_pd(mask, e_el));
+    for e in te {
+        acc.energy += e;
+    }
+    if FULL {
+        let txz = lanes(_mm256_and_pd(mask, _mm256_mul_pd(dx, fz)));
+        let tyz = lanes(_mm256_and_pd(mask, _mm256_mul_pd(dy, fz)));
+        for l in 0..4 {
+            acc.wxz += txz[l];
+            acc.wyz += tyz[l];
+        }
+    }
+    acc.neg_contacts = _mm256_add_epi64(acc.neg_contacts, _mm256_castpd_si256(mask));
+    acc.maxo = _mm256_max_pd(acc.maxo, _mm256_and_pd(mask, overlap));
+}
+
+/// One chunk's pair forces into `pf` (chunk-relative slots), touching flags into `tf`
+/// when `FULL`, and its partial sums.
+///
+/// # Safety
+/// The CPU must support AVX2 ([`available`]); slot ids and image codes must be valid for
+/// `pos4`, `mom4` (as the neighbour list guarantees), and `owner`, `dij` must hold this
+/// list's labels and distances for the chunk's `total` slots.
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn chunk<const HERTZ: bool, const FULL: bool>(
+    a: &ChunkIn<'_>,
+    pf: &mut [[f64; 3]],
+    tf: &mut [bool],
+) -> PairSums {
+    let mut acc = Acc {
+        w: _mm256_setzero_pd(),
+        wxz: if FULL { 0.0 } else { f64::NAN },
+        wyz: if FULL { 0.0 } else { f64::NAN },
+        energy: 0.0,
+        neg_contacts: _mm256_setzero_si256(),
+        maxo: _mm256_setzero_pd(),
+    };
+    let total = a.total;
+    debug_assert!(total <= a.slots.len() && total <= a.owner.len() && total <= a.dij.len());
+    let mut s = 0usize;
+    while s + 4 <= total {
+        group::<HERTZ, FULL, true>(a, s, 4, pf, tf, &mut acc);
         s += 4;
     }
-    let mo = lanes(maxo);
+    if s < total {
+        group::<HERTZ, FULL, false>(a, s, total - s, pf, tf, &mut acc);
+    }
+    let mo = lanes(acc.maxo);
+    let w = lanes(acc.w);
+    let mut nc = [0i64; 4];
+    _mm256_storeu_si256(nc.as_mut_ptr() as *mut __m256i, acc.neg_contacts);
     PairSums {
-        virial: [wxx, wyy, wzz, wxy, wxz, wyz],
-        energy,
-        contacts,
+        virial: [w[0], w[1], w[2], w[3], acc.wxz, acc.wyz],
+        energy: acc.energy,
+        contacts: (-(nc[0] + nc[1] + nc[2] + nc[3])) as u64,
         max_overlap: mo[0].max(mo[1]).max(mo[2]).max(mo[3]),
     }
 }
 
 /// Pass 2 for one chunk of grains starting at `first` (`super::gather`): per grain, minus
 /// the column slots, then plus the row slots, in order, on `[x, y, z, ·]` vectors.
+/// `col3` is the list's column index times 3 (the slot's offset in `pair_f` in doubles).
+/// The loops take two slots per turn; the adds stay one dependent chain in slot order.
 ///
 /// # Safety
-/// AVX2 ([`available`]); `pair_f` has one spare slot after the last one any index names.
+/// AVX2 ([`available`]); `pair_f` has one spare slot after the last one any index names,
+/// and the index arrays cover grains `first .. first + out.len()` (the list's own).
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn gather(
     first: usize,
     out: &mut [[f64; 3]],
     col_start: &[u32],
-    col_slot: &[u32],
+    col3: &[u32],
     row_start: &[u32],
     counts: &[u32],
     pair_f: &[[f64; 3]],
 ) {
     let p = pair_f.as_ptr() as *const f64;
+    debug_assert!(first + out.len() < col_start.len());
+    debug_assert!(first + out.len() <= row_start.len().min(counts.len()));
     for (kk, f) in out.iter_mut().enumerate() {
         let i = first + kk;
         let mut s = _mm256_setzero_pd();
-        let (c0, c1) = (col_start[i] as usize, col_start[i + 1] as usize);
-        for &slot in col_slot.get_unchecked(c0..c1) {
-            s = _mm256_sub_pd(s, _mm256_loadu_pd(p.add(3 * slot as usize)));
+        let c0 = *col_start.get_unchecked(i) as usize;
+        let c1 = *col_start.get_unchecked(i + 1) as usize;
+        let mut c = col3.as_ptr().add(c0);
+        let c_end = col3.as_ptr().add(c1);
+        while c.add(2) <= c_end {
+            s = _mm256_sub_pd(s, _mm256_loadu_pd(p.add(*c as usize)));
+            s = _mm256_sub_pd(s, _mm256_loadu_pd(p.add(*c.add(1) as usize)));
+            c = c.add(2);
         }
-        let b = row_start[i] as usize;
-        for q in b..b + counts[i] as usize {
-            s = _mm256_add_pd(s, _mm256_loadu_pd(p.add(3 * q)));
+        if c < c_end {
+            s = _mm256_sub_pd(s, _mm256_loadu_pd(p.add(*c as usize)));
+        }
+        let b = *row_start.get_unchecked(i) as usize;
+        let m = *counts.get_unchecked(i) as usize;
+        let mut q = p.add(3 * b);
+        let end = q.add(3 * m);
+        while q.add(6) <= end {
+            s = _mm256_add_pd(s, _mm256_loadu_pd(q));
+            s = _mm256_add_pd(s, _mm256_loadu_pd(q.add(3)));
+            q = q.add(6);
+        }
+        if q < end {
+            s = _mm256_add_pd(s, _mm256_loadu_pd(q));
         }
         let v = lanes(s);
         *f = [v[0], v[1], v[2]];

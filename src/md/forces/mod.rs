@@ -235,7 +235,15 @@ pub struct ForceWorkspace {
     /// (the AVX2 loop's inputs).
     pos4: Vec<[f64; 4]>,
     mom4: Vec<[f64; 4]>,
-    owner: Vec<u8>,
+    owner: Vec<u32>,
+    /// Per slot: the contact distance `0.5 (d_i + d_j)` (the AVX2 loop's).
+    pair_d: Vec<f64>,
+    /// The neighbour build (`NeighborList::generation`) that `owner` and `pair_d`
+    /// describe, and each chunk's slot count in it; 0: none.
+    slot_gen: u64,
+    chunk_total: Vec<usize>,
+    /// The list's column index times 3 (the AVX2 gather's offsets into `pair_f`).
+    col3: Vec<u32>,
     partials: Vec<PairSums>,
     /// Per slot: whether the pair touched ([`touching`]) at the last [`Detail::Full`]
     /// evaluation.
@@ -549,14 +557,15 @@ fn gather(ws: &ForceWorkspace, nl: &NeighborList, force: &mut [[f64; 3]], simd: 
         .for_each(|(c, fch)| {
             #[cfg(target_arch = "x86_64")]
             if simd {
-                // SAFETY: only called after `simd_law` checked AVX2; `pair_f` has its
-                // spare slot and the index arrays address slots below it.
+                // SAFETY: only called after `simd_law` checked AVX2 and `label_slots`
+                // wrote `col3` for this list; `pair_f` has its spare slot and the index
+                // arrays address slots below it.
                 unsafe {
                     avx2::gather(
                         c * CHUNK,
                         fch,
                         col_start,
-                        col_slot,
+                        &ws.col3,
                         row_start,
                         counts,
                         pair_f,
@@ -611,8 +620,17 @@ fn compute_avx2<const HERTZ: bool, const FULL: bool>(
     let cw = nl.chunk_width();
     let img = image_table(sys, nl, dash.image_vx);
     ws.size_for(n, cw);
-    ws.owner
-        .resize(n.div_ceil(CHUNK) * (cw + avx2::OWNER_PAD), 0);
+    if nl.generation() == 0 || ws.slot_gen != nl.generation() {
+        label_slots(sys, nl, ws);
+    }
+    // The unsafe loops index by these arrays unchecked: their shapes must be this list's.
+    assert!(
+        ws.chunk_total.len() == n.div_ceil(CHUNK)
+            && ws.owner.len() == nl.slots().len()
+            && ws.pair_d.len() == nl.slots().len()
+            && ws.col3.len() == nl.col_slots().len(),
+        "per-slot scratch of another neighbour list"
+    );
     ws.pos4.resize(n, [0.0; 4]);
     ws.mom4.resize(n, [0.0; 4]);
     ws.pos4
@@ -630,40 +648,71 @@ fn compute_avx2<const HERTZ: bool, const FULL: bool>(
             }
         });
     let (pos4, mom4) = (&ws.pos4, &ws.mom4);
-    let (diam, img) = (&sys.diam, &img);
+    let img = &img;
     let (inv_m, srate) = (1.0 / sys.mass, dash.stream_rate);
     ws.pair_f
         .par_chunks_mut(cw)
         .zip(nl.slots().par_chunks(cw))
-        .zip(nl.counts().par_chunks(CHUNK))
-        .zip(nl.row_starts().par_chunks(CHUNK))
         .zip(ws.partials.par_iter_mut())
         .zip(ws.touch.par_chunks_mut(cw))
-        .zip(ws.owner.par_chunks_mut(cw + avx2::OWNER_PAD))
-        .enumerate()
+        .zip(ws.owner.par_chunks(cw))
+        .zip(ws.pair_d.par_chunks(cw))
+        .zip(ws.chunk_total.par_iter())
         .with_min_len(MIN_TASK_CHUNKS)
-        .for_each(|(ci, ((((((pf, sl), cnt), rs), part), tf), ow))| {
+        .for_each(|((((((pf, sl), part), tf), ow), dij), &total)| {
             par::mark_worker();
             let inp = avx2::ChunkIn {
-                first: ci * CHUNK,
-                counts: cnt,
-                starts: rs,
-                slot0: ci * cw,
+                total,
                 slots: sl,
+                owner: ow,
+                dij,
                 pos4,
                 mom4,
-                diam,
                 img,
                 k,
                 c,
                 inv_m,
                 srate,
             };
-            // SAFETY: `simd_law` checked AVX2; the list's slots index the system.
-            *part = unsafe { avx2::chunk::<HERTZ, FULL>(&inp, pf, tf, ow) };
+            // SAFETY: `simd_law` checked AVX2; the list's slots index the system, and
+            // `label_slots` wrote `owner`, `pair_d` and the totals for this list.
+            *part = unsafe { avx2::chunk::<HERTZ, FULL>(&inp, pf, tf) };
         });
     gather(ws, nl, force, true);
     sum_partials(ws)
+}
+
+/// The AVX2 loop's per-build inputs: each slot's row within its chunk, its contact
+/// distance, and each chunk's slot count, for the list `nl` (keyed on its generation).
+#[cfg(target_arch = "x86_64")]
+fn label_slots(sys: &System, nl: &NeighborList, ws: &mut ForceWorkspace) {
+    let n = sys.n();
+    let cw = nl.chunk_width();
+    let nchunks = n.div_ceil(CHUNK);
+    ws.owner.resize(nchunks * cw, 0);
+    ws.pair_d.resize(nchunks * cw, 0.0);
+    ws.chunk_total.resize(nchunks, 0);
+    let diam = &sys.diam;
+    ws.owner
+        .par_chunks_mut(cw)
+        .zip(ws.pair_d.par_chunks_mut(cw))
+        .zip(ws.chunk_total.par_iter_mut())
+        .zip(nl.slots().par_chunks(cw))
+        .zip(nl.counts().par_chunks(CHUNK))
+        .zip(nl.row_starts().par_chunks(CHUNK))
+        .enumerate()
+        .with_min_len(MIN_TASK_CHUNKS)
+        .for_each(|(ci, (((((ow, dij), total), sl), cnt), rs))| {
+            *total = avx2::label_rows(ci * CHUNK, cnt, rs, ci * cw, ow);
+            avx2::contact_distances(*total, sl, ow, diam, dij);
+        });
+    assert!(
+        3 * nl.slots().len() as u64 <= u32::MAX as u64,
+        "slot offsets exceed u32"
+    );
+    ws.col3.clear();
+    ws.col3.extend(nl.col_slots().iter().map(|&c| 3 * c));
+    ws.slot_gen = nl.generation();
 }
 
 /// Whether a stored pair touches: overlap `δ = d_ij − r > 0`, i.e. `r² < d_ij²`. Touching
@@ -828,6 +877,74 @@ mod tests {
         // Without the dashpot the same pair pushes: the cancellation was the dashpot's.
         eng.compute_forces(DashpotVelocity::Off);
         assert_eq!(eng.force[0], [0.5, 0.0, 0.0]);
+    }
+
+    /// The AVX2 loop keeps per-slot data of the last list it saw (row labels, contact
+    /// distances, the scaled column index), keyed on the list's build. One workspace
+    /// used in turn with two lists, with a list read back from a checkpoint (no build
+    /// id) and with a rebuilt list must give, bit for bit, what a fresh workspace gives.
+    #[test]
+    fn a_workspace_shared_by_several_lists_gives_a_fresh_ones_bits() {
+        let ff = ForceField::paper(Normal::Hooke, 1.0, 1.0);
+        let make = |seed: u64| {
+            let mut sys = crate::prep::random_system(300, 0.55, &[0.7, 0.8, 0.9, 1.0], seed);
+            for (i, p) in sys.mom.iter_mut().enumerate() {
+                let x = i as f64;
+                *p = [(0.37 * x).sin(), (0.61 * x).cos(), (0.23 * x).sin()];
+            }
+            let mut nl = NeighborList::new(0.2);
+            nl.build(&mut sys).expect("list builds");
+            (sys, nl)
+        };
+        let eval = |sys: &System, nl: &NeighborList, ws: &mut ForceWorkspace| {
+            let dash = Dashpot {
+                mom: &sys.mom,
+                stream_rate: 0.01,
+                image_vx: 0.01 * sys.space.l,
+            };
+            let mut f = vec![[0.0; 3]; sys.n()];
+            let sums = compute(
+                &ff,
+                1.0,
+                Detail::Full,
+                KernelPath::Auto,
+                sys,
+                dash,
+                nl,
+                ws,
+                &mut f,
+            );
+            (f, sums)
+        };
+        let fresh = |sys: &System, nl: &NeighborList| eval(sys, nl, &mut ForceWorkspace::default());
+        let (a, nl_a) = make(1);
+        let (mut b, mut nl_b) = make(2);
+        let mut ws = ForceWorkspace::default();
+        for (sys, nl) in [(&a, &nl_a), (&b, &nl_b), (&a, &nl_a)] {
+            assert_eq!(eval(sys, nl, &mut ws), fresh(sys, nl));
+        }
+        // A list as a checkpoint restores it: no build id, so the workspace must refill.
+        let restored: NeighborList =
+            bincode::deserialize(&bincode::serialize(&nl_b).expect("serialises")).expect("reads");
+        assert_eq!(restored.generation(), 0);
+        assert_eq!(eval(&b, &restored, &mut ws), fresh(&b, &nl_b));
+        assert_eq!(fresh(&b, &restored), fresh(&b, &nl_b));
+        // A rebuild of the same list after the grains moved is another build.
+        for p in b.pos.iter_mut() {
+            p[0] += 0.05;
+        }
+        let before = nl_b.generation();
+        nl_b.build(&mut b).expect("list builds");
+        assert_ne!(nl_b.generation(), before);
+        assert_eq!(eval(&b, &nl_b, &mut ws), fresh(&b, &nl_b));
+        #[cfg(target_arch = "x86_64")]
+        if avx2::available() {
+            assert_eq!(
+                kernel_in_use(&ff, KernelPath::Auto),
+                "avx2",
+                "the test must take the AVX2 loop"
+            );
+        }
     }
 
     #[test]
