@@ -17,8 +17,9 @@
 //!
 //! **Layout.** The slots of a chunk of rows are contiguous (`neighbor` module docs), so the
 //! chunk is one stream of pairs cut into groups of four whatever row they belong to; the
-//! owner of each slot (its row) and the pair's contact distance are written into scratch
-//! arrays once per neighbour build ([`label_rows`], [`contact_distances`]). Positions and
+//! grain whose row holds each slot and the pair's contact distance are written into
+//! scratch arrays once per neighbour build ([`label_rows`], [`contact_distances`]), not
+//! once per step: they depend on the list alone. Positions and
 //! momenta are packed as `[x, y, z, 0]` so that one 256-bit load brings a grain and a 4 × 4
 //! transpose turns four pairs into coordinate vectors.
 

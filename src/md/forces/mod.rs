@@ -231,10 +231,11 @@ fn simd_law<N: NormalLaw, D: DampingLaw>(
 #[derive(Debug, Default, Clone)]
 pub struct ForceWorkspace {
     pair_f: Vec<[f64; 3]>,
-    /// Packed `[x, y, z, 0]` positions and momenta, and each slot's row within its chunk
-    /// (the AVX2 loop's inputs).
+    /// Packed `[x, y, z, 0]` positions and momenta (the AVX2 loop's inputs, per step).
     pos4: Vec<[f64; 4]>,
     mom4: Vec<[f64; 4]>,
+    /// Per slot: `4 i` for the grain `i` whose row holds it (its offset in `pos4`).
+    /// This and the next four are per build: they depend on the list alone.
     owner: Vec<u32>,
     /// Per slot: the contact distance `0.5 (d_i + d_j)` (the AVX2 loop's).
     pair_d: Vec<f64>,
