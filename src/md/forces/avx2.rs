@@ -133,8 +133,8 @@ struct Acc {
     maxo: __m256d,
 }
 
-/// One group of four slots from `s`, of which the first `live` are in use (`LIVE` = 4 is
-/// the known count of every group but the last, which lets the compiler drop the tests).
+/// One group of four slots from `s`, of which the first `live` are in use (`ALL4`: 4, as in
+/// every group but a chunk's last, which lets the compiler drop the lane tests).
 ///
 /// # Safety
 /// As [`chunk`]; `s + live` ≤ the chunk's slot count, and with `live` < 4 the lanes past it
