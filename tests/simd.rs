@@ -112,7 +112,10 @@ fn one_evaluation_gives_the_same_bits_on_both_paths() {
         for (size, seed) in [(1000, 3), (2999, 8)] {
             let mut eng = engine(field(n, d), size, seed);
             for frame in frames {
-                for detail in [Detail::Full, Detail::Lean] {
+                // `Forces` must give `Full`'s forces, count and overlap, not only agree
+                // across paths.
+                let mut full = None;
+                for detail in [Detail::Full, Detail::Lean, Detail::Forces] {
                     eng.detail = detail;
                     eng.kernel = KernelPath::Scalar;
                     let s = eng.compute_forces(frame);
@@ -131,12 +134,31 @@ fn one_evaluation_gives_the_same_bits_on_both_paths() {
                     if let Some(cs) = cs {
                         assert_eq!(eng.last_contacts(), cs, "{what}: contact flags");
                     }
+                    match detail {
+                        Detail::Full => full = Some((eng.force.clone(), a)),
+                        Detail::Forces => {
+                            let (ff, fa) = full.as_ref().expect("Full ran first");
+                            assert_eq!(
+                                (a.contacts, a.max_overlap.to_bits()),
+                                (fa.contacts, fa.max_overlap.to_bits()),
+                                "{what}: against Full"
+                            );
+                            assert!(a.energy.is_nan() && a.virial.iter().all(|w| w.is_nan()));
+                            let same = eng
+                                .force
+                                .iter()
+                                .zip(ff)
+                                .all(|(x, y)| x.map(f64::to_bits) == y.map(f64::to_bits));
+                            assert!(same, "{what}: forces differ from Full's");
+                        }
+                        Detail::Lean => {}
+                    }
                     compared += 1;
                 }
             }
         }
     }
-    assert_eq!(compared, 48);
+    assert_eq!(compared, 72);
 }
 
 /// A pair exactly at contact (r² = d_ij², not touching), one just inside, and one at

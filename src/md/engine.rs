@@ -63,7 +63,21 @@ impl Engine {
     /// Rebuild the neighbour list if the rebuild criterion asks for it. Returns whether it
     /// was rebuilt (then `nl.wrapped()` lists the grains moved across the y boundary).
     pub fn refresh_neighbors(&mut self) -> Result<bool, NeighborError> {
-        if self.nl.needs_rebuild(&self.sys) {
+        self.refresh_neighbors_given(None)
+    }
+
+    /// [`Self::refresh_neighbors`], with the largest squared displacement since the last
+    /// build when the caller measured it on the current positions
+    /// (`NeighborList::needs_rebuild_given`).
+    pub fn refresh_neighbors_given(
+        &mut self,
+        max_disp2: Option<f64>,
+    ) -> Result<bool, NeighborError> {
+        let due = match max_disp2 {
+            Some(m) => self.nl.needs_rebuild_given(&self.sys, m),
+            None => self.nl.needs_rebuild(&self.sys),
+        };
+        if due {
             self.nl.build(&mut self.sys)?;
             Ok(true)
         } else {

@@ -217,6 +217,16 @@ impl NeighborList {
         })
     }
 
+    /// Squared non-affine displacement of a grain at `a` that was at `b` at the last build,
+    /// `dg` the strain since ([`Self::displacement_reference`]).
+    #[inline(always)]
+    pub fn disp2(a: &[f64; 3], b: &[f64; 3], dg: f64) -> f64 {
+        let dx = a[0] - b[0] - dg * b[1];
+        let dy = a[1] - b[1];
+        let dz = a[2] - b[2];
+        dx * dx + dy * dy + dz * dz
+    }
+
     /// Largest squared non-affine displacement since the last build.
     fn max_disp2(&self, sys: &System) -> f64 {
         let dg = (sys.space.offset - self.ref_offset) / sys.space.l;
@@ -225,14 +235,21 @@ impl NeighborList {
             .map(|(p, r)| {
                 let mut m: f64 = 0.0;
                 for (a, b) in p.iter().zip(r) {
-                    let dx = a[0] - b[0] - dg * b[1];
-                    let dy = a[1] - b[1];
-                    let dz = a[2] - b[2];
-                    m = m.max(dx * dx + dy * dy + dz * dz);
+                    m = m.max(Self::disp2(a, b, dg));
                 }
                 m
             })
             .reduce(|| 0.0, f64::max)
+    }
+
+    /// The positions of the last build and the strain since (for [`Self::disp2`]), for a
+    /// caller that sweeps the positions anyway and measures the displacement on the way
+    /// ([`Self::needs_rebuild_given`]); `None` where the list must be rebuilt in any case.
+    pub fn displacement_reference(&self, sys: &System) -> Option<(&[[f64; 3]], f64)> {
+        (self.built && self.ref_pos.len() == sys.n()).then(|| {
+            let dg = (sys.space.offset - self.ref_offset) / sys.space.l;
+            (&self.ref_pos[..], dg)
+        })
     }
 
     /// Whether the list must be rebuilt before the next force evaluation.
@@ -240,8 +257,18 @@ impl NeighborList {
         if !self.built || self.ref_pos.len() != sys.n() {
             return true;
         }
+        self.needs_rebuild_given(sys, self.max_disp2(sys))
+    }
+
+    /// [`Self::needs_rebuild`] with the largest squared displacement `max_disp2` measured
+    /// by the caller on the current positions against [`Self::displacement_reference`]
+    /// (one sweep fewer per step; the same answer).
+    pub fn needs_rebuild_given(&self, sys: &System, max_disp2: f64) -> bool {
+        if !self.built || self.ref_pos.len() != sys.n() {
+            return true;
+        }
         let dg = ((sys.space.offset - self.ref_offset) / sys.space.l).abs();
-        let m = self.max_disp2(sys).sqrt();
+        let m = max_disp2.sqrt();
         2.0 * m * (1.0 + dg) + dg * self.d_max >= self.skin
     }
 

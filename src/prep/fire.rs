@@ -11,7 +11,8 @@ use crate::md::engine::DashpotVelocity;
 use rayon::prelude::*;
 
 use crate::md::engine::Engine;
-use crate::md::neighbor::NeighborError;
+use crate::md::forces::Detail;
+use crate::md::neighbor::{NeighborError, NeighborList};
 use crate::md::par::{self, CHUNK};
 
 #[derive(Debug, Clone, Copy)]
@@ -139,25 +140,67 @@ fn fire_loop(
     force_tol: f64,
     ke_tol: f64,
     max_steps: u64,
+    progress: impl FnMut(u64, f64),
+) -> Result<FireOutcome, NeighborError> {
+    // FIRE reads the forces alone: no virial or energy is formed (`Detail::Forces`, the
+    // same force bits), and with the dashpot off the pair loop reads no momenta.
+    let detail = std::mem::replace(&mut eng.detail, Detail::Forces);
+    let out = fire_steps(eng, p, force_tol, ke_tol, max_steps, progress);
+    eng.detail = detail;
+    out
+}
+
+/// The FIRE iterations. Each step sweeps the grains three times after the forces: (1) the
+/// largest |F|² and |p|² and P = F·v, (2) p += Δt F with |p|² and |F|², (3) the mixing and
+/// the drift, measuring on the way the displacement the next step's rebuild test needs.
+/// The largest force and grain kinetic energy are those of `Engine::max_force` and
+/// `System::max_grain_ke` exactly (√ and the positive factor 1/2m are monotone, so they
+/// commute with the maximum), and the rebuild test is `NeighborList::needs_rebuild`'s.
+fn fire_steps(
+    eng: &mut Engine,
+    p: &FireParams,
+    force_tol: f64,
+    ke_tol: f64,
+    max_steps: u64,
     mut progress: impl FnMut(u64, f64),
 ) -> Result<FireOutcome, NeighborError> {
     let n = eng.sys.n();
     let m = eng.sys.mass;
+    let inv2m = 0.5 / m;
     eng.sys.zero_momenta();
     let mut dt = p.dt_init;
     let mut alpha = p.alpha0;
     let mut npos = 0u32;
     let mut partials = vec![[0.0; 3]; n.div_ceil(CHUNK)];
+    let mut disp = vec![0.0f64; n.div_ceil(CHUNK)];
     let mut step = 0u64;
     let mut dt_max = p.dt_max;
+    // The largest squared displacement since the last build, measured by the last drift.
+    let mut max_disp2 = None;
     loop {
-        eng.refresh_neighbors()?;
+        eng.refresh_neighbors_given(max_disp2)?;
         if step.is_multiple_of(SOFT_EVERY) {
             dt_max = p.dt_max * soft_contact_scale(eng, p.soft_cap);
         }
         eng.compute_forces(DashpotVelocity::Off);
-        let fmax = eng.max_force();
-        let kmax = eng.sys.max_grain_ke();
+        // (1) Largest |F|², largest |p|², and P = F·v over fixed chunks.
+        par::chunks(&eng.sys.mom)
+            .zip(eng.force.par_chunks(CHUNK))
+            .zip(partials.par_iter_mut())
+            .for_each(|((vc, fc), out)| {
+                let (mut s, mut f2, mut p2) = (0.0, 0.0f64, 0.0f64);
+                for (v, f) in vc.iter().zip(fc) {
+                    s += v[0] * f[0] + v[1] * f[1] + v[2] * f[2];
+                    f2 = f2.max(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+                    p2 = p2.max(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+                }
+                *out = [s, f2, p2];
+            });
+        let (f2, p2) = partials
+            .iter()
+            .fold((0.0f64, 0.0f64), |(a, b), q| (a.max(q[1]), b.max(q[2])));
+        let fmax = f2.sqrt();
+        let kmax = p2 * inv2m;
         if step.is_multiple_of(100) {
             progress(step, fmax);
         }
@@ -179,17 +222,6 @@ fn fire_loop(
                 max_grain_ke: kmax,
             });
         }
-        // P = F·v, over fixed chunks.
-        par::chunks(&eng.sys.mom)
-            .zip(eng.force.par_chunks(CHUNK))
-            .zip(partials.par_iter_mut())
-            .for_each(|((vc, fc), out)| {
-                let mut s = 0.0;
-                for (v, f) in vc.iter().zip(fc) {
-                    s += v[0] * f[0] + v[1] * f[1] + v[2] * f[2];
-                }
-                *out = [s, 0.0, 0.0];
-            });
         let power = chunked_sum(&partials)[0];
         if power > 0.0 {
             npos += 1;
@@ -209,7 +241,8 @@ fn fire_loop(
                 }
             }
         }
-        // p += dt F, then mixing p ← (1−α) p + α |p| F̂ (momenta serve as velocities).
+        // (2) p += dt F, then (3) mixing p ← (1−α) p + α |p| F̂ (momenta serve as
+        // velocities) and the drift.
         let h = dt;
         par::chunks_mut(&mut eng.sys.mom)
             .zip(eng.force.par_chunks(CHUNK))
@@ -233,17 +266,32 @@ fn fire_loop(
             0.0
         };
         let dtm = dt / m;
+        let reference = eng.nl.displacement_reference(&eng.sys);
+        let (ref_pos, dg) = reference.unwrap_or((&[], 0.0));
         par::chunks_mut(&mut eng.sys.mom)
             .zip(eng.sys.pos.par_chunks_mut(CHUNK))
             .zip(eng.force.par_chunks(CHUNK))
-            .for_each(|((vc, rc), fc)| {
+            .zip(disp.par_iter_mut())
+            .enumerate()
+            .for_each(|(ci, (((vc, rc), fc), d))| {
                 for ((v, r), f) in vc.iter_mut().zip(rc.iter_mut()).zip(fc) {
                     for c in 0..3 {
                         v[c] = (1.0 - alpha) * v[c] + mix * f[c];
                         r[c] += dtm * v[c];
                     }
                 }
+                let mut dm: f64 = 0.0;
+                if !ref_pos.is_empty() {
+                    let r0 = &ref_pos[ci * CHUNK..ci * CHUNK + rc.len()];
+                    for (a, b) in rc.iter().zip(r0) {
+                        dm = dm.max(NeighborList::disp2(a, b, dg));
+                    }
+                }
+                *d = dm;
             });
+        max_disp2 = reference
+            .is_some()
+            .then(|| disp.iter().copied().fold(0.0, f64::max));
         step += 1;
     }
 }

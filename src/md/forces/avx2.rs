@@ -136,12 +136,24 @@ struct Acc {
 /// One group of four slots from `s`, of which the first `live` are in use (`ALL4`: 4, as in
 /// every group but a chunk's last, which lets the compiler drop the lane tests).
 ///
+/// `SUMS`: form the virial and the elastic energy (a minimiser reads neither); `FULL` (which
+/// implies `SUMS`): also `W_xz`, `W_yz` and the touching flags. `DAMP`: the prefactor `c`
+/// is not zero. Without it the momenta are not read and the force is `f_el` itself, which
+/// has the bits of `f_el − 0 · v_n` for any finite `v_n`: `0 · v_n` is a zero and
+/// `f_el − (±0) = f_el` for `f_el > 0`, and `+0` for `f_el = +0`.
+///
 /// # Safety
 /// As [`chunk`]; `s + live` ≤ the chunk's slot count, and with `live` < 4 the lanes past it
 /// repeat slot `s`.
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn group<const HERTZ: bool, const FULL: bool, const ALL4: bool>(
+unsafe fn group<
+    const HERTZ: bool,
+    const SUMS: bool,
+    const FULL: bool,
+    const DAMP: bool,
+    const ALL4: bool,
+>(
     a: &ChunkIn<'_>,
     s: usize,
     live: usize,
@@ -181,7 +193,6 @@ unsafe fn group<const HERTZ: bool, const FULL: bool, const ALL4: bool>(
         _mm256_sub_pd(pi, pj)
     };
     let (dx, dy, dz, neg_vimg) = transpose(sep(0), sep(1), sep(2), sep(3));
-    let (ux, uy, uz, _) = transpose(rel(0), rel(1), rel(2), rel(3));
     // `0.5 (d_i + d_j)` per slot; lanes past `live` take slot `s`'s, as they take its pair.
     let dij = if ALL4 {
         _mm256_loadu_pd(a.dij.as_ptr().add(s))
@@ -211,16 +222,6 @@ unsafe fn group<const HERTZ: bool, const FULL: bool, const ALL4: bool>(
     let ny = _mm256_mul_pd(dy, rinv);
     let nz = _mm256_mul_pd(dz, rinv);
     let overlap = _mm256_sub_pd(dij, r);
-    let vx = _mm256_add_pd(
-        _mm256_add_pd(_mm256_mul_pd(ux, inv_m), _mm256_mul_pd(srate, dy)),
-        neg_vimg,
-    );
-    let vy = _mm256_mul_pd(uy, inv_m);
-    let vz = _mm256_mul_pd(uz, inv_m);
-    let vn = _mm256_add_pd(
-        _mm256_add_pd(_mm256_mul_pd(vx, nx), _mm256_mul_pd(vy, ny)),
-        _mm256_mul_pd(vz, nz),
-    );
     let kd = _mm256_mul_pd(k, overlap);
     let (f_el, e_el) = if HERTZ {
         let sq = _mm256_sqrt_pd(overlap);
@@ -237,7 +238,22 @@ unsafe fn group<const HERTZ: bool, const FULL: bool, const ALL4: bool>(
             _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(ecoef, k), overlap), overlap),
         )
     };
-    let fmag = _mm256_sub_pd(f_el, _mm256_mul_pd(c, vn));
+    let fmag = if DAMP {
+        let (ux, uy, uz, _) = transpose(rel(0), rel(1), rel(2), rel(3));
+        let vx = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(ux, inv_m), _mm256_mul_pd(srate, dy)),
+            neg_vimg,
+        );
+        let vy = _mm256_mul_pd(uy, inv_m);
+        let vz = _mm256_mul_pd(uz, inv_m);
+        let vn = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(vx, nx), _mm256_mul_pd(vy, ny)),
+            _mm256_mul_pd(vz, nz),
+        );
+        _mm256_sub_pd(f_el, _mm256_mul_pd(c, vn))
+    } else {
+        f_el
+    };
     let fx = _mm256_and_pd(mask, _mm256_mul_pd(fmag, nx));
     let fy = _mm256_and_pd(mask, _mm256_mul_pd(fmag, ny));
     let fz = _mm256_and_pd(mask, _mm256_mul_pd(fmag, nz));
@@ -253,6 +269,11 @@ unsafe fn group<const HERTZ: bool, const FULL: bool, const ALL4: bool>(
         }
     }
 
+    acc.neg_contacts = _mm256_add_epi64(acc.neg_contacts, _mm256_castpd_si256(mask));
+    acc.maxo = _mm256_max_pd(acc.maxo, _mm256_and_pd(mask, overlap));
+    if !SUMS {
+        return;
+    }
     // Per lane, `[W_xx, W_yy, W_zz, W_xy]` of its pair as one row: each component is then
     // added in slot order, as in the scalar loop, four sums per vector add.
     let (w0, w1, w2, w3) = transpose(
@@ -275,19 +296,22 @@ unsafe fn group<const HERTZ: bool, const FULL: bool, const ALL4: bool>(
             acc.wyz += tyz[l];
         }
     }
-    acc.neg_contacts = _mm256_add_epi64(acc.neg_contacts, _mm256_castpd_si256(mask));
-    acc.maxo = _mm256_max_pd(acc.maxo, _mm256_and_pd(mask, overlap));
 }
 
 /// One chunk's pair forces into `pf` (chunk-relative slots), touching flags into `tf`
-/// when `FULL`, and its partial sums.
+/// when `FULL`, and its partial sums (virial and energy zero without `SUMS`; [`group`]).
 ///
 /// # Safety
 /// The CPU must support AVX2 ([`available`]); slot ids and image codes must be valid for
 /// `pos4`, `mom4` (as the neighbour list guarantees), and `owner`, `dij` must hold this
 /// list's labels and distances for the chunk's `total` slots.
 #[target_feature(enable = "avx2")]
-pub(super) unsafe fn chunk<const HERTZ: bool, const FULL: bool>(
+pub(super) unsafe fn chunk<
+    const HERTZ: bool,
+    const SUMS: bool,
+    const FULL: bool,
+    const DAMP: bool,
+>(
     a: &ChunkIn<'_>,
     pf: &mut [[f64; 3]],
     tf: &mut [bool],
@@ -304,11 +328,11 @@ pub(super) unsafe fn chunk<const HERTZ: bool, const FULL: bool>(
     debug_assert!(total <= a.slots.len() && total <= a.owner.len() && total <= a.dij.len());
     let mut s = 0usize;
     while s + 4 <= total {
-        group::<HERTZ, FULL, true>(a, s, 4, pf, tf, &mut acc);
+        group::<HERTZ, SUMS, FULL, DAMP, true>(a, s, 4, pf, tf, &mut acc);
         s += 4;
     }
     if s < total {
-        group::<HERTZ, FULL, false>(a, s, total - s, pf, tf, &mut acc);
+        group::<HERTZ, SUMS, FULL, DAMP, false>(a, s, total - s, pf, tf, &mut acc);
     }
     let mo = lanes(acc.maxo);
     let w = lanes(acc.w);

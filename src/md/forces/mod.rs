@@ -266,6 +266,10 @@ pub enum Detail {
     /// Without `W_xz`, `W_yz` (returned as NaN, so that a reader that should not be
     /// reading them shows it) and without touching flags.
     Lean,
+    /// Forces, the contact count and the largest overlap only: the whole virial and the
+    /// elastic energy are not formed (NaN). For minimisers (FIRE), which read nothing else
+    /// and spend most of their time in this loop; the forces have the bits of `Full`'s.
+    Forces,
 }
 
 /// Compute contact forces on every grain into `force` and return the pair sums. The
@@ -282,7 +286,7 @@ pub fn compute(
     ws: &mut ForceWorkspace,
     force: &mut [[f64; 3]],
 ) -> PairSums {
-    ff.model.visit(Kernel {
+    let mut sums = ff.model.visit(Kernel {
         ff,
         damp_scale,
         detail,
@@ -292,7 +296,13 @@ pub fn compute(
         nl,
         ws,
         force,
-    })
+    });
+    if detail == Detail::Forces {
+        // Both paths skip or discard them alike, so their results keep the same bits.
+        sums.virial = [f64::NAN; 6];
+        sums.energy = f64::NAN;
+    }
+    sums
 }
 
 /// The arguments of one force evaluation, handed to the monomorphised kernel.
@@ -326,11 +336,22 @@ impl ModelVisitor for Kernel<'_, '_> {
         ws.touch_valid = full;
         #[cfg(target_arch = "x86_64")]
         if let Some((hertz, c)) = simd_law::<N, D>(ff, path, damp_scale) {
-            let run = match (hertz, full) {
-                (false, false) => compute_avx2::<false, false>,
-                (false, true) => compute_avx2::<false, true>,
-                (true, false) => compute_avx2::<true, false>,
-                (true, true) => compute_avx2::<true, true>,
+            // No dashpot (c = 0: none in the model, or switched off) reads no momenta
+            // (`avx2::group`); `Forces` forms no virial or energy.
+            let damp = c != 0.0;
+            let run = match (hertz, detail, damp) {
+                (false, Detail::Full, false) => compute_avx2::<false, true, true, false>,
+                (false, Detail::Full, true) => compute_avx2::<false, true, true, true>,
+                (false, Detail::Lean, false) => compute_avx2::<false, true, false, false>,
+                (false, Detail::Lean, true) => compute_avx2::<false, true, false, true>,
+                (false, Detail::Forces, false) => compute_avx2::<false, false, false, false>,
+                (false, Detail::Forces, true) => compute_avx2::<false, false, false, true>,
+                (true, Detail::Full, false) => compute_avx2::<true, true, true, false>,
+                (true, Detail::Full, true) => compute_avx2::<true, true, true, true>,
+                (true, Detail::Lean, false) => compute_avx2::<true, true, false, false>,
+                (true, Detail::Lean, true) => compute_avx2::<true, true, false, true>,
+                (true, Detail::Forces, false) => compute_avx2::<true, false, false, false>,
+                (true, Detail::Forces, true) => compute_avx2::<true, false, false, true>,
             };
             return run(ff.k, c, sys, dash, nl, ws, force);
         }
@@ -608,7 +629,7 @@ fn sum_partials(ws: &ForceWorkspace) -> PairSums {
 /// [`compute_model`] for the paper's laws with uniform coefficients (`simd_law`), pass 1
 /// on the AVX2 loop; the same bits.
 #[cfg(target_arch = "x86_64")]
-fn compute_avx2<const HERTZ: bool, const FULL: bool>(
+fn compute_avx2<const HERTZ: bool, const SUMS: bool, const FULL: bool, const DAMP: bool>(
     k: f64,
     c: f64,
     sys: &System,
@@ -634,6 +655,7 @@ fn compute_avx2<const HERTZ: bool, const FULL: bool>(
     );
     ws.pos4.resize(n, [0.0; 4]);
     ws.mom4.resize(n, [0.0; 4]);
+    // Without a dashpot the loop reads no momenta, so none are packed (`mom4` is stale).
     ws.pos4
         .par_chunks_mut(CHUNK)
         .zip(ws.mom4.par_chunks_mut(CHUNK))
@@ -644,8 +666,10 @@ fn compute_avx2<const HERTZ: bool, const FULL: bool>(
             for (a, b) in p4.iter_mut().zip(p) {
                 *a = [b[0], b[1], b[2], 0.0];
             }
-            for (a, b) in m4.iter_mut().zip(m) {
-                *a = [b[0], b[1], b[2], 0.0];
+            if DAMP {
+                for (a, b) in m4.iter_mut().zip(m) {
+                    *a = [b[0], b[1], b[2], 0.0];
+                }
             }
         });
     let (pos4, mom4) = (&ws.pos4, &ws.mom4);
@@ -677,7 +701,7 @@ fn compute_avx2<const HERTZ: bool, const FULL: bool>(
             };
             // SAFETY: `simd_law` checked AVX2; the list's slots index the system, and
             // `label_slots` wrote `owner`, `pair_d` and the totals for this list.
-            *part = unsafe { avx2::chunk::<HERTZ, FULL>(&inp, pf, tf) };
+            *part = unsafe { avx2::chunk::<HERTZ, SUMS, FULL, DAMP>(&inp, pf, tf) };
         });
     gather(ws, nl, force, true);
     sum_partials(ws)
