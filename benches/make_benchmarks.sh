@@ -11,7 +11,8 @@
 # Pasted too when present (made by hand, the commands are in BENCHMARKS.md §2):
 #   profile_build.md, profile_build_16000.md, vs_base_build.md (the neighbour build of 64e8f99)
 #   profile_slots.md, profile_slots_16000.md, vs_base_slots.md (the per-build slot data of
-#   7e23ebe), vs_lammps_amd_16000.md, vs_lammps_amd_16000_omp.md, fire_vs_lammps_amd_4000.md,
+#   7e23ebe), vs_lammps_amd_16000.md, vs_lammps_amd_16000_omp.md, vs_lammps_amd_small.md,
+#   fire_vs_lammps_amd_4000.md,
 #   fire_vs_lammps_amd_16000.md (the AMD EPYC reruns; the FIRE ones after e923141)
 # usage: benches/make_benchmarks.sh [--paste-only] BASE_BINARY [PRE_BINARY]
 #   BASE_BINARY: granshear built from 742f740 (before the contact models of issue 9),
@@ -36,7 +37,7 @@ if [[ $paste_only == no ]]; then
     OUT=benches/results/fire_vs_lammps_16000.md benches/fire_vs_lammps.sh
     benches/cache.sh "$head"
 fi
-for name in vs_lammps vs_lammps_16000_rerun vs_lammps_amd_16000 vs_lammps_amd_16000_omp vs_base vs_base_build vs_base_slots profile profile_build profile_build_16000 profile_slots profile_slots_16000 fire_vs_lammps fire_vs_lammps_16000 fire_vs_lammps_amd_4000 fire_vs_lammps_amd_16000 cache; do
+for name in vs_lammps vs_lammps_16000_rerun vs_lammps_amd_16000 vs_lammps_amd_16000_omp vs_lammps_amd_small vs_base vs_base_build vs_base_slots profile profile_build profile_build_16000 profile_slots profile_slots_16000 fire_vs_lammps fire_vs_lammps_16000 fire_vs_lammps_amd_4000 fire_vs_lammps_amd_16000 cache; do
     f=benches/results/$name.md
     [[ -f $f ]] || continue
     awk -v name="$name" -v file="$f" '

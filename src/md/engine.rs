@@ -31,7 +31,7 @@ pub struct Engine {
     /// Image offset at γ = 0 (the tilt the configuration started with).
     pub offset0: f64,
     /// What the next force evaluations compute (`forces::Detail`): full by default; the
-    /// step loop asks for lean evaluations between sample steps.
+    /// step loop asks for lean evaluations between sample steps, FIRE for forces only.
     pub detail: Detail,
     /// Which pair loop the force evaluations may use (`forces::KernelPath`; the same bits
     /// either way).
