@@ -112,7 +112,7 @@ pub fn write_report(dir: &Path, command: &str) -> Result<(), StudyError> {
          this report; `granshear study report` redraws from the JSON). Without options they run the issue's full \
          study: accuracy at N = 1000, ωτ = 1e-3, Δt ∈ {{0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.3, 0.4, 0.5}}, \
          Δ ∈ {{1, 3/2}}, φ ∈ {{0.66, 0.70}}, all four methods, and at the plastic amplitude 8 packings per (Δ, φ) at \
-         Δt = 0.2, two runs at a time (about 95 min on this machine's 2 cores; an interrupted study resumes from \
+         Δt = 0.2, two runs at a time (58 min on the 2-core AMD EPYC VM, 97 on the Xeon; an interrupted study resumes from \
          `accuracy.partial.jsonl` in its folder); stability at N = 256 over the whole (Δ, φ, η) grid with 1e5 \
          steps at rest, two bisections at a time. `--small` is the test suite's version; each section below names the command that \
          produced it.\n\n\
