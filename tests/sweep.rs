@@ -216,6 +216,48 @@ fn killed_sweep_resumes_to_the_uninterrupted_table() {
 }
 
 /// Shear atom-steps of the runs not done, from the manifest.
+/// The kill window `killed_sweep_resumes_to_the_uninterrupted_table` hits only now and then:
+/// a run's `done.json` written, its `done` line not yet. The next pool appends the line,
+/// marked `recovered`, once.
+#[test]
+fn a_finish_line_lost_to_a_kill_is_recovered_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("s");
+    local(&dir, "2", "1");
+    let log = std::fs::read_to_string(dir.join("events.log")).unwrap();
+    let lost = log
+        .lines()
+        .rfind(|l| l.starts_with("done "))
+        .unwrap()
+        .to_string();
+    let id = lost.split_whitespace().nth(1).unwrap().to_string();
+    let kept: String = log
+        .lines()
+        .filter(|l| *l != lost)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(dir.join("events.log"), kept).unwrap();
+    for _ in 0..2 {
+        local(&dir, "2", "1");
+        let ev = std::fs::read_to_string(dir.join("events.log")).unwrap();
+        let mine: Vec<&str> = ev
+            .lines()
+            .filter(|l| l.split_whitespace().nth(1) == Some(id.as_str()))
+            .collect();
+        assert_eq!(mine.len(), 2, "{id}: {mine:?}");
+        assert!(mine[0].starts_with("start "), "{mine:?}");
+        assert!(
+            mine[1].starts_with(&format!("done {id} pid=")) && mine[1].ends_with(" recovered"),
+            "{mine:?}"
+        );
+        assert_eq!(
+            ev.lines().filter(|l| l.ends_with(" recovered")).count(),
+            1,
+            "{ev}"
+        );
+    }
+}
+
 fn remaining_atom_steps(dir: &Path) -> f64 {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();

@@ -13,7 +13,9 @@
 //!   Slurm task), `done.json` (finished; provenance), `failed.json` (the engine stopped the
 //!   run; its reason). Done wins over failed wins over running; a running marker whose
 //!   process is gone means *interrupted*.
-//! - `events.log`: one appended line per attempt start and per finish (audit trail).
+//! - `events.log`: one appended line per attempt start and per finish (audit trail; a finish
+//!   line lost to a kill after the marker was written is appended, marked `recovered`, by
+//!   the next local pool).
 //! - `table.csv`: the collected run table, `timings.csv`, `failed.csv` (from [`collect`]).
 //! - `slurm/array-E.sbatch`, `slurm/array-E.json`, `slurm/logs/`: emitted job arrays.
 //!
@@ -909,6 +911,38 @@ fn log_event(dir: &Path, line: &str) -> Result<(), SweepError> {
         .map_err(io_err(&p))
 }
 
+/// Complete the audit trail after a kill: a run's marker (`done.json`, `failed.json`) is
+/// written before its finish line, so a kill between the two leaves a finished run whose
+/// last event is its start. The marker is the truth; the missing line is appended here,
+/// marked `recovered`, by the pool that holds the folder's lock (so no worker is writing).
+fn reconcile_events(dir: &Path, m: &Manifest) -> Result<(), SweepError> {
+    let log = fs::read_to_string(dir.join("events.log")).unwrap_or_default();
+    let mut last: std::collections::HashMap<&str, &str> = std::collections::HashMap::new();
+    for line in log.lines() {
+        let mut it = line.split_whitespace();
+        if let (Some(kind), Some(id)) = (it.next(), it.next()) {
+            last.insert(id, kind);
+        }
+    }
+    for r in &m.runs {
+        let kind = match run_state(dir, &r.id) {
+            RunState::Done => "done",
+            RunState::Failed { .. } => "failed",
+            _ => continue,
+        };
+        if last.get(r.id.as_str()) == Some(&"start") {
+            let marker = run_dir(dir, &r.id).join(format!("{kind}.json"));
+            let pid = fs::read_to_string(&marker)
+                .ok()
+                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                .and_then(|v| v["attempt"]["pid"].as_u64())
+                .map_or_else(|| "?".to_string(), |p| p.to_string());
+            log_event(dir, &format!("{kind} {} pid={pid} recovered", r.id))?;
+        }
+    }
+    Ok(())
+}
+
 /// What one attempt ended as.
 #[derive(Debug, Clone)]
 pub enum Outcome {
@@ -1175,6 +1209,7 @@ pub fn run_pool(
     on_event: OnEvent<'_>,
 ) -> Result<Vec<(String, Outcome)>, SweepError> {
     let _lock = FolderLock::take(dir)?;
+    reconcile_events(dir, m)?;
     let info = dir.join("pool.json");
     write_string_atomic(
         &info,
