@@ -931,11 +931,17 @@ fn reconcile_events(dir: &Path, m: &Manifest) -> Result<(), SweepError> {
             _ => continue,
         };
         if last.get(r.id.as_str()) == Some(&"start") {
-            let marker = run_dir(dir, &r.id).join(format!("{kind}.json"));
-            let pid = fs::read_to_string(&marker)
+            let text = fs::read_to_string(run_dir(dir, &r.id).join(format!("{kind}.json")));
+            let pid = text
                 .ok()
-                .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-                .and_then(|v| v["attempt"]["pid"].as_u64())
+                .and_then(|t| match kind {
+                    "done" => serde_json::from_str::<DoneMarker>(&t)
+                        .ok()
+                        .map(|m| m.attempt.pid),
+                    _ => serde_json::from_str::<FailedMarker>(&t)
+                        .ok()
+                        .map(|m| m.attempt.pid),
+                })
                 .map_or_else(|| "?".to_string(), |p| p.to_string());
             log_event(dir, &format!("{kind} {} pid={pid} recovered", r.id))?;
         }

@@ -339,19 +339,10 @@ impl ModelVisitor for Kernel<'_, '_> {
             // No dashpot (c = 0: none in the model, or switched off) reads no momenta
             // (`avx2::group`); `Forces` forms no virial or energy.
             let damp = c != 0.0;
-            let run = match (hertz, detail, damp) {
-                (false, Detail::Full, false) => compute_avx2::<false, true, true, false>,
-                (false, Detail::Full, true) => compute_avx2::<false, true, true, true>,
-                (false, Detail::Lean, false) => compute_avx2::<false, true, false, false>,
-                (false, Detail::Lean, true) => compute_avx2::<false, true, false, true>,
-                (false, Detail::Forces, false) => compute_avx2::<false, false, false, false>,
-                (false, Detail::Forces, true) => compute_avx2::<false, false, false, true>,
-                (true, Detail::Full, false) => compute_avx2::<true, true, true, false>,
-                (true, Detail::Full, true) => compute_avx2::<true, true, true, true>,
-                (true, Detail::Lean, false) => compute_avx2::<true, true, false, false>,
-                (true, Detail::Lean, true) => compute_avx2::<true, true, false, true>,
-                (true, Detail::Forces, false) => compute_avx2::<true, false, false, false>,
-                (true, Detail::Forces, true) => compute_avx2::<true, false, false, true>,
+            let run = if hertz {
+                avx2_variant::<true>(detail, damp)
+            } else {
+                avx2_variant::<false>(detail, damp)
             };
             return run(ff.k, c, sys, dash, nl, ws, force);
         }
@@ -624,6 +615,32 @@ fn sum_partials(ws: &ForceWorkspace) -> PairSums {
         total.add(p);
     }
     total
+}
+
+/// One [`compute_avx2`] instantiation: what `detail` forms (`SUMS`, `FULL`) and whether
+/// the dashpot is read (`DAMP`).
+#[cfg(target_arch = "x86_64")]
+type Avx2Fn = fn(
+    f64,
+    f64,
+    &System,
+    Dashpot<'_>,
+    &NeighborList,
+    &mut ForceWorkspace,
+    &mut [[f64; 3]],
+) -> PairSums;
+
+/// The [`compute_avx2`] of one law for `detail` and `damp` (a non-zero dashpot prefactor).
+#[cfg(target_arch = "x86_64")]
+fn avx2_variant<const HERTZ: bool>(detail: Detail, damp: bool) -> Avx2Fn {
+    match (detail, damp) {
+        (Detail::Full, false) => compute_avx2::<HERTZ, true, true, false>,
+        (Detail::Full, true) => compute_avx2::<HERTZ, true, true, true>,
+        (Detail::Lean, false) => compute_avx2::<HERTZ, true, false, false>,
+        (Detail::Lean, true) => compute_avx2::<HERTZ, true, false, true>,
+        (Detail::Forces, false) => compute_avx2::<HERTZ, false, false, false>,
+        (Detail::Forces, true) => compute_avx2::<HERTZ, false, false, true>,
+    }
 }
 
 /// [`compute_model`] for the paper's laws with uniform coefficients (`simd_law`), pass 1
