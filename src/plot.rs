@@ -49,6 +49,11 @@ pub enum Style {
     LinePoints,
     /// Dashed-looking thin line (drawn thinner and lighter), for guides such as power laws.
     Guide,
+    /// Open circles: points that carry less weight than the filled ones of the same colour
+    /// (a difference below its own standard error, say).
+    Hollow,
+    /// A large black ring around each point, to single out a choice (the paper's Δt).
+    Ring,
 }
 
 #[derive(Debug, Clone)]
@@ -60,6 +65,8 @@ pub struct Series {
     pub y_err: Option<Vec<f64>>,
     /// Palette index; `None` picks by position in the panel.
     pub color: Option<usize>,
+    /// Optional text beside each point (same length as `points`; empty strings draw nothing).
+    pub point_labels: Option<Vec<String>>,
 }
 
 impl Series {
@@ -70,6 +77,7 @@ impl Series {
             style,
             y_err: None,
             color: None,
+            point_labels: None,
         }
     }
     pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
@@ -83,6 +91,10 @@ impl Series {
     }
     pub fn with_errors(mut self, y_err: Vec<f64>) -> Self {
         self.y_err = Some(y_err);
+        self
+    }
+    pub fn with_point_labels(mut self, labels: Vec<String>) -> Self {
+        self.point_labels = Some(labels);
         self
     }
     pub fn with_color(mut self, c: usize) -> Self {
@@ -147,7 +159,7 @@ impl Panel {
 /// `ab_glyph` backend used now draws `J` and `j` whole.)
 pub const FONT: &str = "sans-serif";
 
-const PALETTE: [RGBColor; 8] = [
+const PALETTE: [RGBColor; 9] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -156,7 +168,12 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(23, 190, 207),
+    RGBColor(110, 110, 110),
 ];
+
+/// Palette index of the neutral grey, for legend entries that explain a marker rather than
+/// name a series.
+pub const GREY: usize = 8;
 
 pub fn palette(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
@@ -224,6 +241,7 @@ fn draw_panel<DB, XR, YR>(
     xr: XR,
     yr: YR,
     (xspan, yspan): (f64, f64),
+    y_floor: f64,
 ) -> Result<(), String>
 where
     DB: DrawingBackend,
@@ -251,22 +269,58 @@ where
         .draw()
         .map_err(|e| e.to_string())?;
     let mut any_label = false;
+    let font = (FONT, 11).into_font().color(&BLACK.mix(0.8));
     for (k, s) in panel.series.iter().enumerate() {
         let color = palette(s.color.unwrap_or(k));
+        let shown = |x: f64, y: f64| {
+            x.is_finite() && y.is_finite() && (!panel.x_log || x > 0.0) && (!panel.y_log || y > 0.0)
+        };
         let pts: Vec<(f64, f64)> = s
             .points
             .iter()
             .copied()
-            .filter(|(x, y)| {
-                x.is_finite()
-                    && y.is_finite()
-                    && (!panel.x_log || *x > 0.0)
-                    && (!panel.y_log || *y > 0.0)
-            })
+            .filter(|&(x, y)| shown(x, y))
             .collect();
         let label = s.label.clone();
         let legend_color = color;
+        if let Some(err) = &s.y_err {
+            if matches!(s.style, Style::Points | Style::Hollow) {
+                for (i, &(x, y)) in s.points.iter().enumerate() {
+                    let e = err.get(i).copied().unwrap_or(0.0);
+                    // A bar reaching below zero on a log axis ends at the axis.
+                    let lo = if panel.y_log {
+                        (y - e).max(y_floor).max(y * 1e-6)
+                    } else {
+                        y - e
+                    };
+                    if shown(x, y) && e.is_finite() {
+                        chart
+                            .draw_series(std::iter::once(PathElement::new(
+                                vec![(x, lo), (x, y + e)],
+                                ShapeStyle::from(&color).stroke_width(1),
+                            )))
+                            .map_err(|e| e.to_string())?;
+                    }
+                }
+            }
+        }
         match s.style {
+            Style::Guide if s.color.is_some() => {
+                // A guide that belongs to a coloured series (a bound beside its measurement):
+                // dashed, in that colour.
+                let style = ShapeStyle::from(&color).stroke_width(1);
+                let ann = chart
+                    .draw_series(DashedLineSeries::new(pts.clone(), 6, 4, style))
+                    .map_err(|e| e.to_string())?;
+                if !label.is_empty() {
+                    any_label = true;
+                    ann.label(label.clone()).legend(move |(x, y)| {
+                        EmptyElement::at((x, y))
+                            + PathElement::new(vec![(0, 0), (7, 0)], style)
+                            + PathElement::new(vec![(11, 0), (18, 0)], style)
+                    });
+                }
+            }
             Style::Line | Style::LinePoints | Style::Guide => {
                 let style = if s.style == Style::Guide {
                     ShapeStyle::from(&BLACK.mix(0.6)).stroke_width(1)
@@ -296,36 +350,38 @@ where
                         .map_err(|e| e.to_string())?;
                 }
             }
-            Style::Points => {
-                if let Some(err) = &s.y_err {
-                    for (i, &(x, y)) in s.points.iter().enumerate() {
-                        let e = err.get(i).copied().unwrap_or(0.0);
-                        let lo = if panel.y_log {
-                            (y - e).max(y * 1e-3)
-                        } else {
-                            y - e
-                        };
-                        if x.is_finite()
-                            && y.is_finite()
-                            && (!panel.x_log || x > 0.0)
-                            && (!panel.y_log || y > 0.0)
-                        {
-                            chart
-                                .draw_series(std::iter::once(PathElement::new(
-                                    vec![(x, lo), (x, y + e)],
-                                    ShapeStyle::from(&color).stroke_width(1),
-                                )))
-                                .map_err(|e| e.to_string())?;
-                        }
-                    }
-                }
+            Style::Points | Style::Hollow | Style::Ring => {
+                let shape = |p: (f64, f64)| match s.style {
+                    Style::Points => Circle::new(p, 3, color.filled()),
+                    Style::Hollow => Circle::new(p, 4, ShapeStyle::from(&color).stroke_width(2)),
+                    _ => Circle::new(p, 8, ShapeStyle::from(&BLACK).stroke_width(2)),
+                };
                 let ann = chart
-                    .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
+                    .draw_series(pts.iter().map(|&p| shape(p)))
                     .map_err(|e| e.to_string())?;
                 if !label.is_empty() {
                     any_label = true;
-                    ann.label(label)
-                        .legend(move |(x, y)| Circle::new((x + 9, y), 3, legend_color.filled()));
+                    let style = s.style;
+                    ann.label(label).legend(move |(x, y)| match style {
+                        Style::Points => Circle::new((x + 9, y), 3, legend_color.filled()),
+                        Style::Hollow => Circle::new(
+                            (x + 9, y),
+                            4,
+                            ShapeStyle::from(&legend_color).stroke_width(2),
+                        ),
+                        _ => Circle::new((x + 9, y), 6, ShapeStyle::from(&BLACK).stroke_width(2)),
+                    });
+                }
+            }
+        }
+        if let Some(texts) = &s.point_labels {
+            for (&(x, y), t) in s.points.iter().zip(texts) {
+                if !t.is_empty() && shown(x, y) {
+                    chart
+                        .draw_series(std::iter::once(
+                            EmptyElement::at((x, y)) + Text::new(t.clone(), (6, -14), font.clone()),
+                        ))
+                        .map_err(|e| e.to_string())?;
                 }
             }
         }
@@ -351,7 +407,7 @@ fn legend_width(panel: &Panel) -> u32 {
         .map(|s| s.label.chars().count())
         .max()
         .unwrap_or(0) as u32;
-    (40 + 8 * longest).clamp(80, 400)
+    (36 + 7 * longest).clamp(80, 400)
 }
 
 /// The legend of `panel` as a column of entries (marker or line, then the label) in `area`.
@@ -370,6 +426,27 @@ fn draw_legend<DB: DrawingBackend>(
             Style::Points => area
                 .draw(&Circle::new((14, y), 3, color.filled()))
                 .map_err(|e| e.to_string())?,
+            Style::Hollow => area
+                .draw(&Circle::new(
+                    (14, y),
+                    4,
+                    ShapeStyle::from(&color).stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?,
+            Style::Ring => area
+                .draw(&Circle::new(
+                    (14, y),
+                    6,
+                    ShapeStyle::from(&BLACK).stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?,
+            Style::Guide if s.color.is_some() => {
+                let style = ShapeStyle::from(&color).stroke_width(1);
+                for x in [4, 13, 22] {
+                    area.draw(&PathElement::new(vec![(x, y), (x + 5, y)], style))
+                        .map_err(|e| e.to_string())?;
+                }
+            }
             Style::Guide => area
                 .draw(&PathElement::new(
                     vec![(4, y), (24, y)],
@@ -503,15 +580,16 @@ fn draw_into(
                 if panel.y_log { 0.0 } else { y1 - y0 },
             );
             let r = match (panel.x_log, panel.y_log) {
-                (false, false) => draw_panel(area, panel, x0..x1, y0..y1, spans),
-                (true, false) => draw_panel(area, panel, (x0..x1).log_scale(), y0..y1, spans),
-                (false, true) => draw_panel(area, panel, x0..x1, (y0..y1).log_scale(), spans),
+                (false, false) => draw_panel(area, panel, x0..x1, y0..y1, spans, y0),
+                (true, false) => draw_panel(area, panel, (x0..x1).log_scale(), y0..y1, spans, y0),
+                (false, true) => draw_panel(area, panel, x0..x1, (y0..y1).log_scale(), spans, y0),
                 (true, true) => draw_panel(
                     area,
                     panel,
                     (x0..x1).log_scale(),
                     (y0..y1).log_scale(),
                     spans,
+                    y0,
                 ),
             };
             r?;
@@ -554,9 +632,23 @@ mod tests {
                 .log_x()
                 .log_y()
                 .with(Series::points("b", pts.clone()).with_errors(vec![1e-3; pts.len()]))
-                .with(Series::guide("x^-3/2", pts)),
+                .with(Series::guide("x^-3/2", pts.clone())),
+            // Every marker style, point labels, a coloured (dashed) guide and an outside
+            // legend with entries that draw nothing on the axes.
+            Panel::new("styles", "x", "y")
+                .log_x()
+                .log_y()
+                .legend_outside()
+                .with(
+                    Series::new("hollow", pts[..5].to_vec(), Style::Hollow)
+                        .with_point_labels(vec!["a".into(); 5])
+                        .with_errors(vec![10.0; 5]),
+                )
+                .with(Series::new("ring", pts[..1].to_vec(), Style::Ring))
+                .with(Series::guide("bound", pts[5..].to_vec()).with_color(1))
+                .with(Series::guide("legend only", vec![]).with_color(GREY)),
         ];
-        write_figure(&p, &panels, 2, (400, 300)).unwrap();
+        write_figure(&p, &panels, 3, (400, 300)).unwrap();
         let bytes = std::fs::read(&p).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
         assert!(!partial_path(&p).exists());

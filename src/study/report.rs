@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::{method_name, AccuracyResult, StabilityResult, StudyError, LAMMPS, METHODS};
-use crate::plot::{write_figure, Panel, Series, Style};
+use crate::plot::{write_figure, Panel, Series, Style, GREY};
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> StudyError + '_ {
     move |source| StudyError::Io {
@@ -192,6 +192,25 @@ fn kept_results<T: serde::de::DeserializeOwned>(dir: &Path, file: &str) -> Vec<(
         .collect();
     v.sort_by(|x, y| x.0.cmp(&y.0));
     v
+}
+
+/// The CPU a study ran on, short (`Xeon`, `AMD EPYC`), from its provenance line
+/// (`…; CPU Intel(R) Xeon(R) Processor; …`); `unrecorded` when the line names none.
+fn cpu_of(provenance: &str) -> String {
+    let Some(cpu) = provenance
+        .split(';')
+        .find_map(|part| part.trim().strip_prefix("CPU "))
+    else {
+        return "unrecorded".into();
+    };
+    if cpu.contains("Xeon") {
+        "Xeon".into()
+    } else {
+        cpu.replace("(R)", "")
+            .replace("Processor", "")
+            .trim()
+            .to_string()
+    }
 }
 
 /// Whether a kept study's plastic runs are comparable with this one's: the same grains,
@@ -523,7 +542,7 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
                     .filter(|p| p.method == "sllod" && (p.dt - 0.2).abs() < 1e-12)
                     .map(|p| (p.wall_per_cycle, err(p)))
                     .collect();
-                pan.push(Series::points("paper: sllod, dt = 0.2", paper).with_color(names.len()));
+                pan.push(Series::new("paper: sllod, dt = 0.2", paper, Style::Ring));
                 let (lo, hi) = here
                     .iter()
                     .map(|p| err(p))
@@ -737,7 +756,11 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
         (&p.method, p.delta, p.phi, p.dt) == (&q.method, q.delta, q.phi, q.dt)
     };
     let mut extra = String::new();
-    let mut charted: Vec<super::PlasticPoint> = a.plastic.clone();
+    // Charted points with the study each came from (0: this one, k: the k-th of `sources`),
+    // so that only points of one study (one machine, one load) are joined by a line.
+    let mut charted: Vec<(super::PlasticPoint, usize)> =
+        a.plastic.iter().map(|p| (p.clone(), 0)).collect();
+    let mut sources: Vec<(String, String)> = vec![(String::new(), cpu_of(&a.provenance))];
     // A kept point is listed when this study lacks its (method, Δt) or has it over fewer
     // packings; a kept reference when it is over more packings than this one's (the
     // 8-packing means are good only to their 2–5 % standard error, docs/accuracy/plastic_24).
@@ -766,12 +789,19 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
                 plastic_row(p),
                 if same { "this study's" } else { "its own" }
             );
-            if same && !charted.iter().any(|q| same_run(p, q)) {
-                charted.push(p.clone());
+            if same && !charted.iter().any(|(q, _)| same_run(p, q)) {
+                let src = match sources.iter().position(|(n, _)| n == name) {
+                    Some(i) => i,
+                    None => {
+                        sources.push((name.clone(), cpu_of(&k.provenance)));
+                        sources.len() - 1
+                    }
+                };
+                charted.push((p.clone(), src));
             }
         }
     }
-    charted.sort_by(|x, y| x.dt.total_cmp(&y.dt));
+    charted.sort_by(|x, y| x.0.dt.total_cmp(&y.0.dt));
     if !extra.is_empty() {
         let _ = writeln!(
             md,
@@ -815,6 +845,29 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
         }
     }
     let _ = writeln!(md, "\n![plastic amplitude](figures/plastic.png)\n");
+    let _ = writeln!(
+        md,
+        "Each point is a (method, Δt), labelled with its Δt; a filled circle is an error above its \
+         floor (the combined standard error of the two means, in the tables above), an open one an \
+         error below it (no measured difference). The ring marks the paper's choice (`sllod`, \
+         Δt = 0.2). Lines join only the points of one study: wall times from different machines \
+         and loads do not share one time axis, and a Δt marked * comes from a kept study timed on \
+         another CPU than this study's {} ({}).\n",
+        sources[0].1,
+        {
+            let mut other: Vec<String> = sources[1..]
+                .iter()
+                .filter(|(_, cpu)| *cpu != sources[0].1)
+                .map(|(name, cpu)| format!("[{name}/]({name}/README.md) on the {cpu}"))
+                .collect();
+            other.dedup();
+            if other.is_empty() {
+                "none here".to_string()
+            } else {
+                other.join(", ")
+            }
+        }
+    );
     let names = method_names(a);
     let mut panels = Vec::new();
     // One row per (Δ, φ) that has plastic runs (`--plastic-phi/--plastic-delta` may pick a few).
@@ -834,41 +887,85 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
                 format!("|<{name}> - <{name}>_ref| / <{name}>_ref"),
             )
             .log_x()
-            .log_y();
-            let here: Vec<&super::PlasticPoint> = charted
+            .log_y()
+            .legend_outside();
+            let here: Vec<&(super::PlasticPoint, usize)> = charted
                 .iter()
-                .filter(|p| p.delta == delta && p.phi == phi && p.err[q] > 0.0 && p.err[q] < 0.5)
+                .filter(|(p, _)| {
+                    p.delta == delta && p.phi == phi && p.err[q] > 0.0 && p.err[q] < 0.5
+                })
                 .collect();
             for (k, m) in names.iter().enumerate() {
-                let ps: Vec<_> = here.iter().filter(|p| p.method == *m).collect();
-                pan.push(
-                    Series::new(
-                        *m,
-                        ps.iter().map(|p| (p.wall_per_cycle, p.err[q])).collect(),
-                        Style::LinePoints,
-                    )
-                    .with_color(k),
-                );
-                pan.push(
-                    Series::new(
-                        if k == 0 { "floor (combined s.e.)" } else { "" },
-                        ps.iter().map(|p| (p.wall_per_cycle, p.floor[q])).collect(),
-                        Style::Points,
-                    )
-                    .with_color(k),
-                );
+                let mut labelled = false;
+                for src in 0..sources.len() {
+                    let ps: Vec<&super::PlasticPoint> = here
+                        .iter()
+                        .filter(|(p, s)| p.method == *m && *s == src)
+                        .map(|(p, _)| p)
+                        .collect();
+                    if ps.is_empty() {
+                        continue;
+                    }
+                    let elsewhere = sources[src].1 != sources[0].1;
+                    if !labelled {
+                        // The legend entry, whether the method's points are filled or open.
+                        pan.push(Series::points(*m, vec![]).with_color(k));
+                        labelled = true;
+                    }
+                    if ps.len() > 1 {
+                        pan.push(
+                            Series::line(
+                                "",
+                                ps.iter().map(|p| (p.wall_per_cycle, p.err[q])).collect(),
+                            )
+                            .with_color(k),
+                        );
+                    }
+                    for (resolved, style) in [(true, Style::Points), (false, Style::Hollow)] {
+                        let sel: Vec<&&super::PlasticPoint> = ps
+                            .iter()
+                            .filter(|p| (p.err[q] >= p.floor[q]) == resolved)
+                            .collect();
+                        if sel.is_empty() {
+                            continue;
+                        }
+                        pan.push(
+                            Series::new(
+                                "",
+                                sel.iter().map(|p| (p.wall_per_cycle, p.err[q])).collect(),
+                                style,
+                            )
+                            .with_point_labels(
+                                sel.iter()
+                                    .map(|p| {
+                                        format!("{}{}", p.dt, if elsewhere { "*" } else { "" })
+                                    })
+                                    .collect(),
+                            )
+                            .with_color(k),
+                        );
+                    }
+                }
             }
+            let paper: Vec<(f64, f64)> = here
+                .iter()
+                .filter(|(p, s)| *s == 0 && p.method == "sllod" && (p.dt - 0.2).abs() < 1e-12)
+                .map(|(p, _)| (p.wall_per_cycle, p.err[q]))
+                .collect();
+            pan.push(Series::new("paper: sllod, dt = 0.2", paper, Style::Ring));
+            pan.push(Series::new("open: below its floor", vec![], Style::Hollow).with_color(GREY));
             let vals: Vec<f64> = here
                 .iter()
-                .flat_map(|p| [p.err[q], p.floor[q]])
+                .flat_map(|(p, _)| [p.err[q], p.err[q] + p.floor[q]])
                 .filter(|x| *x > 0.0 && x.is_finite())
                 .collect();
             if !vals.is_empty() {
                 let lo = vals.iter().cloned().fold(f64::INFINITY, f64::min);
                 let hi = vals.iter().cloned().fold(0.0, f64::max);
+                // Whole decades; the top one leaves room for the Δt labels above the points.
                 pan.y_range = Some((
                     10f64.powf(lo.log10().floor()) * 0.999_999,
-                    10f64.powf(hi.log10().ceil() + 2.0) * 1.000_001,
+                    10f64.powf((hi * 1.5).log10().ceil()) * 1.000_001,
                 ));
             }
             panels.push(pan);
@@ -878,7 +975,7 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
         &dir.join("figures").join("plastic.png"),
         &panels,
         3,
-        (560, 420),
+        (660, 420),
     )?;
     Ok(())
 }
@@ -969,81 +1066,73 @@ fn stability_section(dir: &Path, s: &StabilityResult, md: &mut String) -> Result
     if c.etas.len() == 1 {
         return stability_by_phi(dir, s);
     }
+    // One panel per (Δ, method), rows by Δ: the φ lines of one law share a panel, each with
+    // its bound dashed in its colour, so that a measured limit is read against its own bound.
     let mut panels = Vec::new();
-    for (k, m) in METHODS.iter().enumerate() {
-        let mut pan = Panel::new(
-            format!("{}: largest stable dt (stable below)", method_name(*m)),
-            "eta [sqrt(m k) d0^((Delta-1)/2)]",
-            "dt [tau]",
-        )
-        .log_x()
-        .log_y();
-        let mut col = 0;
-        for &delta in &c.laws {
-            for &phi in &c.phis {
-                let ps: Vec<_> = s
+    let lo = s
+        .points
+        .iter()
+        .flat_map(|p| [p.dt_stable, p.dt_bound, p.dt_completes])
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .fold(1.0, f64::min);
+    let hi = s
+        .points
+        .iter()
+        .flat_map(|p| [p.dt_unstable, p.dt_bound, p.dt_completes])
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max);
+    for &delta in &c.laws {
+        for m in METHODS {
+            let mut pan = Panel::new(
+                format!("{}, Delta = {delta}: largest stable dt", method_name(m)),
+                "eta [sqrt(m k) d0^((Delta-1)/2)]",
+                "dt [tau]",
+            )
+            .log_x()
+            .log_y()
+            .legend_outside();
+            for (col, &phi) in c.phis.iter().enumerate() {
+                let mut ps: Vec<_> = s
                     .points
                     .iter()
-                    .filter(|p| p.method == method_name(*m) && p.delta == delta && p.phi == phi)
+                    .filter(|p| p.method == method_name(m) && p.delta == delta && p.phi == phi)
                     .collect();
+                ps.sort_by(|a, b| a.eta.total_cmp(&b.eta));
                 pan.push(
                     Series::new(
-                        format!("measured D={delta} phi={phi}"),
+                        format!("phi = {phi}, at rest"),
                         ps.iter().map(|p| (p.eta, p.dt_stable)).collect(),
                         Style::LinePoints,
                     )
                     .with_color(col),
                 );
-                pan.push(Series::guide(
-                    if col == 0 { "bound" } else { "" },
-                    ps.iter().map(|p| (p.eta, p.dt_bound)).collect(),
-                ));
+                pan.push(
+                    Series::guide("", ps.iter().map(|p| (p.eta, p.dt_bound)).collect())
+                        .with_color(col),
+                );
                 let sh: Vec<(f64, f64)> = ps
                     .iter()
                     .filter(|p| p.dt_completes.is_finite())
                     .map(|p| (p.eta, p.dt_completes))
                     .collect();
-                if !sh.is_empty() {
-                    pan.push(
-                        Series::new(
-                            if col == 0 {
-                                "sheared run completes (colour as measured)"
-                            } else {
-                                ""
-                            },
-                            sh,
-                            Style::Points,
-                        )
-                        .with_color(col),
-                    );
-                }
-                col += 1;
+                pan.push(Series::new("", sh, Style::Hollow).with_color(col));
             }
+            pan.push(Series::guide("bound (its colour)", vec![]).with_color(GREY));
+            pan.push(Series::new("sheared run completes", vec![], Style::Hollow).with_color(GREY));
+            if hi > 0.0 {
+                pan.y_range = Some((
+                    10f64.powf(lo.log10().floor()) * 0.999_999,
+                    10f64.powf(hi.log10().ceil()) * 1.000_001,
+                ));
+            }
+            panels.push(pan);
         }
-        let _ = k;
-        // Headroom above the data for the legend.
-        let lo = s
-            .points
-            .iter()
-            .map(|p| p.dt_stable.min(p.dt_bound))
-            .fold(1.0, f64::min);
-        let hi = s
-            .points
-            .iter()
-            .map(|p| p.dt_unstable.max(p.dt_bound))
-            .fold(0.0, f64::max);
-        // Three decades of headroom: the legend (upper right) sits there.
-        pan.y_range = Some((
-            10f64.powf(lo.log10().floor()) * 0.999_999,
-            10f64.powf(hi.log10().ceil() + 3.0) * 1.000_001,
-        ));
-        panels.push(pan);
     }
     write_figure(
         &dir.join("figures").join("stability.png"),
         &panels,
         3,
-        (560, 460),
+        (640, 420),
     )?;
     Ok(())
 }
@@ -1446,4 +1535,23 @@ fn cost_section(
         (640, 460),
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cpu_of;
+
+    #[test]
+    fn the_cpu_is_read_from_a_provenance_line() {
+        let line = |cpu: &str| {
+            format!("granshear 0.1.0 (commit 5908af085593), rustc-built release profile; CPU {cpu}; 2 rayon threads")
+        };
+        assert_eq!(cpu_of(&line("Intel(R) Xeon(R) Processor")), "Xeon");
+        assert_eq!(cpu_of(&line("AMD EPYC")), "AMD EPYC");
+        assert_eq!(
+            cpu_of(&line("AMD EPYC 7763 64-Core Processor")),
+            "AMD EPYC 7763 64-Core"
+        );
+        assert_eq!(cpu_of("granshear 0.1.0; 2 rayon threads"), "unrecorded");
+    }
 }
