@@ -204,6 +204,10 @@ done
         if (k == "big_gs_lammps_t1") return "gamma0 = 1: granshear lammps integrator, 1 thread"
         return k
     }
+    # a / b to two decimals, or "– (not in this run)" when either code was not run.
+    function ratio(a, b) {
+        return (a + 0 > 0 && b + 0 > 0) ? sprintf("%.2f", a / b) : "– (not in this run)"
+    }
     function median(s,   a, m, i, j, t) {
         m = split(s, a, " ")
         for (i = 1; i <= m; i++) for (j = i + 1; j <= m; j++) if (a[j] + 0 < a[i] + 0) { t = a[i]; a[i] = a[j]; a[j] = t }
@@ -252,7 +256,7 @@ done
             best = med[n, "granular_np2"] + 0; bk = "pair granular, 2 ranks"
             if (med[n, "granhooke_np2"] > best) { best = med[n, "granhooke_np2"]; bk = "gran/hooke, 2 ranks" }
             if (med[n, "granhooke_omp2"] > best) { best = med[n, "granhooke_omp2"]; bk = "gran/hooke/omp, 1 rank x 2 threads" }
-            printf "\n**Targets at N = %d (lean LAMMPS):** 1 thread / pair granular 1 rank = %.2f (target ≥ 5); 1 thread / gran/hooke 1 rank = %.2f (target ≥ 3); 2 threads / best LAMMPS on 2 (%s) = %.2f (target ≥ 3); Hertz 1 thread / pair granular hertz 1 rank = %.2f (target ≥ 5); lammps integrator / sllod (1 thread) = %.2f (target ≥ 0.87); granshear 2-thread scaling %.2f, LAMMPS pair granular 2-rank scaling %.2f, gran/hooke %.2f.\n", n, med[n, "gs_sllod_t1"] / med[n, "granular_np1"], med[n, "gs_sllod_t1"] / med[n, "granhooke_np1"], bk, med[n, "gs_sllod_t2"] / best, med[n, "gs_hertz_sllod_t1"] / med[n, "hertz_granular_np1"], med[n, "gs_lammps_t1"] / med[n, "gs_sllod_t1"], med[n, "gs_sllod_t2"] / med[n, "gs_sllod_t1"], med[n, "granular_np2"] / med[n, "granular_np1"], med[n, "granhooke_np2"] / med[n, "granhooke_np1"]
+            printf "\n**Targets at N = %d (lean LAMMPS):** 1 thread / pair granular 1 rank = %s (target ≥ 5); 1 thread / gran/hooke 1 rank = %s (target ≥ 3); 2 threads / best LAMMPS on 2 (%s) = %s (target ≥ 3); Hertz 1 thread / pair granular hertz 1 rank = %s (target ≥ 5); lammps integrator / sllod (1 thread) = %s (target ≥ 0.87); granshear 2-thread scaling %s, LAMMPS pair granular 2-rank scaling %s, gran/hooke %s.\n", n, ratio(med[n, "gs_sllod_t1"], med[n, "granular_np1"]), ratio(med[n, "gs_sllod_t1"], med[n, "granhooke_np1"]), bk, ratio(med[n, "gs_sllod_t2"], best), ratio(med[n, "gs_hertz_sllod_t1"], med[n, "hertz_granular_np1"]), ratio(med[n, "gs_lammps_t1"], med[n, "gs_sllod_t1"]), ratio(med[n, "gs_sllod_t2"], med[n, "gs_sllod_t1"]), ratio(med[n, "granular_np2"], med[n, "granular_np1"]), ratio(med[n, "granhooke_np2"], med[n, "granhooke_np1"])
         }
     }' "$raw"
     echo
