@@ -1,8 +1,10 @@
-//! The AVX2 pair loop gives the scalar loop's bits (`forces` and `forces::avx2` module
-//! docs): forces, every pair sum and the contact flags of single evaluations for each
-//! model it covers, in both details and all three dashpot frames at a Lees–Edwards offset;
-//! and whole trajectories of both explicit integrators. A run thus does not depend on
-//! whether the CPU it lands on has AVX2.
+//! The AVX2 and AVX-512 pair loops give the scalar loop's bits (`forces`, `forces::avx2`
+//! and `forces::avx512` module docs): forces, every pair sum and the contact flags of
+//! single evaluations for each model they cover, in all three details and all three
+//! dashpot frames at a Lees–Edwards offset; and whole trajectories of both explicit
+//! integrators. A run thus does not depend on whether the CPU it lands on has AVX2 or
+//! AVX-512. (`KernelPath::Avx2` is the AVX2 loop, `Auto` the AVX-512 one where the CPU has
+//! it: on a CPU without AVX-512 both are the AVX2 loop, and the file says so.)
 
 use granshear::md::contact::{ContactModel, ContactSpec, Damping, Normal};
 use granshear::md::engine::{DashpotVelocity, Engine};
@@ -57,10 +59,33 @@ fn avx2() -> bool {
     }
 }
 
+fn avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512vl")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The SIMD paths compared with the scalar one: the AVX2 loop, then the widest.
+const SIMD: [KernelPath; 2] = [KernelPath::Avx2, KernelPath::Auto];
+
 #[test]
 fn the_paper_models_take_the_simd_path_where_the_cpu_has_it() {
-    let expect = if avx2() { "avx2" } else { "scalar" };
-    println!("AVX2 on this CPU: {}", avx2());
+    let expect_avx2 = if avx2() { "avx2" } else { "scalar" };
+    let expect = if avx2() && avx512() {
+        "avx512"
+    } else {
+        expect_avx2
+    };
+    println!(
+        "AVX2 on this CPU: {}; AVX-512 (F, VL): {}; the widest loop: {expect}",
+        avx2(),
+        avx512()
+    );
     for (n, d) in [
         (Normal::Hooke, Damping::Velocity),
         (Normal::Hertz, Damping::Velocity),
@@ -69,6 +94,11 @@ fn the_paper_models_take_the_simd_path_where_the_cpu_has_it() {
     ] {
         let ff = field(n, d);
         assert_eq!(kernel_in_use(&ff, KernelPath::Auto), expect, "{n:?}/{d:?}");
+        assert_eq!(
+            kernel_in_use(&ff, KernelPath::Avx2),
+            expect_avx2,
+            "{n:?}/{d:?}"
+        );
         assert_eq!(kernel_in_use(&ff, KernelPath::Scalar), "scalar");
     }
     // Radius-dependent laws and per-pair tables stay scalar.
@@ -87,6 +117,7 @@ fn the_paper_models_take_the_simd_path_where_the_cpu_has_it() {
     });
     let table = ForceField::from_spec(&spec, 4).unwrap();
     assert_eq!(kernel_in_use(&table, KernelPath::Auto), "scalar");
+    assert_eq!(kernel_in_use(&table, KernelPath::Avx2), "scalar");
     // On this project's machines (x86-64 with AVX2) the comparison below is not vacuous.
     #[cfg(target_arch = "x86_64")]
     assert!(
@@ -96,7 +127,7 @@ fn the_paper_models_take_the_simd_path_where_the_cpu_has_it() {
 }
 
 #[test]
-fn one_evaluation_gives_the_same_bits_on_both_paths() {
+fn one_evaluation_gives_the_same_bits_on_every_path() {
     let frames = [
         DashpotVelocity::Peculiar { rate: 0.31 },
         DashpotVelocity::Lab { image_vx: -0.9 },
@@ -115,16 +146,19 @@ fn one_evaluation_gives_the_same_bits_on_both_paths() {
                 // `Forces` must give `Full`'s forces, count and overlap, not only agree
                 // across paths.
                 let mut full = None;
-                for detail in [Detail::Full, Detail::Lean, Detail::Forces] {
+                for (detail, path) in [Detail::Full, Detail::Lean, Detail::Forces]
+                    .into_iter()
+                    .flat_map(|d| SIMD.map(|p| (d, p)))
+                {
                     eng.detail = detail;
                     eng.kernel = KernelPath::Scalar;
                     let s = eng.compute_forces(frame);
                     let fs = eng.force.clone();
                     let cs = (detail == Detail::Full).then(|| eng.last_contacts());
-                    eng.kernel = KernelPath::Auto;
+                    eng.kernel = path;
                     eng.force.iter_mut().for_each(|f| *f = [f64::NAN; 3]);
                     let a = eng.compute_forces(frame);
-                    let what = format!("{n:?}/{d:?} N={size} {frame:?} {detail:?}");
+                    let what = format!("{n:?}/{d:?} N={size} {frame:?} {detail:?} {path:?}");
                     assert!(s.contacts > size as u64, "{what}: too few contacts");
                     assert_eq!(bits(&a), bits(&s), "{what}: pair sums");
                     for (i, (x, y)) in eng.force.iter().zip(&fs).enumerate() {
@@ -135,7 +169,11 @@ fn one_evaluation_gives_the_same_bits_on_both_paths() {
                         assert_eq!(eng.last_contacts(), cs, "{what}: contact flags");
                     }
                     match detail {
-                        Detail::Full => full = Some((eng.force.clone(), a)),
+                        Detail::Full => {
+                            if path == KernelPath::Auto {
+                                full = Some((eng.force.clone(), a))
+                            }
+                        }
                         Detail::Forces => {
                             let (ff, fa) = full.as_ref().expect("Full ran first");
                             assert_eq!(
@@ -158,11 +196,12 @@ fn one_evaluation_gives_the_same_bits_on_both_paths() {
             }
         }
     }
-    assert_eq!(compared, 72);
+    assert_eq!(compared, 144);
 }
 
 /// A pair exactly at contact (r² = d_ij², not touching), one just inside, and one at
-/// zero separation (non-finite normal): the two paths agree on each, NaN bits included.
+/// zero separation (non-finite normal): the three paths agree on each, NaN bits included
+/// (six grains: one short group, lanes past the last slot unused, on either SIMD loop).
 #[test]
 fn edge_pairs_give_the_same_bits() {
     use granshear::md::space::LeBox;
@@ -188,13 +227,14 @@ fn edge_pairs_give_the_same_bits() {
         let mut eng = Engine::new(sys.clone(), ForceField::paper(normal, 1.0, 1.0), 0.2);
         eng.refresh_neighbors().unwrap();
         let mut out = Vec::new();
-        for path in [KernelPath::Scalar, KernelPath::Auto] {
+        for path in [KernelPath::Scalar, KernelPath::Avx2, KernelPath::Auto] {
             eng.kernel = path;
             let p = eng.compute_forces(DashpotVelocity::Peculiar { rate: 0.1 });
             let f: Vec<[u64; 3]> = eng.force.iter().map(|f| f.map(f64::to_bits)).collect();
             out.push((bits(&p), f, eng.last_contacts()));
         }
-        assert_eq!(out[0], out[1], "{normal:?}");
+        assert_eq!(out[0], out[1], "{normal:?} AVX2");
+        assert_eq!(out[0], out[2], "{normal:?} widest");
         assert_eq!(
             out[0].2,
             vec![(2, 3), (4, 5)],
@@ -243,7 +283,7 @@ fn trajectory(normal: Normal, mk: fn() -> Stepper, path: KernelPath) -> Vec<u64>
 }
 
 #[test]
-fn trajectories_of_both_integrators_give_the_same_bits_on_both_paths() {
+fn trajectories_of_both_integrators_give_the_same_bits_on_every_path() {
     for normal in [Normal::Hooke, Normal::Hertz] {
         for (name, mk) in [
             (
@@ -253,8 +293,10 @@ fn trajectories_of_both_integrators_give_the_same_bits_on_both_paths() {
             ("lammps", || Stepper::Lammps(LammpsVerlet::new(true))),
         ] {
             let s = trajectory(normal, mk, KernelPath::Scalar);
-            let a = trajectory(normal, mk, KernelPath::Auto);
-            assert!(s == a, "{normal:?} {name}: trajectories differ");
+            for path in SIMD {
+                let a = trajectory(normal, mk, path);
+                assert!(s == a, "{normal:?} {name} {path:?}: trajectories differ");
+            }
         }
     }
 }

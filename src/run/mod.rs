@@ -215,7 +215,7 @@ pub struct Timing {
     pub threads: usize,
     /// Pool threads that ran part of the integrator's loops (`md::par::workers_seen`).
     pub workers_seen: u32,
-    /// The pair loop the shear ran (`md::forces::kernel_in_use`: `avx2` or `scalar`; the
+    /// The pair loop the shear ran (`md::forces::kernel_in_use`: `avx512`, `avx2` or `scalar`; the
     /// same bits either way, a different speed).
     pub kernel: &'static str,
 }

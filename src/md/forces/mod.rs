@@ -19,11 +19,12 @@
 //! rows and the chunk partials are added in chunk order. Nothing depends on the number of
 //! threads, so 1 and 2 threads give bit-identical trajectories.
 //!
-//! **Two paths, one answer.** The paper's models (Hooke or Hertz, velocity damping or none,
-//! uniform coefficients) run four pairs at a time with AVX2 where the CPU has it
-//! (`avx2`); every other model, a per-type-pair table, or [`KernelPath::Scalar`] runs the
-//! generic scalar kernel. Both give the same bits (`avx2` module docs, tests/simd.rs), so
-//! a result does not depend on the CPU a run lands on.
+//! **Three paths, one answer.** The paper's models (Hooke or Hertz, velocity damping or
+//! none, uniform coefficients) run eight pairs at a time with AVX-512 where the CPU has it
+//! (`avx512`), else four at a time with AVX2 (`avx2`); every other model, a per-type-pair
+//! table, or [`KernelPath::Scalar`] runs the generic scalar kernel. All give the same bits
+//! (`avx2` module docs, tests/simd.rs), so a result does not depend on the CPU a run lands
+//! on.
 
 use std::any::TypeId;
 use std::sync::{Arc, OnceLock};
@@ -38,6 +39,8 @@ use crate::md::contact::{
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 use crate::md::neighbor::{slot_parts, NeighborList, CHUNK, MIN_TASK_CHUNKS};
 use crate::md::par;
 use crate::md::system::System;
@@ -157,36 +160,41 @@ impl PairSums {
     }
 }
 
-/// Which pair loop a force evaluation may use (module docs). Both give the same bits;
-/// `Scalar` exists to show that (tests/simd.rs) and to time one against the other.
+/// Which pair loop a force evaluation may use (module docs). All give the same bits;
+/// `Scalar` and `Avx2` exist to show that (tests/simd.rs) and to time one against another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum KernelPath {
-    /// The AVX2 loop where the model and the CPU allow it, else the scalar one.
+    /// The widest SIMD loop the model and the CPU allow (AVX-512, AVX2), else the scalar one.
     Auto,
+    /// The AVX2 loop where the model and the CPU allow it, even on a CPU with AVX-512.
+    Avx2,
     /// Always the generic scalar loop.
     Scalar,
 }
 
 impl Default for KernelPath {
-    /// `Auto`, unless the environment variable `GRANSHEAR_KERNEL` is `scalar` (read once
-    /// per process; for benchmarks of one path against the other).
+    /// `Auto`, unless the environment variable `GRANSHEAR_KERNEL` is `scalar` or `avx2`
+    /// (read once per process; for benchmarks of one path against another).
     fn default() -> Self {
         static FROM_ENV: OnceLock<KernelPath> = OnceLock::new();
         *FROM_ENV.get_or_init(|| match std::env::var("GRANSHEAR_KERNEL") {
             Ok(v) if v.eq_ignore_ascii_case("scalar") => KernelPath::Scalar,
+            Ok(v) if v.eq_ignore_ascii_case("avx2") => KernelPath::Avx2,
             _ => KernelPath::Auto,
         })
     }
 }
 
-/// The pair loop an evaluation of `ff` under `path` runs: `"avx2"` or `"scalar"`.
+/// The pair loop an evaluation of `ff` under `path` runs: `"avx512"`, `"avx2"` or
+/// `"scalar"`.
 pub fn kernel_in_use(ff: &ForceField, path: KernelPath) -> &'static str {
     struct Probe<'a>(&'a ForceField, KernelPath);
     impl ModelVisitor for Probe<'_> {
         type Output = &'static str;
         fn visit<N: NormalLaw, D: DampingLaw>(self) -> &'static str {
             match simd_law::<N, D>(self.0, self.1, 1.0) {
-                Some(_) => "avx2",
+                Some((_, _, true)) => "avx512",
+                Some((_, _, false)) => "avx2",
                 None => "scalar",
             }
         }
@@ -194,17 +202,19 @@ pub fn kernel_in_use(ff: &ForceField, path: KernelPath) -> &'static str {
     ff.model.visit(Probe(ff, path))
 }
 
-/// `Some((hertz, damping prefactor))` when the evaluation takes the AVX2 loop.
+/// `Some((hertz, damping prefactor, wide))` when the evaluation takes a SIMD loop, the
+/// AVX-512 one if `wide`, else the AVX2 one.
 fn simd_law<N: NormalLaw, D: DampingLaw>(
     ff: &ForceField,
     path: KernelPath,
     damp_scale: f64,
-) -> Option<(bool, f64)> {
+) -> Option<(bool, f64, bool)> {
     #[cfg(target_arch = "x86_64")]
     {
-        if path != KernelPath::Auto || ff.table.is_some() || !avx2::available() {
+        if path == KernelPath::Scalar || ff.table.is_some() || !avx2::available() {
             return None;
         }
+        let wide = path == KernelPath::Auto && avx512::available();
         let hertz = TypeId::of::<N>() == TypeId::of::<Hertz>();
         if !hertz && TypeId::of::<N>() != TypeId::of::<Hooke>() {
             return None;
@@ -218,7 +228,7 @@ fn simd_law<N: NormalLaw, D: DampingLaw>(
         } else {
             return None;
         };
-        Some((hertz, c))
+        Some((hertz, c, wide))
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -231,7 +241,7 @@ fn simd_law<N: NormalLaw, D: DampingLaw>(
 #[derive(Debug, Default, Clone)]
 pub struct ForceWorkspace {
     pair_f: Vec<[f64; 3]>,
-    /// Packed `[x, y, z, 0]` positions and momenta (the AVX2 loop's inputs, per step).
+    /// Packed `[x, y, z, 0]` positions and momenta (the SIMD loops' inputs, per step).
     pos4: Vec<[f64; 4]>,
     mom4: Vec<[f64; 4]>,
     /// Per slot: `4 i` for the grain `i` whose row holds it (its offset in `pos4`).
@@ -335,7 +345,7 @@ impl ModelVisitor for Kernel<'_, '_> {
         let full = detail == Detail::Full;
         ws.touch_valid = full;
         #[cfg(target_arch = "x86_64")]
-        if let Some((hertz, c)) = simd_law::<N, D>(ff, path, damp_scale) {
+        if let Some((hertz, c, wide)) = simd_law::<N, D>(ff, path, damp_scale) {
             // No dashpot (c = 0: none in the model, or switched off) reads no momenta
             // (`avx2::group`); `Forces` forms no virial or energy.
             let damp = c != 0.0;
@@ -344,7 +354,7 @@ impl ModelVisitor for Kernel<'_, '_> {
             } else {
                 avx2_variant::<false>(detail, damp)
             };
-            return run(ff.k, c, sys, dash, nl, ws, force);
+            return run(ff.k, c, wide, sys, dash, nl, ws, force);
         }
         #[cfg(not(target_arch = "x86_64"))]
         let _ = path;
@@ -623,6 +633,7 @@ fn sum_partials(ws: &ForceWorkspace) -> PairSums {
 type Avx2Fn = fn(
     f64,
     f64,
+    bool,
     &System,
     Dashpot<'_>,
     &NeighborList,
@@ -644,11 +655,13 @@ fn avx2_variant<const HERTZ: bool>(detail: Detail, damp: bool) -> Avx2Fn {
 }
 
 /// [`compute_model`] for the paper's laws with uniform coefficients (`simd_law`), pass 1
-/// on the AVX2 loop; the same bits.
+/// on the AVX-512 loop if `wide`, else the AVX2 one; the same bits.
 #[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
 fn compute_avx2<const HERTZ: bool, const SUMS: bool, const FULL: bool, const DAMP: bool>(
     k: f64,
     c: f64,
+    wide: bool,
     sys: &System,
     dash: Dashpot<'_>,
     nl: &NeighborList,
@@ -716,9 +729,16 @@ fn compute_avx2<const HERTZ: bool, const SUMS: bool, const FULL: bool, const DAM
                 inv_m,
                 srate,
             };
-            // SAFETY: `simd_law` checked AVX2; the list's slots index the system, and
-            // `label_slots` wrote `owner`, `pair_d` and the totals for this list.
-            *part = unsafe { avx2::chunk::<HERTZ, SUMS, FULL, DAMP>(&inp, pf, tf) };
+            // SAFETY: `simd_law` checked AVX2, and AVX-512 where `wide`; the list's slots
+            // index the system, and `label_slots` wrote `owner`, `pair_d` and the totals
+            // for this list.
+            *part = unsafe {
+                if wide {
+                    avx512::chunk::<HERTZ, SUMS, FULL, DAMP>(&inp, pf, tf)
+                } else {
+                    avx2::chunk::<HERTZ, SUMS, FULL, DAMP>(&inp, pf, tf)
+                }
+            };
         });
     gather(ws, nl, force, true);
     sum_partials(ws)
@@ -983,8 +1003,12 @@ mod tests {
         if avx2::available() {
             assert_eq!(
                 kernel_in_use(&ff, KernelPath::Auto),
-                "avx2",
-                "the test must take the AVX2 loop"
+                if avx512::available() {
+                    "avx512"
+                } else {
+                    "avx2"
+                },
+                "the test must take a SIMD loop"
             );
         }
     }
