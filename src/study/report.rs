@@ -603,18 +603,49 @@ fn restitution_panel(
     (label, exact): (&str, f64),
 ) -> Panel {
     let mut pe = Panel::new(title, "dt [tau]", "e").log_x();
+    let of = |m: &str| -> Vec<&super::Restitution> {
+        all.iter()
+            .filter(|r| r.method == m && r.mean.is_finite())
+            .collect()
+    };
+    // Largest relative difference of mean, min and max between two methods at the same
+    // Δt values (`None` where they ran different Δt).
+    let diff = |a: &[&super::Restitution], b: &[&super::Restitution]| -> Option<f64> {
+        if a.len() != b.len() || a.is_empty() {
+            return None;
+        }
+        a.iter().zip(b).try_fold(0.0f64, |d, (x, y)| {
+            let rel = |u: f64, v: f64| (u - v).abs() / v.abs().max(f64::MIN_POSITIVE);
+            (x.dt == y.dt).then(|| {
+                d.max(rel(x.mean, y.mean))
+                    .max(rel(x.min, y.min))
+                    .max(rel(x.max, y.max))
+            })
+        })
+    };
+    // A method whose results equal a later-drawn one's (`sllod` and the `lammps`
+    // integrator share the lagged dashpot) would vanish under it: it is drawn last,
+    // dashed, and its label says so.
+    let mut on_top = Vec::new();
     for (k, m) in METHODS.iter().enumerate() {
-        let rs: Vec<_> = all
-            .iter()
-            .filter(|r| r.method == method_name(*m) && r.mean.is_finite())
-            .collect();
+        let rs = of(method_name(*m));
+        let same = METHODS[k + 1..].iter().find_map(|o| {
+            let d = diff(&rs, &of(method_name(*o)))?;
+            (d < 1e-9).then(|| (method_name(*o), d))
+        });
+        let mean: Vec<(f64, f64)> = rs.iter().map(|r| (r.dt, r.mean)).collect();
+        if let Some((o, d)) = same {
+            on_top.push(
+                Series::guide(
+                    format!("{} mean and band = {o}'s (to {d:.0e})", method_name(*m)),
+                    mean,
+                )
+                .with_color(k),
+            );
+            continue;
+        }
         pe.push(
-            Series::new(
-                format!("{} mean", method_name(*m)),
-                rs.iter().map(|r| (r.dt, r.mean)).collect(),
-                Style::LinePoints,
-            )
-            .with_color(k),
+            Series::new(format!("{} mean", method_name(*m)), mean, Style::LinePoints).with_color(k),
         );
         pe.push(
             Series::new(
@@ -630,6 +661,9 @@ fn restitution_panel(
         (l.min(r.dt), h.max(r.dt))
     });
     pe.push(Series::guide(label, vec![(lo, exact), (hi, exact)]));
+    for sr in on_top {
+        pe.push(sr);
+    }
     // Headroom above the data for the legend (drawn at the upper right).
     let top = all
         .iter()
