@@ -542,7 +542,9 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
                     .filter(|p| p.method == "sllod" && (p.dt - 0.2).abs() < 1e-12)
                     .map(|p| (p.wall_per_cycle, err(p)))
                     .collect();
-                pan.push(Series::new("paper: sllod, dt = 0.2", paper, Style::Ring));
+                if !paper.is_empty() {
+                    pan.push(Series::new("paper: sllod, dt = 0.2", paper, Style::Ring));
+                }
                 let (lo, hi) = here
                     .iter()
                     .map(|p| err(p))
@@ -889,12 +891,11 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
          another CPU than this study's {} ({}).\n",
         sources[0].1,
         {
-            let mut other: Vec<String> = sources[1..]
+            let other: Vec<String> = sources[1..]
                 .iter()
                 .filter(|(_, cpu)| *cpu != sources[0].1)
                 .map(|(name, cpu)| format!("[{name}/]({name}/README.md) on the {cpu}"))
                 .collect();
-            other.dedup();
             if other.is_empty() {
                 "none here".to_string()
             } else {
@@ -986,8 +987,15 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
                 .filter(|(p, s)| *s == 0 && p.method == "sllod" && (p.dt - 0.2).abs() < 1e-12)
                 .map(|(p, _)| (p.wall_per_cycle, p.err[q]))
                 .collect();
-            pan.push(Series::new("paper: sllod, dt = 0.2", paper, Style::Ring));
-            pan.push(Series::new("open: below its floor", vec![], Style::Hollow).with_color(GREY));
+            // Legend entries only for what the panel shows.
+            if !paper.is_empty() {
+                pan.push(Series::new("paper: sllod, dt = 0.2", paper, Style::Ring));
+            }
+            if here.iter().any(|(p, _)| p.err[q] < p.floor[q]) {
+                pan.push(
+                    Series::new("open: below its floor", vec![], Style::Hollow).with_color(GREY),
+                );
+            }
             let vals: Vec<f64> = here
                 .iter()
                 .flat_map(|(p, _)| [p.err[q], p.err[q] + p.floor[q]])

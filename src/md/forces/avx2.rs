@@ -121,6 +121,54 @@ unsafe fn lanes(v: __m256d) -> [f64; 4] {
     a
 }
 
+/// Per lane of a group of `L` slots from `s`, of which the first `live` are in use (lanes
+/// past it repeat slot `s`): the row grain's and the neighbour's offsets in `pos4`,
+/// `mom4` (in doubles) and the image code. Shared by this loop and `avx512`'s.
+///
+/// # Safety
+/// `s + live` ≤ the chunk's slot count, `live ≥ 1`.
+#[inline(always)]
+pub(super) unsafe fn decode<const L: usize>(
+    a: &ChunkIn<'_>,
+    s: usize,
+    live: usize,
+) -> ([usize; L], [usize; L], [usize; L]) {
+    let mut ii = [0usize; L];
+    let mut jj = [0usize; L];
+    let mut cc = [0usize; L];
+    for l in 0..L {
+        let q = if l < live { s + l } else { s };
+        let (j, c) = slot_parts(*a.slots.get_unchecked(q));
+        (ii[l], jj[l], cc[l]) = (*a.owner.get_unchecked(q) as usize, 4 * j, c);
+    }
+    (ii, jj, cc)
+}
+
+/// One pair's separation row `[x_i − x_j − shift, …, −v_img]` from [`decode`]'s offsets.
+///
+/// # Safety
+/// AVX2; offsets valid for `pos4` and the image table.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn sep_row(a: &ChunkIn<'_>, i: usize, j: usize, c: usize) -> __m256d {
+    let pos = a.pos4.as_ptr() as *const f64;
+    let pi = _mm256_loadu_pd(pos.add(i));
+    let pj = _mm256_loadu_pd(pos.add(j));
+    let sh = _mm256_loadu_pd((a.img.as_ptr() as *const f64).add(4 * c));
+    _mm256_sub_pd(_mm256_sub_pd(pi, pj), sh)
+}
+
+/// One pair's momentum difference row `[p_i − p_j, 0]` from [`decode`]'s offsets.
+///
+/// # Safety
+/// AVX2; offsets valid for `mom4`.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn rel_row(a: &ChunkIn<'_>, i: usize, j: usize) -> __m256d {
+    let mom = a.mom4.as_ptr() as *const f64;
+    _mm256_sub_pd(_mm256_loadu_pd(mom.add(i)), _mm256_loadu_pd(mom.add(j)))
+}
+
 /// The running sums of one chunk. Each is added to in slot order (module docs).
 struct Acc {
     /// `[W_xx, W_yy, W_zz, W_xy]`.
@@ -169,29 +217,10 @@ unsafe fn group<
     let srate = _mm256_set1_pd(a.srate);
     let ecoef = _mm256_set1_pd(if HERTZ { 0.4 } else { 0.5 });
     let zero = _mm256_setzero_pd();
-    let pos = a.pos4.as_ptr() as *const f64;
-    let mom = a.mom4.as_ptr() as *const f64;
-    let img = a.img.as_ptr() as *const f64;
     let q = |l: usize| if l < live { s + l } else { s };
-    let mut ii = [0usize; 4];
-    let mut jj = [0usize; 4];
-    let mut cc = [0usize; 4];
-    for l in 0..4 {
-        let v = *a.slots.get_unchecked(q(l));
-        (jj[l], cc[l]) = slot_parts(v);
-        ii[l] = *a.owner.get_unchecked(q(l)) as usize;
-    }
-    let sep = |l: usize| {
-        let pi = _mm256_loadu_pd(pos.add(ii[l]));
-        let pj = _mm256_loadu_pd(pos.add(4 * jj[l]));
-        let sh = _mm256_loadu_pd(img.add(4 * cc[l]));
-        _mm256_sub_pd(_mm256_sub_pd(pi, pj), sh)
-    };
-    let rel = |l: usize| {
-        let pi = _mm256_loadu_pd(mom.add(ii[l]));
-        let pj = _mm256_loadu_pd(mom.add(4 * jj[l]));
-        _mm256_sub_pd(pi, pj)
-    };
+    let (ii, jj, cc) = decode::<4>(a, s, live);
+    let sep = |l: usize| sep_row(a, ii[l], jj[l], cc[l]);
+    let rel = |l: usize| rel_row(a, ii[l], jj[l]);
     let (dx, dy, dz, neg_vimg) = transpose(sep(0), sep(1), sep(2), sep(3));
     // `0.5 (d_i + d_j)` per slot; lanes past `live` take slot `s`'s, as they take its pair.
     let dij = if ALL4 {

@@ -17,9 +17,8 @@
 
 use std::arch::x86_64::*;
 
-use super::avx2::ChunkIn;
+use super::avx2::{decode, rel_row, sep_row, ChunkIn};
 use super::PairSums;
-use crate::md::neighbor::slot_parts;
 
 /// Whether this CPU runs the AVX-512 loop (F and VL; checked once by std, then cached).
 #[inline]
@@ -156,29 +155,10 @@ unsafe fn group<
     let inv_m = _mm512_set1_pd(a.inv_m);
     let srate = _mm512_set1_pd(a.srate);
     let ecoef = _mm512_set1_pd(if HERTZ { 0.4 } else { 0.5 });
-    let pos = a.pos4.as_ptr() as *const f64;
-    let mom = a.mom4.as_ptr() as *const f64;
-    let img = a.img.as_ptr() as *const f64;
     let q = |l: usize| if l < live { s + l } else { s };
-    let mut ii = [0usize; 8];
-    let mut jj = [0usize; 8];
-    let mut cc = [0usize; 8];
-    for l in 0..8 {
-        let v = *a.slots.get_unchecked(q(l));
-        (jj[l], cc[l]) = slot_parts(v);
-        ii[l] = *a.owner.get_unchecked(q(l)) as usize;
-    }
-    let sep = |l: usize| {
-        let pi = _mm256_loadu_pd(pos.add(ii[l]));
-        let pj = _mm256_loadu_pd(pos.add(4 * jj[l]));
-        let sh = _mm256_loadu_pd(img.add(4 * cc[l]));
-        _mm256_sub_pd(_mm256_sub_pd(pi, pj), sh)
-    };
-    let rel = |l: usize| {
-        let pi = _mm256_loadu_pd(mom.add(ii[l]));
-        let pj = _mm256_loadu_pd(mom.add(4 * jj[l]));
-        _mm256_sub_pd(pi, pj)
-    };
+    let (ii, jj, cc) = decode::<8>(a, s, live);
+    let sep = |l: usize| sep_row(a, ii[l], jj[l], cc[l]);
+    let rel = |l: usize| rel_row(a, ii[l], jj[l]);
     let (dx, dy, dz, neg_vimg) = transpose(
         pair_rows(sep(0), sep(2)),
         pair_rows(sep(1), sep(3)),
