@@ -20,7 +20,10 @@
 # number of cycles is raised for later repeats when a run was shorter, and the short run is
 # not counted). LAMMPS time: its "Loop time" (setup excluded); granshear time: shear_s of
 # summary.json (preparation and file output excluded). The 1-minute load average before
-# each run is recorded: the machine is shared.
+# each run is recorded: the machine is shared. So is the core-to-core latency before and
+# after each run (examples/core_latency.rs): the host moves the two vCPUs between cores
+# that share a cache (about 40-90 ns here) and cores that do not (about 200 ns), and
+# two-worker runs are sorted by it in the report ("near": both probes below NEAR_NS).
 #
 # Before a ratio against the lean deck is quoted, G' and P of the first cycle of the lean
 # LAMMPS run (granshear analyze of its trace) and of granshear's sllod run are compared.
@@ -39,10 +42,12 @@ MIN_S=${MIN_S:-10}
 SIZES=${SIZES:-1000 4000 16000}
 FULL_AT=${FULL_AT:-16000}
 TIMEOUT=${TIMEOUT:-150}
+NEAR_NS=${NEAR_NS:-100}
 OUT=${OUT:-benches/results/vs_lammps.md}
 scripts/install-lammps >/dev/null
-cargo build --release --quiet
+cargo build --release --quiet --bin granshear --example core_latency
 GS=$(pwd)/target/release/granshear
+LAT=$(pwd)/target/release/examples/core_latency
 LMP=$(pwd)/.venv/bin/lmp
 MPI=$(pwd)/.venv/bin/mpirun
 HERTZ_COEFFS=$(pwd)/lammps_inputs/coeffs/hertz_4species.in
@@ -82,8 +87,9 @@ run_one() {
     local steps=$((c * cyc)) g0=1e-2 flip=no law=hooke
     [[ $key == big_* ]] && g0=1 && flip=yes
     [[ $key == *hertz* ]] && law=hertz
-    local l0 t builds
+    local l0 t builds lat0 lat1
     l0=$(load)
+    lat0=$("$LAT")
     case $key in
     *granular_np* | *granhooke_np* | granhooke_omp* | same_np*)
         local np=${key##*np} sf="" coeffs=coeffs.in body=no
@@ -102,8 +108,9 @@ run_one() {
             -var flip $flip -var sllod_force $body -var hook hook_none.in -log "log.$key" -screen none) || true
         t=$(awk '/^Loop time/ { print $4 }' "$d/lmp/log.$key")
         if [[ -z $t ]]; then # killed by the timeout: recorded as such, not rerun
-            printf "%s\t%s\t%s\t%s\t%s\t%s\n" "$n" "$key" "$steps" "timeout>$TIMEOUT" "-" "$l0" >>"$raw"
-            echo "  N=$n $key: $steps steps, timed out after $TIMEOUT s, load $l0" >&2
+            lat1=$("$LAT")
+            printf "%s\t%s\t%s\t%s\t%s\t%s\t%s\t%s\n" "$n" "$key" "$steps" "timeout>$TIMEOUT" "-" "$l0" "$lat0" "$lat1" >>"$raw"
+            echo "  N=$n $key: $steps steps, timed out after $TIMEOUT s, load $l0, core-to-core $lat0/$lat1 ns" >&2
             return
         fi
         builds=$(awk '/^Neighbor list builds/ { print $NF }' "$d/lmp/log.$key")
@@ -120,14 +127,15 @@ run_one() {
         builds=$(grep '"neighbor_builds"' "$d/out_$key/summary.json" | tail -1 | sed -E 's/.*: *([0-9]+),?.*/\1/')
         ;;
     esac
+    lat1=$("$LAT")
     if awk -v t="$t" -v m="$MIN_S" 'BEGIN { exit !(t < m) }'; then
         cycles[$n.$key]=$(awk -v c="$c" -v t="$t" -v m="$MIN_S" 'BEGIN { print int(c * 1.2 * m / t) + 1 }')
         echo "  $key at N=$n ran $t s < $MIN_S s: rerun with ${cycles[$n.$key]} cycles" >&2
         run_one "$n" "$key"
         return
     fi
-    printf "%s\t%s\t%s\t%s\t%s\t%s\n" "$n" "$key" "$steps" "$t" "$builds" "$l0" >>"$raw"
-    echo "  N=$n $key: $steps steps, $t s, $builds builds, load $l0" >&2
+    printf "%s\t%s\t%s\t%s\t%s\t%s\t%s\t%s\n" "$n" "$key" "$steps" "$t" "$builds" "$l0" "$lat0" "$lat1" >>"$raw"
+    echo "  N=$n $key: $steps steps, $t s, $builds builds, load $l0, core-to-core $lat0/$lat1 ns" >&2
 }
 
 for n in $SIZES; do
@@ -177,9 +185,9 @@ done
     echo "<!-- written by benches/vs_lammps.sh; do not edit by hand -->"
     echo "Measured $(date -u '+%Y-%m-%d %H:%M UTC') on $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)),"
     echo "$(head -1 "$work/n$(echo $SIZES | awk '{print $1}')/lmp/log.granular_np1" | sed 's/^LAMMPS/LAMMPS/'), granshear $("$GS" --version | awk '{print $2}') ($(git rev-parse --short HEAD)$(git diff --quiet || echo ', uncommitted changes'))."
-    echo "Median of the alternating runs (the steps column lists each run), each ≥ $MIN_S s; spread = (max − min)/median; load = 1-min load average before each run (2 cores, shared)."
+    echo "Median of the alternating runs (the steps column lists each run), each ≥ $MIN_S s; spread = (max − min)/median; load = 1-min load average before each run (2 cores, shared); core-to-core = one-way latency in ns before/after each run (examples/core_latency.rs), a two-worker run is *near* when both are below $NEAR_NS ns."
     echo
-    awk -F'\t' -v full="$FULL_AT" '
+    awk -F'\t' -v full="$FULL_AT" -v near_ns="$NEAR_NS" '
     function label(k) {
         if (k == "granular_np1") return "LAMMPS lean, pair granular hooke, 1 rank"
         if (k == "granular_np2") return "LAMMPS lean, pair granular hooke, 2 ranks"
@@ -221,10 +229,15 @@ done
     {
         id = $1 SUBSEP $2
         if (!(id in seen)) { seen[id] = 1; order[++nk] = id; ns[$1] = 1 }
-        ld[id] = ld[id] " " $6; st[id] = st[id] " " $3
+        ld[id] = ld[id] " " $6; st[id] = st[id] " " $3; lat[id] = lat[id] " " $7 "/" $8
         if ($4 ~ /^timeout/) { tout[id] = tout[id] + 1; tlim = $4; next }
         # rate per run (steps may differ between repeats)
         rate[id] = rate[id] " " ($1 * $3 / $4); secs[id] = secs[id] " " $4
+        # two-worker runs by placement: near when both latency probes are below near_ns
+        if ($2 ~ /(np2|omp2|_t2)$/ && $7 ~ /^[0-9]/ && $8 ~ /^[0-9]/) {
+            if ($7 + 0 < near_ns && $8 + 0 < near_ns) nrate[id] = nrate[id] " " ($1 * $3 / $4)
+            else frate[id] = frate[id] " " ($1 * $3 / $4)
+        }
         builds[id] = builds[id] " " $5 / ($3 / 1000)
     }
     END {
@@ -236,8 +249,8 @@ done
             split(order[i], p, SUBSEP); n = p[1]; k = p[2]
             if (n != last) {
                 printf "\n### N = %d\n\n", n
-                printf "| code | steps | median loop s | M atom-steps/s (median) | spread | rebuilds / 1000 steps | load | × pair granular 1 rank | × gran/hooke 1 rank |\n"
-                printf "|---|---|---|---|---|---|---|---|---|\n"
+                printf "| code | steps | median loop s | M atom-steps/s (median) | spread | rebuilds / 1000 steps | load | core-to-core ns | × pair granular 1 rank | × gran/hooke 1 rank |\n"
+                printf "|---|---|---|---|---|---|---|---|---|---|\n"
                 last = n
             }
             ref1 = (k ~ /^hertz_|_hertz_/) ? med[n, "hertz_granular_np1"] : (k ~ /^big_/ ? med[n, "big_granular_np1"] : med[n, "granular_np1"])
@@ -245,11 +258,11 @@ done
             r1 = (ref1 > 0) ? sprintf("%.2f", med[n, k] / ref1) : "–"
             r2 = (ref2 > 0) ? sprintf("%.2f", med[n, k] / ref2) : "–"
             if (rate[order[i]] == "") {
-                printf "| %s | %s | all %d runs %s s | – | – | – | %s | – | – |\n", label(k), st[order[i]], tout[order[i]], tlim, ld[order[i]]
+                printf "| %s | %s | all %d runs %s s | – | – | – | %s | %s | – | – |\n", label(k), st[order[i]], tout[order[i]], tlim, ld[order[i]], lat[order[i]]
                 continue
             }
             tnote = (order[i] in tout) ? sprintf(" (%d more runs %s s)", tout[order[i]], tlim) : ""
-            printf "| %s%s | %s | %.1f | %.3f | %.1f%% | %.2f | %s | %s | %s |\n", label(k), tnote, st[order[i]], median(secs[order[i]]), med[n, k] / 1e6, 100 * spread(rate[order[i]], med[n, k]), median(builds[order[i]]), ld[order[i]], r1, r2
+            printf "| %s%s | %s | %.1f | %.3f | %.1f%% | %.2f | %s | %s | %s | %s |\n", label(k), tnote, st[order[i]], median(secs[order[i]]), med[n, k] / 1e6, 100 * spread(rate[order[i]], med[n, k]), median(builds[order[i]]), ld[order[i]], lat[order[i]], r1, r2
         }
         n = full
         if ((n, "gs_sllod_t2") in med) {
@@ -257,6 +270,26 @@ done
             if (med[n, "granhooke_np2"] > best) { best = med[n, "granhooke_np2"]; bk = "gran/hooke, 2 ranks" }
             if (med[n, "granhooke_omp2"] > best) { best = med[n, "granhooke_omp2"]; bk = "gran/hooke/omp, 1 rank x 2 threads" }
             printf "\n**Targets at N = %d (lean LAMMPS):** 1 thread / pair granular 1 rank = %s (target ≥ 5); 1 thread / gran/hooke 1 rank = %s (target ≥ 3); 2 threads / best LAMMPS on 2 (%s) = %s (target ≥ 3); Hertz 1 thread / pair granular hertz 1 rank = %s (target ≥ 5); lammps integrator / sllod (1 thread) = %s (target ≥ 0.87); granshear 2-thread scaling %s, LAMMPS pair granular 2-rank scaling %s, gran/hooke %s.\n", n, ratio(med[n, "gs_sllod_t1"], med[n, "granular_np1"]), ratio(med[n, "gs_sllod_t1"], med[n, "granhooke_np1"]), bk, ratio(med[n, "gs_sllod_t2"], best), ratio(med[n, "gs_hertz_sllod_t1"], med[n, "hertz_granular_np1"]), ratio(med[n, "gs_lammps_t1"], med[n, "gs_sllod_t1"]), ratio(med[n, "gs_sllod_t2"], med[n, "gs_sllod_t1"]), ratio(med[n, "granular_np2"], med[n, "granular_np1"]), ratio(med[n, "granhooke_np2"], med[n, "granhooke_np1"])
+        }
+        # two-worker medians by placement, and the 2-thread target within each placement
+        line = ""
+        for (i = 1; i <= nk; i++) {
+            split(order[i], p, SUBSEP)
+            if (p[1] != full || p[2] !~ /(np2|omp2|_t2)$/) continue
+            nm = split(nrate[order[i]], tmp, " "); fm = split(frate[order[i]], tmp, " ")
+            nmed[p[2]] = nm ? median(nrate[order[i]]) : 0; fmed[p[2]] = fm ? median(frate[order[i]]) : 0
+            line = line sprintf("%s%s: near %s (%d runs), far %s (%d runs)", line == "" ? "" : "; ", label(p[2]), nm ? sprintf("%.2f M", nmed[p[2]] / 1e6) : "–", nm, fm ? sprintf("%.2f M", fmed[p[2]] / 1e6) : "–", fm)
+        }
+        if (line != "") {
+            printf "\n**Two workers by placement at N = %d** (median M atom-steps/s of the runs whose core-to-core latency stayed below %d ns before and after, *near*, and of the others, *far*): %s.", full, near_ns, line
+            for (pl = 1; pl <= 2; pl++) {
+                best = 0; bk = ""
+                split("granular_np2 granhooke_np2 granhooke_omp2", cand, " ")
+                for (c = 1; c <= 3; c++) { v = (pl == 1) ? nmed[cand[c]] : fmed[cand[c]]; if (v > best) { best = v; bk = label(cand[c]) } }
+                g = (pl == 1) ? nmed["gs_sllod_t2"] : fmed["gs_sllod_t2"]
+                printf " %s: granshear sllod 2 threads / best LAMMPS on 2 (%s) = %s (target ≥ 3).", (pl == 1) ? "Near" : "Far", bk == "" ? "none" : bk, ratio(g, best)
+            }
+            printf "\n"
         }
     }' "$raw"
     echo
