@@ -278,7 +278,7 @@ done
             if (p[1] != full || p[2] !~ /(np2|omp2|_t2)$/) continue
             nm = split(nrate[order[i]], tmp, " "); fm = split(frate[order[i]], tmp, " ")
             nmed[p[2]] = nm ? median(nrate[order[i]]) : 0; fmed[p[2]] = fm ? median(frate[order[i]]) : 0
-            line = line sprintf("%s%s: near %s (%d runs), far %s (%d runs)", line == "" ? "" : "; ", label(p[2]), nm ? sprintf("%.2f M", nmed[p[2]] / 1e6) : "–", nm, fm ? sprintf("%.2f M", fmed[p[2]] / 1e6) : "–", fm)
+            line = line sprintf("%s%s: near %s (%d run%s), far %s (%d run%s)", line == "" ? "" : "; ", label(p[2]), nm ? sprintf("%.2f M", nmed[p[2]] / 1e6) : "–", nm, nm == 1 ? "" : "s", fm ? sprintf("%.2f M", fmed[p[2]] / 1e6) : "–", fm, fm == 1 ? "" : "s")
         }
         if (line != "") {
             printf "\n**Two workers by placement at N = %d** (median M atom-steps/s of the runs whose core-to-core latency stayed below %d ns before and after, *near*, and of the others, *far*): %s.", full, near_ns, line

@@ -13,7 +13,8 @@
 //!
 //! Prints `n/a` where fewer than two CPUs are available (the hand-off would then measure
 //! the scheduler, not the caches). Threads are not pinned: two spinning threads on two
-//! idle CPUs run on both.
+//! idle CPUs run on both. The probe stops after about a second whatever it has measured
+//! (on a busy machine a hand-off can wait for a time slice).
 
 use std::hint::spin_loop;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -43,29 +44,50 @@ fn main() {
     }
     let line = Arc::new(Line(AtomicU64::new(0)));
     const BURSTS: u64 = 7;
+    const DONE: u64 = u64::MAX;
     let other = {
         let line = Arc::clone(&line);
         std::thread::spawn(move || {
-            // Answers every odd value v with v + 1, for all bursts.
-            for k in 0..BURSTS * trips {
-                while line.0.load(Ordering::Acquire) != 2 * k + 1 {
-                    spin_loop();
+            // Answers every odd value v with v + 1, until DONE.
+            let mut seen = 0;
+            loop {
+                let v = line.0.load(Ordering::Acquire);
+                if v == DONE {
+                    return;
                 }
-                line.0.store(2 * k + 2, Ordering::Release);
+                if v % 2 == 1 && v != seen {
+                    seen = v;
+                    line.0.store(v + 1, Ordering::Release);
+                }
+                spin_loop();
             }
         })
     };
+    // A busy machine (both threads on one CPU) makes each hand-off wait for a time slice:
+    // stop after a second and report what the bursts so far measured.
+    let start = Instant::now();
     let mut ns = Vec::with_capacity(BURSTS as usize);
-    for b in 0..BURSTS {
+    let mut k = 0u64;
+    for _ in 0..BURSTS {
         let t0 = Instant::now();
-        for k in b * trips..(b + 1) * trips {
+        let mut done = 0u64;
+        while done < trips {
             line.0.store(2 * k + 1, Ordering::Release);
             while line.0.load(Ordering::Acquire) != 2 * k + 2 {
                 spin_loop();
             }
+            k += 1;
+            done += 1;
+            if done % 64 == 0 && start.elapsed().as_secs_f64() > 1.0 {
+                break;
+            }
         }
-        ns.push(t0.elapsed().as_secs_f64() * 1e9 / (2 * trips) as f64);
+        ns.push(t0.elapsed().as_secs_f64() * 1e9 / (2 * done) as f64);
+        if start.elapsed().as_secs_f64() > 1.0 {
+            break;
+        }
     }
+    line.0.store(DONE, Ordering::Release);
     other.join().expect("the answering thread panicked");
     ns.sort_by(f64::total_cmp);
     println!("{:.0}", ns[ns.len() / 2]);
