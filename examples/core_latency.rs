@@ -78,7 +78,7 @@ fn main() {
             }
             k += 1;
             done += 1;
-            if done % 64 == 0 && start.elapsed().as_secs_f64() > 1.0 {
+            if done.is_multiple_of(64) && start.elapsed().as_secs_f64() > 1.0 {
                 break;
             }
         }
