@@ -172,6 +172,34 @@ fn small_studies_measure_order_and_stable_dt() {
             && out.join("figures/plastic.png").exists()
     );
     assert!(md.contains("## The plastic amplitude") && md.contains("sllod` against LAMMPS"));
+    // The default-integrator verdict counts, per (Δ, φ, quantity), whether the trapezoid
+    // reaches sllod Δt = 0.2's error in less wall time: recount it from the JSON.
+    let (mut entries, mut wins) = (0, 0);
+    let key = |p: &serde_json::Value| (p["delta"].as_f64().unwrap(), p["phi"].as_f64().unwrap());
+    for base in pts
+        .iter()
+        .filter(|p| p["method"] == "sllod" && p["dt"].as_f64() == Some(0.2))
+    {
+        for q in ["err_g_storage", "err_g_loss", "err_pressure"] {
+            entries += 1;
+            let e0 = base[q].as_f64().unwrap();
+            let t0 = base["wall_per_cycle"].as_f64().unwrap();
+            let trap_cheaper = pts.iter().any(|p| {
+                p["method"] == "trapezoid"
+                    && key(p) == key(base)
+                    && p["finite"] == true
+                    && p[q].as_f64().unwrap() <= e0
+                    && p["wall_per_cycle"].as_f64().unwrap() < t0
+            });
+            wins += trap_cheaper as usize;
+        }
+    }
+    assert!(entries > 0);
+    assert!(
+        md.contains("### Which integrator is the default")
+            && md.contains(&format!("in {wins} of {entries} (case, quantity) entries")),
+        "verdict: {wins} of {entries}"
+    );
     // LAMMPS ran with the study's hook, and the report says so (an older study's JSON, with
     // `lammps_hook: false`, gets the other sentence).
     assert_eq!(acc["lammps_hook"], true);

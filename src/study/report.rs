@@ -483,6 +483,7 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
             }
         }
     }
+    default_verdict(md, c, a);
     let exact = (-std::f64::consts::PI).exp();
     let _ = writeln!(
         md,
@@ -1577,6 +1578,93 @@ fn cost_section(
         (640, 460),
     )?;
     Ok(())
+}
+
+/// The issue's rule for the default integrator, applied to the chart: the time-centred
+/// dashpot (`trapezoid`) becomes the default only if it wins, i.e. if at the accuracy of
+/// the paper's choice (`sllod`, Δt = 0.2) it is the cheaper way to that accuracy. Per
+/// (Δ, φ, quantity) the cheapest run of each method whose error is no larger than
+/// `sllod` Δt = 0.2's is listed with its time relative to that run; the verdict counts the
+/// entries in which the trapezoid is cheaper.
+fn default_verdict(md: &mut String, c: &super::AccuracyCfg, a: &super::AccuracyResult) {
+    let paper = |delta: f64, phi: f64| {
+        a.points.iter().find(|p| {
+            p.delta == delta && p.phi == phi && p.method == "sllod" && p.dt == 0.2 && p.finite
+        })
+    };
+    let err =
+        |p: &super::AccuracyPoint, q: usize| [p.err_g_storage, p.err_g_loss, p.err_pressure][q];
+    let mut rows = Vec::new();
+    let (mut entries, mut trap_wins) = (0usize, 0usize);
+    for &delta in &c.laws {
+        for &phi in &c.phis {
+            let Some(base) = paper(delta, phi) else {
+                continue;
+            };
+            for (q, name) in [(0, "G′"), (1, "G″"), (2, "P")] {
+                let e0 = err(base, q);
+                let mut cells = Vec::new();
+                let mut trap_ratio = None;
+                for m in ["sllod", "lammps", "trapezoid", "LAMMPS"] {
+                    let best = a
+                        .points
+                        .iter()
+                        .filter(|p| p.delta == delta && p.phi == phi && p.method == m && p.finite)
+                        .filter(|p| err(p, q) <= e0)
+                        .min_by(|x, y| x.wall_per_cycle.total_cmp(&y.wall_per_cycle));
+                    let cell = match best {
+                        Some(p) => {
+                            let r = p.wall_per_cycle / base.wall_per_cycle;
+                            if m == "trapezoid" {
+                                trap_ratio = Some(r);
+                            }
+                            format!("Δt {} ({:.2}×)", p.dt, r)
+                        }
+                        None if a.points.iter().any(|p| p.method == m) => "none".to_string(),
+                        None => "–".to_string(),
+                    };
+                    cells.push(cell);
+                }
+                entries += 1;
+                if trap_ratio.is_some_and(|r| r < 1.0) {
+                    trap_wins += 1;
+                }
+                rows.push(format!(
+                    "| {delta} | {phi} | {name} | {e0:.2e} | {} |",
+                    cells.join(" | ")
+                ));
+            }
+        }
+    }
+    if entries == 0 {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "\n### Which integrator is the default\n\nThe time-centred dashpot becomes the default only if it wins on this chart. Per case and \
+         quantity: the error of the paper's choice (`sllod`, Δt = 0.2) and, per method, the cheapest run (least wall time per cycle) \
+         whose error is no larger, with its wall time per cycle relative to `sllod` at Δt = 0.2 (none: no run of that method is as \
+         accurate; –: the method was not run).\n"
+    );
+    let _ = writeln!(
+        md,
+        "| Δ | φ | quantity | error of sllod Δt 0.2 | sllod | lammps | trapezoid | LAMMPS |\n|---|---|---|---|---|---|---|---|"
+    );
+    for r in rows {
+        let _ = writeln!(md, "{r}");
+    }
+    let _ = writeln!(
+        md,
+        "\n**Verdict: {}** The trapezoid reaches the paper's accuracy more cheaply than `sllod` at Δt = 0.2 in {trap_wins} of {entries} \
+         (case, quantity) entries. The plastic amplitude (below) compares each method with its statistical floor and does \
+         not enter this verdict.\n",
+        if trap_wins * 2 > entries {
+            "the trapezoid wins on this chart, so by the issue's rule it should become the default (the engine's default is set in \
+             `run::scene`, not by this report)."
+        } else {
+            "`sllod` stays the default."
+        }
+    );
 }
 
 #[cfg(test)]
