@@ -22,7 +22,7 @@
 # summary.json (preparation and file output excluded). The 1-minute load average before
 # each run is recorded: the machine is shared. So is the core-to-core latency before and
 # after each run (examples/core_latency.rs): the host moves the two vCPUs between cores
-# that share a cache (about 40-90 ns here) and cores that do not (about 200 ns), and
+# that share a cache (about 25-90 ns here) and cores that do not (about 175-250 ns), and
 # two-worker runs are sorted by it in the report ("near": both probes below NEAR_NS).
 #
 # Before a ratio against the lean deck is quoted, G' and P of the first cycle of the lean

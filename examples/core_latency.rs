@@ -49,14 +49,12 @@ fn main() {
         let line = Arc::clone(&line);
         std::thread::spawn(move || {
             // Answers every odd value v with v + 1, until DONE.
-            let mut seen = 0;
             loop {
                 let v = line.0.load(Ordering::Acquire);
                 if v == DONE {
                     return;
                 }
-                if v % 2 == 1 && v != seen {
-                    seen = v;
+                if v % 2 == 1 {
                     line.0.store(v + 1, Ordering::Release);
                 }
                 spin_loop();

@@ -178,7 +178,7 @@ fn small_studies_measure_order_and_stable_dt() {
     let key = |p: &serde_json::Value| (p["delta"].as_f64().unwrap(), p["phi"].as_f64().unwrap());
     for base in pts
         .iter()
-        .filter(|p| p["method"] == "sllod" && p["dt"].as_f64() == Some(0.2))
+        .filter(|p| p["method"] == "sllod" && p["dt"].as_f64() == Some(0.2) && p["finite"] == true)
     {
         for q in ["err_g_storage", "err_g_loss", "err_pressure"] {
             entries += 1;

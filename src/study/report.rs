@@ -176,6 +176,17 @@ fn method_names(a: &AccuracyResult) -> Vec<&'static str> {
         .collect()
 }
 
+/// The paper's time step (Δt = 0.2 τ), as the studies store it.
+fn at_paper_dt(dt: f64) -> bool {
+    (dt - 0.2).abs() < 1e-12
+}
+
+/// The paper's choice of scheme and step: `sllod` at Δt = 0.2, the ring on the charts and
+/// the yardstick of the default-integrator verdict.
+fn is_paper_choice(method: &str, dt: f64) -> bool {
+    method == "sllod" && at_paper_dt(dt)
+}
+
 /// The results (`file`, e.g. `accuracy.json`) of the studies kept in subfolders of `dir`,
 /// by folder name; a subfolder without that file, or with one this build cannot read, is
 /// not a kept study of that kind.
@@ -268,9 +279,9 @@ fn plastic_row(p: &super::PlasticPoint) -> String {
 /// seed counts, and G′, G″, P as means ± s.e. with their difference in combined s.e.
 fn sllod_vs_lammps(a: &AccuracyResult, delta: f64, phi: f64) -> Option<(String, String)> {
     let find = |m: &str| {
-        a.plastic.iter().find(|p| {
-            p.method == m && p.delta == delta && p.phi == phi && (p.dt - 0.2).abs() < 1e-12
-        })
+        a.plastic
+            .iter()
+            .find(|p| p.method == m && p.delta == delta && p.phi == phi && at_paper_dt(p.dt))
     };
     let (g, l) = (find("sllod")?, find(LAMMPS)?);
     let line: Vec<String> = [
@@ -540,7 +551,7 @@ fn accuracy_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<(
                 }
                 let paper: Vec<(f64, f64)> = here
                     .iter()
-                    .filter(|p| p.method == "sllod" && (p.dt - 0.2).abs() < 1e-12)
+                    .filter(|p| is_paper_choice(&p.method, p.dt))
                     .map(|p| (p.wall_per_cycle, err(p)))
                     .collect();
                 if !paper.is_empty() {
@@ -985,7 +996,7 @@ fn plastic_section(dir: &Path, a: &AccuracyResult, md: &mut String) -> Result<()
             }
             let paper: Vec<(f64, f64)> = here
                 .iter()
-                .filter(|(p, s)| *s == 0 && p.method == "sllod" && (p.dt - 0.2).abs() < 1e-12)
+                .filter(|(p, s)| *s == 0 && is_paper_choice(&p.method, p.dt))
                 .map(|(p, _)| (p.wall_per_cycle, p.err[q]))
                 .collect();
             // Legend entries only for what the panel shows.
@@ -1582,53 +1593,41 @@ fn cost_section(
 
 /// The issue's rule for the default integrator, applied to the chart: the time-centred
 /// dashpot (`trapezoid`) becomes the default only if it wins, i.e. if at the accuracy of
-/// the paper's choice (`sllod`, Δt = 0.2) it is the cheaper way to that accuracy. Per
-/// (Δ, φ, quantity) the cheapest run of each method whose error is no larger than
-/// `sllod` Δt = 0.2's is listed with its time relative to that run; the verdict counts the
-/// entries in which the trapezoid is cheaper.
+/// the paper's choice (`sllod`, Δt = 0.2) it is the cheaper way to that accuracy in most
+/// (Δ, φ, quantity) entries. Per entry the cheapest run of each method whose error is no
+/// larger than the paper's choice's is listed with its time relative to that run.
 fn default_verdict(md: &mut String, c: &super::AccuracyCfg, a: &super::AccuracyResult) {
-    let paper = |delta: f64, phi: f64| {
-        a.points.iter().find(|p| {
-            p.delta == delta && p.phi == phi && p.method == "sllod" && p.dt == 0.2 && p.finite
-        })
-    };
+    let methods = method_names(a);
     let err =
         |p: &super::AccuracyPoint, q: usize| [p.err_g_storage, p.err_g_loss, p.err_pressure][q];
     let mut rows = Vec::new();
     let (mut entries, mut trap_wins) = (0usize, 0usize);
     for &delta in &c.laws {
         for &phi in &c.phis {
-            let Some(base) = paper(delta, phi) else {
+            let here = || {
+                a.points
+                    .iter()
+                    .filter(move |p| p.delta == delta && p.phi == phi && p.finite)
+            };
+            let Some(base) = here().find(|p| is_paper_choice(&p.method, p.dt)) else {
                 continue;
             };
             for (q, name) in [(0, "G′"), (1, "G″"), (2, "P")] {
                 let e0 = err(base, q);
                 let mut cells = Vec::new();
-                let mut trap_ratio = None;
-                for m in ["sllod", "lammps", "trapezoid", "LAMMPS"] {
-                    let best = a
-                        .points
-                        .iter()
-                        .filter(|p| p.delta == delta && p.phi == phi && p.method == m && p.finite)
-                        .filter(|p| err(p, q) <= e0)
+                for &m in &methods {
+                    let best = here()
+                        .filter(|p| p.method == m && err(p, q) <= e0)
                         .min_by(|x, y| x.wall_per_cycle.total_cmp(&y.wall_per_cycle));
-                    let cell = match best {
-                        Some(p) => {
-                            let r = p.wall_per_cycle / base.wall_per_cycle;
-                            if m == "trapezoid" {
-                                trap_ratio = Some(r);
-                            }
-                            format!("Δt {} ({:.2}×)", p.dt, r)
-                        }
-                        None if a.points.iter().any(|p| p.method == m) => "none".to_string(),
-                        None => "–".to_string(),
-                    };
-                    cells.push(cell);
+                    let ratio = best.map(|p| (p.dt, p.wall_per_cycle / base.wall_per_cycle));
+                    if m == "trapezoid" && ratio.is_some_and(|(_, r)| r < 1.0) {
+                        trap_wins += 1;
+                    }
+                    cells.push(
+                        ratio.map_or("none".to_string(), |(dt, r)| format!("Δt {dt} ({r:.2}×)")),
+                    );
                 }
                 entries += 1;
-                if trap_ratio.is_some_and(|r| r < 1.0) {
-                    trap_wins += 1;
-                }
                 rows.push(format!(
                     "| {delta} | {phi} | {name} | {e0:.2e} | {} |",
                     cells.join(" | ")
@@ -1644,11 +1643,13 @@ fn default_verdict(md: &mut String, c: &super::AccuracyCfg, a: &super::AccuracyR
         "\n### Which integrator is the default\n\nThe time-centred dashpot becomes the default only if it wins on this chart. Per case and \
          quantity: the error of the paper's choice (`sllod`, Δt = 0.2) and, per method, the cheapest run (least wall time per cycle) \
          whose error is no larger, with its wall time per cycle relative to `sllod` at Δt = 0.2 (none: no run of that method is as \
-         accurate; –: the method was not run).\n"
+         accurate).\n"
     );
     let _ = writeln!(
         md,
-        "| Δ | φ | quantity | error of sllod Δt 0.2 | sllod | lammps | trapezoid | LAMMPS |\n|---|---|---|---|---|---|---|---|"
+        "| Δ | φ | quantity | error of sllod Δt 0.2 | {} |\n|---|---|---|---|{}",
+        methods.join(" | "),
+        "---|".repeat(methods.len())
     );
     for r in rows {
         let _ = writeln!(md, "{r}");
@@ -1656,8 +1657,8 @@ fn default_verdict(md: &mut String, c: &super::AccuracyCfg, a: &super::AccuracyR
     let _ = writeln!(
         md,
         "\n**Verdict: {}** The trapezoid reaches the paper's accuracy more cheaply than `sllod` at Δt = 0.2 in {trap_wins} of {entries} \
-         (case, quantity) entries. The plastic amplitude (below) compares each method with its statistical floor and does \
-         not enter this verdict.\n",
+         (case, quantity) entries (it would win with more than half). The plastic amplitude (below) compares each method with its \
+         statistical floor and does not enter this verdict.\n",
         if trap_wins * 2 > entries {
             "the trapezoid wins on this chart, so by the issue's rule it should become the default (the engine's default is set in \
              `run::scene`, not by this report)."
