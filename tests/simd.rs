@@ -48,6 +48,15 @@ fn bits(p: &PairSums) -> Vec<u64> {
     b
 }
 
+/// A value's bits, every NaN as the one quiet NaN (edge_pairs_give_the_same_bits).
+fn nan_or_bits(v: f64) -> u64 {
+    if v.is_nan() {
+        f64::NAN.to_bits()
+    } else {
+        v.to_bits()
+    }
+}
+
 fn avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
@@ -200,8 +209,11 @@ fn one_evaluation_gives_the_same_bits_on_every_path() {
 }
 
 /// A pair exactly at contact (r² = d_ij², not touching), one just inside, and one at
-/// zero separation (non-finite normal): the three paths agree on each, NaN bits included
-/// (six grains: one short group, lanes past the last slot unused, on either SIMD loop).
+/// zero separation (non-finite normal): the three paths agree on each, bit for bit, and
+/// NaN where one path has NaN (six grains: one short group, lanes past the last slot
+/// unused, on either SIMD loop). A NaN's sign is not compared: Rust (LLVM) does not keep
+/// it, and the SIMD gather forms `s − f` as `s + (−f)` (`md::forces::gather`), which
+/// flips it for the grain that gathers the NaN pair force as the larger id.
 #[test]
 fn edge_pairs_give_the_same_bits() {
     use granshear::md::space::LeBox;
@@ -230,7 +242,7 @@ fn edge_pairs_give_the_same_bits() {
         for path in [KernelPath::Scalar, KernelPath::Avx2, KernelPath::Auto] {
             eng.kernel = path;
             let p = eng.compute_forces(DashpotVelocity::Peculiar { rate: 0.1 });
-            let f: Vec<[u64; 3]> = eng.force.iter().map(|f| f.map(f64::to_bits)).collect();
+            let f: Vec<[u64; 3]> = eng.force.iter().map(|f| f.map(nan_or_bits)).collect();
             out.push((bits(&p), f, eng.last_contacts()));
         }
         assert_eq!(out[0], out[1], "{normal:?} AVX2");
@@ -241,6 +253,7 @@ fn edge_pairs_give_the_same_bits() {
             "{normal:?}: exact contact is not touching"
         );
         assert!(f64::from_bits(out[0].1[4][0]).is_nan());
+        assert!(f64::from_bits(out[0].1[5][0]).is_nan());
     }
 }
 

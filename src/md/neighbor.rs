@@ -325,9 +325,16 @@ impl NeighborList {
         // (`for_each_candidate`), so the test is the distance alone. Its arithmetic is the
         // same expression, in the same order, as a nearest-image search would evaluate for
         // every pair it can list, so the list does not depend on how candidates are found.
-        let scan = |i: usize, emit: &mut dyn FnMut(u32)| {
+        // The candidates of grain `i` into `row`, which holds `w + 1` slots: the first `w`
+        // accepted ones are kept, and the count of all accepted ones is returned. Every
+        // candidate is written to the next free slot (the spare slot once `w` are taken)
+        // and kept by advancing the count, so the loop has no branch on the test: about
+        // one candidate in eight passes it, too irregular to predict.
+        let scan = |i: usize, row: &mut [u32]| -> usize {
             let ri = pos[i];
             let di = diam[i];
+            let w = row.len() - 1;
+            let mut m = 0usize;
             // The candidates `js` of one image (nx, ny, nz); the shifts are hoisted out of
             // the loop but enter each difference as the same products as ever.
             let mut test = |js: &[u32], nx: i32, ny: i32, nz: i32| {
@@ -337,19 +344,19 @@ impl NeighborList {
                 let sz = nz as f64 * l;
                 let code = code_of([nx, ny, nz]);
                 for &j in js {
-                    if j as usize <= i {
-                        continue;
-                    }
                     let rj = pos[j as usize];
                     let mut dx = ri[0] - rj[0] - sx;
                     dx -= sxl;
                     let dy = ri[1] - rj[1] - sy;
                     let dz = ri[2] - rj[2] - sz;
                     let rc = 0.5 * (di + diam[j as usize]) + skin;
-                    if dx * dx + dy * dy + dz * dz < rc * rc {
-                        debug_assert!(dx.abs() <= half_l * (1.0 + 1e-12), "x image not nearest");
-                        emit((j << 5) | code);
-                    }
+                    let near = dx * dx + dy * dy + dz * dz < rc * rc;
+                    debug_assert!(
+                        !near || dx.abs() <= half_l * (1.0 + 1e-12),
+                        "x image not nearest"
+                    );
+                    row[m.min(w)] = (j << 5) | code;
+                    m += (near & (j as usize > i)) as usize;
                 }
             };
             if brute {
@@ -373,6 +380,7 @@ impl NeighborList {
             } else {
                 cells.for_each_candidate(i, ri, off, cut, test);
             }
+            m
         };
 
         // Fill each row and sort it by neighbour id, at the width of the last build; only
@@ -384,20 +392,15 @@ impl NeighborList {
             self.width
         };
         loop {
-            self.scratch.resize(n * w, 0);
-            let longest = par::rows_mut(&mut self.scratch, w)
+            // Rows of w + 1: the spare slot of `scan`.
+            self.scratch.resize(n * (w + 1), 0);
+            let longest = par::rows_mut(&mut self.scratch, w + 1)
                 .zip(self.count.par_chunks_mut(CHUNK))
                 .enumerate()
                 .map(|(c, (rows, cnt))| {
                     let mut longest = 0usize;
-                    for (k, (row, out)) in rows.chunks_mut(w).zip(cnt.iter_mut()).enumerate() {
-                        let mut m = 0usize;
-                        scan(c * CHUNK + k, &mut |v| {
-                            if m < w {
-                                row[m] = v;
-                            }
-                            m += 1;
-                        });
+                    for (k, (row, out)) in rows.chunks_mut(w + 1).zip(cnt.iter_mut()).enumerate() {
+                        let m = scan(c * CHUNK + k, row);
                         if m <= w {
                             row[..m].sort_unstable();
                         }
@@ -438,12 +441,12 @@ impl NeighborList {
         self.slots.resize(nchunks * cw, 0);
         self.slots
             .par_chunks_mut(cw)
-            .zip(self.scratch.par_chunks(CHUNK * w))
+            .zip(self.scratch.par_chunks(CHUNK * (w + 1)))
             .zip(self.count.par_chunks(CHUNK))
             .with_min_len(MIN_TASK_CHUNKS)
             .for_each(|((out, rows), cnt)| {
                 let mut at = 0usize;
-                for (row, &m) in rows.chunks(w).zip(cnt) {
+                for (row, &m) in rows.chunks(w + 1).zip(cnt) {
                     let m = m as usize;
                     out[at..at + m].copy_from_slice(&row[..m]);
                     at += m;

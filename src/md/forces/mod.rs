@@ -41,6 +41,8 @@ use crate::md::contact::{
 mod avx2;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+#[cfg(target_arch = "x86_64")]
+mod gather;
 use crate::md::neighbor::{slot_parts, NeighborList, CHUNK, MIN_TASK_CHUNKS};
 use crate::md::par;
 use crate::md::system::System;
@@ -253,8 +255,9 @@ pub struct ForceWorkspace {
     /// describe, and each chunk's slot count in it; 0: none.
     slot_gen: u64,
     chunk_total: Vec<usize>,
-    /// The list's column index times 3 (the AVX2 gather's offsets into `pair_f`).
-    col3: Vec<u32>,
+    /// The SIMD gather's entries (`gather::GatherPlan`), per build.
+    #[cfg(target_arch = "x86_64")]
+    plan: gather::GatherPlan,
     partials: Vec<PairSums>,
     /// Per slot: whether the pair touched ([`touching`]) at the last [`Detail::Full`]
     /// evaluation.
@@ -581,19 +584,9 @@ fn gather(ws: &ForceWorkspace, nl: &NeighborList, force: &mut [[f64; 3]], simd: 
             #[cfg(target_arch = "x86_64")]
             if simd {
                 // SAFETY: only called after `simd_law` checked AVX2 and `label_slots`
-                // wrote `col3` for this list; `pair_f` has its spare slot and the index
-                // arrays address slots below it.
-                unsafe {
-                    avx2::gather(
-                        c * CHUNK,
-                        fch,
-                        col_start,
-                        &ws.col3,
-                        row_start,
-                        counts,
-                        pair_f,
-                    )
-                };
+                // filled the plan for this list; `pair_f` ends in the two zero slots
+                // whose first the plan pads with, and every entry names a slot below them.
+                unsafe { gather::chunk(fch, ws.plan.chunk(c), pair_f.as_flattened()) };
                 return;
             }
             #[cfg(not(target_arch = "x86_64"))]
@@ -680,7 +673,7 @@ fn compute_avx2<const HERTZ: bool, const SUMS: bool, const FULL: bool, const DAM
         ws.chunk_total.len() == n.div_ceil(CHUNK)
             && ws.owner.len() == nl.slots().len()
             && ws.pair_d.len() == nl.slots().len()
-            && ws.col3.len() == nl.col_slots().len(),
+            && ws.plan.covers(n),
         "per-slot scratch of another neighbour list"
     );
     ws.pos4.resize(n, [0.0; 4]);
@@ -768,12 +761,7 @@ fn label_slots(sys: &System, nl: &NeighborList, ws: &mut ForceWorkspace) {
             *total = avx2::label_rows(ci * CHUNK, cnt, rs, ci * cw, ow);
             avx2::contact_distances(*total, sl, ow, diam, dij);
         });
-    assert!(
-        3 * nl.slots().len() as u64 <= u32::MAX as u64,
-        "slot offsets exceed u32"
-    );
-    ws.col3.clear();
-    ws.col3.extend(nl.col_slots().iter().map(|&c| 3 * c));
+    ws.plan.fill(nl, n, 3 * nchunks * cw);
     ws.slot_gen = nl.generation();
 }
 
@@ -873,8 +861,12 @@ impl ForceWorkspace {
     /// Size the slot arrays of both loops for `n` grains at chunk width `cw`.
     fn size_for(&mut self, n: usize, cw: usize) {
         let nchunks = n.div_ceil(CHUNK);
-        // One spare slot at the end: the AVX2 gather reads four doubles from a slot's three.
-        self.pair_f.resize(nchunks * cw + 1, [0.0; 3]);
+        // Two zero slots at the end: the SIMD gather reads four doubles from a slot's
+        // three, and pads its streams with the first (`gather::GatherPlan`). A shorter
+        // list leaves old forces there, so they are zeroed each time.
+        self.pair_f.resize(nchunks * cw + 2, [0.0; 3]);
+        let len = self.pair_f.len();
+        self.pair_f[len - 2..].fill([0.0; 3]);
         // Sized in either detail (the zips want its shape), written only by a full one.
         self.touch.resize(nchunks * cw, false);
         self.partials.resize(nchunks, PairSums::default());
