@@ -569,7 +569,8 @@ fn image_table(sys: &System, nl: &NeighborList, image_vx: f64) -> [[f64; 4]; 32]
 }
 
 /// Pass 2: each grain gathers its force from the slots in ascending neighbour id (with
-/// `simd`, three components per AVX2 operation: the same operations per component).
+/// `simd`, the branch-free streams of `gather`, three components per AVX2 operation: the
+/// same operations per component, in the same order).
 fn gather(ws: &ForceWorkspace, nl: &NeighborList, force: &mut [[f64; 3]], simd: bool) {
     let pair_f = &ws.pair_f;
     let col_start = nl.col_start();
