@@ -134,7 +134,7 @@ impl GatherPlan {
     }
 }
 
-/// The forces of chunk `c`'s grains into `out` from `pair_f` (as doubles), by its plan
+/// The forces of one chunk's grains into `out` from `pair_f` (as doubles), by its plan
 /// entries (module docs).
 ///
 /// # Safety
