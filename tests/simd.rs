@@ -210,10 +210,12 @@ fn one_evaluation_gives_the_same_bits_on_every_path() {
 
 /// A pair exactly at contact (r² = d_ij², not touching), one just inside, and one at
 /// zero separation (non-finite normal): the three paths agree on each, bit for bit, and
-/// NaN where one path has NaN (six grains: one short group, lanes past the last slot
-/// unused, on either SIMD loop). A NaN's sign is not compared: Rust (LLVM) does not keep
-/// it, and the SIMD gather forms `s − f` as `s + (−f)` (`md::forces::gather`), which
-/// flips it for the grain that gathers the NaN pair force as the larger id.
+/// NaN where one path has NaN (seven grains: one short group, lanes past the last slot
+/// unused, on either SIMD loop), and a grain with no neighbour between them (the gather's
+/// padding entry, in the middle of a stream) gets `+0.0`. A NaN's sign is not compared:
+/// Rust (LLVM) does not keep it, and the SIMD gather forms `s − f` as `s + (−f)`
+/// (`md::forces::gather`), which flips it for the grain that gathers the NaN pair force as
+/// the larger id.
 #[test]
 fn edge_pairs_give_the_same_bits() {
     use granshear::md::space::LeBox;
@@ -222,16 +224,17 @@ fn edge_pairs_give_the_same_bits() {
         space: LeBox::new(12.0),
         pos: vec![
             [2.0, 2.0, 2.0],
-            [3.0, 2.0, 2.0], // exactly d = 1 from grain 0
+            [3.0, 2.0, 2.0],  // exactly d = 1 from grain 0
+            [2.0, 8.0, 10.0], // no grain within the cut-off
             [6.0, 6.0, 6.0],
             [6.0, 6.0, 6.999_999_999_999], // just inside
             [9.0, 9.0, 9.0],
-            [9.0, 9.0, 9.0], // on top of grain 4
+            [9.0, 9.0, 9.0], // on top of grain 5
         ],
-        mom: vec![[0.1, 0.0, 0.0]; 6],
+        mom: vec![[0.1, 0.0, 0.0]; 7],
         frame: MomentumFrame::Peculiar,
-        diam: vec![1.0; 6],
-        species: vec![0; 6],
+        diam: vec![1.0; 7],
+        species: vec![0; 7],
         species_diameters: vec![1.0],
         mass: 1.0,
     };
@@ -249,11 +252,15 @@ fn edge_pairs_give_the_same_bits() {
         assert_eq!(out[0], out[2], "{normal:?} widest");
         assert_eq!(
             out[0].2,
-            vec![(2, 3), (4, 5)],
+            vec![(3, 4), (5, 6)],
             "{normal:?}: exact contact is not touching"
         );
-        assert!(f64::from_bits(out[0].1[4][0]).is_nan());
+        assert_eq!(
+            out[0].1[2], [0; 3],
+            "{normal:?}: a lone grain's force is +0.0"
+        );
         assert!(f64::from_bits(out[0].1[5][0]).is_nan());
+        assert!(f64::from_bits(out[0].1[6][0]).is_nan());
     }
 }
 

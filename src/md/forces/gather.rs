@@ -2,11 +2,12 @@
 //! slots, minus its column slots then plus its row slots, each in ascending partner id
 //! (`neighbor` module docs), with no data-dependent branch.
 //!
-//! **Why not a loop per grain.** A grain has 0 to ~15 slots to add (9.4 on average at
-//! φ = 0.66, skin 0.1), so a loop per grain ends at an unpredictable trip count: two such
-//! loops per grain (columns, rows) cost about 20 ns per atom-step at N = 16000 on the AMD
-//! VM, more than the pair forces themselves, and dropping either loop saved 7–8 ns
-//! (throw-away phase timers, BENCHMARKS.md §2). Here the adds of a chunk are one stream of
+//! **Why not a loop per grain.** The number of slots a grain adds varies from grain to
+//! grain (9.4 on average at φ = 0.66, skin 0.1), so a loop per grain ends at an
+//! unpredictable trip count: two such loops per grain (columns, rows) cost about 20 ns per
+//! atom-step at N = 16000 on the AMD VM, more than the pair forces themselves, and dropping
+//! either loop saved 7–8 ns (throw-away phase timers, BENCHMARKS.md §1, "AMD B, afternoon
+//! of 2026-12-24"). Here the adds of a chunk are one stream of
 //! entries, fixed per neighbour build ([`GatherPlan`]): each entry names a slot, whether
 //! it is subtracted and whether it is the grain's last. The chunk's grains are dealt into
 //! [`STREAMS`] streams of consecutive grains, advanced side by side (one entry of each per
