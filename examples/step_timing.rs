@@ -22,7 +22,7 @@ fn main() {
     let reps: usize = a.get(3).map_or(5, |s| s.parse().expect("REPS"));
     if !path.exists() {
         let scene = Scene::from_toml(
-            "n = 4000\nphi = 0.66\n[preparation]\nmethod = \"damped\"\ndrag = 0.01\n",
+            "n = 4000\nphi = 0.66\n[preparation]\nmethod = \"damped\"\ndrag = 0.01\n[[stage]]\ngamma0 = 1e-2\nomega = 1e-4\ncycles = 1\n",
             Path::new("step_timing.toml"),
         )
         .expect("scene");
@@ -30,7 +30,7 @@ fn main() {
         write_data(&path, &eng.sys, None, "step_timing packing").expect("write");
     }
     let text = format!(
-        "[preparation]\nmethod = \"file\"\nfile = {:?}\n",
+        "[preparation]\nmethod = \"file\"\nfile = {:?}\n[[stage]]\ngamma0 = 1e-2\nomega = 1e-4\ncycles = 1\n",
         std::fs::canonicalize(&path).unwrap()
     );
     let scene = Scene::from_toml(&text, Path::new("step_timing.toml")).expect("scene");

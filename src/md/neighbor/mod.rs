@@ -25,6 +25,17 @@
 //! costs one pair evaluation per contact, like a serial newton-on half list, plus a cheap
 //! gather pass, instead of the doubled pair work of a full list.
 //!
+//! **Scan.** The binning also copies the grains' coordinates and diameters into cell
+//! order ([`CellData`]), so that the candidates of a stretch of cells (one to three cells
+//! along x, ~8 grains) are read as contiguous runs rather than gathered one by one. Where
+//! the CPU has AVX-512 (and `GRANSHEAR_KERNEL` is not `scalar` or `avx2`), the runs are
+//! tested eight candidates at a time (`avx512`), each lane evaluating the scalar test
+//! [`near`] with the same operations in the same order, and the kept slots are packed by a
+//! register compress: the same list slot for slot (tested). A build tests ~75 candidates
+//! per grain to keep ~4.7; at N = 16000 on one thread a build took 331 ns per grain before
+//! and 250 after, the `lammps` integrator (which rebuilds ~1.6× as often) gaining most
+//! (BENCHMARKS.md §1).
+//!
 //! **Rebuild criterion.** Positions are wrapped into the primary cell only at a build
 //! (as LAMMPS does), so between builds they are continuous. With `δ_i = r_i − r_i(b) −
 //! Δγ y_i(b) e_x` the non-affine displacement since the build and `Δγ` the strain since the
@@ -43,10 +54,53 @@ use crate::md::system::System;
 use crate::md::par;
 pub use crate::md::par::{CHUNK, MIN_TASK_CHUNKS};
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+
 /// Row width of a first build (a guess; the width adapts), and the margin added when a row
 /// outgrows the width, so that a slowly denser list does not refill at every build.
 const DEFAULT_WIDTH: usize = 16;
 const WIDTH_MARGIN: usize = 4;
+
+/// Spare slots after the `w` of a scratch row: the scan writes every candidate to the
+/// next free slot, and the AVX-512 scan stores eight at a time, so a row needs room for
+/// eight slots past its last kept one.
+const SLACK: usize = 8;
+
+/// How the rows are filled: the scalar scan, or the same tests eight candidates at a time.
+/// Both list the same slots (tested); the choice follows the force kernel's
+/// (`GRANSHEAR_KERNEL=scalar` or `avx2` keeps the scalar scan).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scan {
+    Scalar,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Scan {
+    fn default_for_cpu() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if crate::md::forces::KernelPath::default() == crate::md::forces::KernelPath::Auto
+            && avx512::available()
+        {
+            return Scan::Avx512;
+        }
+        Scan::Scalar
+    }
+}
+
+/// One candidate's distance test, the expression every scan evaluates (the AVX-512 scan
+/// per lane, with the same operations in the same order and no fused multiply–add).
+/// `shift` is `(n_y·offset, n_x L, n_y L, n_z L)` of the candidate's image.
+#[inline(always)]
+fn near(ri: [f64; 3], di: f64, rj: [f64; 3], dj: f64, shift: [f64; 4], skin: f64) -> bool {
+    let mut dx = ri[0] - rj[0] - shift[0];
+    dx -= shift[1];
+    let dy = ri[1] - rj[1] - shift[2];
+    let dz = ri[2] - rj[2] - shift[3];
+    let rc = 0.5 * (di + dj) + skin;
+    dx * dx + dy * dy + dz * dz < rc * rc
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum NeighborError {
@@ -104,7 +158,11 @@ pub struct NeighborList {
     #[serde(skip)]
     generation: u64,
     cell_start: Vec<u32>,
-    cell_atoms: Vec<u32>,
+    /// The grains in cell order (ascending id within a cell) with their coordinates and
+    /// diameters: the candidates of a stretch of cells are read as contiguous runs (eight
+    /// at a time by the AVX-512 scan) instead of one gather per candidate.
+    #[serde(skip)]
+    cell_data: CellData,
     cell_of: Vec<u32>,
     wrapped: Vec<(u32, i32)>,
 }
@@ -129,7 +187,7 @@ impl NeighborList {
             builds: 0,
             generation: 0,
             cell_start: Vec::new(),
-            cell_atoms: Vec::new(),
+            cell_data: CellData::default(),
             cell_of: Vec::new(),
             wrapped: Vec::new(),
         }
@@ -281,12 +339,13 @@ impl NeighborList {
 
     /// Wrap all positions into the primary cell and build the list.
     pub fn build(&mut self, sys: &mut System) -> Result<(), NeighborError> {
-        self.build_by(sys, true)
+        self.build_by(sys, true, Scan::default_for_cpu())
     }
 
     /// [`Self::build`], by the cell search where the box holds at least three cells per
-    /// edge (`cells`), else by testing every pair: both list the same slots (tested).
-    fn build_by(&mut self, sys: &mut System, cells: bool) -> Result<(), NeighborError> {
+    /// edge (`cells`), with the scan `how`, else by testing every pair: all list the same
+    /// slots (tested).
+    fn build_by(&mut self, sys: &mut System, cells: bool, how: Scan) -> Result<(), NeighborError> {
         let space = sys.space;
         let l = space.l;
         self.wrapped.clear();
@@ -318,47 +377,24 @@ impl NeighborList {
             ncell,
             cs: l / ncell as f64,
             start: &self.cell_start,
-            atoms: &self.cell_atoms,
             cell_of: &self.cell_of,
         };
         // Candidates come cell row by cell row with their x image known from the cell
-        // (`for_each_candidate`), so the test is the distance alone. Its arithmetic is the
-        // same expression, in the same order, as a nearest-image search would evaluate for
-        // every pair it can list, so the list does not depend on how candidates are found.
-        // The candidates of grain `i` into `row`, which holds `w + 1` slots: the first `w`
-        // accepted ones are kept, and the count of all accepted ones is returned. Every
-        // candidate is written to the next free slot (the spare slot once `w` are taken)
-        // and kept by advancing the count, so the loop has no branch on the test: about
-        // one candidate in eight passes it, too irregular to predict.
+        // (`for_each_candidate`), so the test is the distance alone ([`near`]). Its
+        // arithmetic is the same expression, in the same order, as a nearest-image search
+        // would evaluate for every pair it can list, so the list does not depend on how
+        // candidates are found.
+        // The candidates of grain `i` into `row`, which holds `w + SLACK` slots: the first
+        // `w` accepted ones are kept, and the count of all accepted ones is returned. Every
+        // candidate is written to the next free slot (the first spare one once `w` are
+        // taken) and kept by advancing the count, so the loop has no branch on the test:
+        // about one candidate in eight passes it, too irregular to predict.
+        let data = &self.cell_data;
         let scan = |i: usize, row: &mut [u32]| -> usize {
             let ri = pos[i];
             let di = diam[i];
-            let w = row.len() - 1;
+            let w = row.len() - SLACK;
             let mut m = 0usize;
-            // The candidates `js` of one image (nx, ny, nz); the shifts are hoisted out of
-            // the loop but enter each difference as the same products as ever.
-            let mut test = |js: &[u32], nx: i32, ny: i32, nz: i32| {
-                let sx = ny as f64 * off;
-                let sxl = nx as f64 * l;
-                let sy = ny as f64 * l;
-                let sz = nz as f64 * l;
-                let code = code_of([nx, ny, nz]);
-                for &j in js {
-                    let rj = pos[j as usize];
-                    let mut dx = ri[0] - rj[0] - sx;
-                    dx -= sxl;
-                    let dy = ri[1] - rj[1] - sy;
-                    let dz = ri[2] - rj[2] - sz;
-                    let rc = 0.5 * (di + diam[j as usize]) + skin;
-                    let near = dx * dx + dy * dy + dz * dz < rc * rc;
-                    debug_assert!(
-                        !near || dx.abs() <= half_l * (1.0 + 1e-12),
-                        "x image not nearest"
-                    );
-                    row[m.min(w)] = (j << 5) | code;
-                    m += (near & (j as usize > i)) as usize;
-                }
-            };
             if brute {
                 for j in i + 1..n {
                     let dy = ri[1] - pos[j][1];
@@ -375,11 +411,50 @@ impl NeighborList {
                     } else {
                         0
                     };
-                    test(&[j as u32], nx, ny, nz);
+                    let shift = image_shift(nx, ny, nz, off, l);
+                    row[m.min(w)] = ((j as u32) << 5) | code_of([nx, ny, nz]);
+                    m += near(ri, di, pos[j], diam[j], shift, skin) as usize;
                 }
-            } else {
-                cells.for_each_candidate(i, ri, off, cut, test);
+                return m;
             }
+            #[cfg(target_arch = "x86_64")]
+            if how == Scan::Avx512 {
+                let p = avx512::Probe {
+                    i,
+                    ri,
+                    di,
+                    skin,
+                    off,
+                    l,
+                    cut,
+                };
+                // SAFETY: `Scan::Avx512` is only chosen where the CPU has AVX-512 F and
+                // VL, `data` holds the cells binned for `cells`, and `row` has `SLACK`
+                // slots past `w`.
+                return unsafe { avx512::scan_grain(&cells, data, p, row, w) };
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            let _ = how;
+            cells.for_each_candidate(i, ri, off, cut, |run, nx, ny, nz| {
+                // The shifts are hoisted out of the loop but enter each difference as the
+                // same products as ever.
+                let shift = image_shift(nx, ny, nz, off, l);
+                let code = code_of([nx, ny, nz]);
+                let (atoms, x, y, z, d) = data.slices(run);
+                for k in 0..atoms.len() {
+                    let j = atoms[k];
+                    let ok = near(ri, di, [x[k], y[k], z[k]], d[k], shift, skin);
+                    debug_assert!(
+                        !ok || {
+                            let dx = ri[0] - x[k] - shift[0] - shift[1];
+                            dx.abs() <= half_l * (1.0 + 1e-12)
+                        },
+                        "x image not nearest"
+                    );
+                    row[m.min(w)] = (j << 5) | code;
+                    m += (ok & (j as usize > i)) as usize;
+                }
+            });
             m
         };
 
@@ -392,14 +467,16 @@ impl NeighborList {
             self.width
         };
         loop {
-            // Rows of w + 1: the spare slot of `scan`.
-            self.scratch.resize(n * (w + 1), 0);
-            let longest = par::rows_mut(&mut self.scratch, w + 1)
+            // Rows of w + SLACK: the spare slots of `scan`.
+            self.scratch.resize(n * (w + SLACK), 0);
+            let longest = par::rows_mut(&mut self.scratch, w + SLACK)
                 .zip(self.count.par_chunks_mut(CHUNK))
                 .enumerate()
                 .map(|(c, (rows, cnt))| {
                     let mut longest = 0usize;
-                    for (k, (row, out)) in rows.chunks_mut(w + 1).zip(cnt.iter_mut()).enumerate() {
+                    for (k, (row, out)) in
+                        rows.chunks_mut(w + SLACK).zip(cnt.iter_mut()).enumerate()
+                    {
                         let m = scan(c * CHUNK + k, row);
                         if m <= w {
                             row[..m].sort_unstable();
@@ -441,12 +518,12 @@ impl NeighborList {
         self.slots.resize(nchunks * cw, 0);
         self.slots
             .par_chunks_mut(cw)
-            .zip(self.scratch.par_chunks(CHUNK * (w + 1)))
+            .zip(self.scratch.par_chunks(CHUNK * (w + SLACK)))
             .zip(self.count.par_chunks(CHUNK))
             .with_min_len(MIN_TASK_CHUNKS)
             .for_each(|((out, rows), cnt)| {
                 let mut at = 0usize;
-                for (row, &m) in rows.chunks(w + 1).zip(cnt) {
+                for (row, &m) in rows.chunks(w + SLACK).zip(cnt) {
                     let m = m as usize;
                     out[at..at + m].copy_from_slice(&row[..m]);
                     at += m;
@@ -506,39 +583,88 @@ impl NeighborList {
         for c in 0..nc3 {
             self.cell_start[c + 1] += self.cell_start[c];
         }
-        self.cell_atoms.resize(sys.n(), 0);
+        let atoms = &mut self.cell_data.atoms;
+        atoms.resize(sys.n(), 0);
         let mut fill: Vec<u32> = self.cell_start[..nc3].to_vec();
         for (i, &c) in self.cell_of.iter().enumerate() {
-            self.cell_atoms[fill[c as usize] as usize] = i as u32;
+            atoms[fill[c as usize] as usize] = i as u32;
             fill[c as usize] += 1;
         }
+        self.cell_data.fill_coordinates(sys);
     }
 }
 
-struct CellView<'a> {
+/// `(n_y·offset, n_x L, n_y L, n_z L)`: the shift of image `(n_x, n_y, n_z)` as [`near`]
+/// subtracts it.
+#[inline(always)]
+fn image_shift(nx: i32, ny: i32, nz: i32, off: f64, l: f64) -> [f64; 4] {
+    [ny as f64 * off, nx as f64 * l, ny as f64 * l, nz as f64 * l]
+}
+
+/// The grains in cell order (ids, x, y, z, diameters), one array each.
+#[derive(Debug, Clone, Default)]
+pub(super) struct CellData {
+    atoms: Vec<u32>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    d: Vec<f64>,
+}
+
+/// The five arrays of one run of [`CellData`], all of the same length.
+pub(super) type Run<'a> = (&'a [u32], &'a [f64], &'a [f64], &'a [f64], &'a [f64]);
+
+impl CellData {
+    /// The coordinates and diameters of `atoms` (set by the binning).
+    fn fill_coordinates(&mut self, sys: &System) {
+        let atoms = &self.atoms;
+        for (c, v) in [&mut self.x, &mut self.y, &mut self.z]
+            .into_iter()
+            .enumerate()
+        {
+            v.clear();
+            v.extend(atoms.iter().map(|&a| sys.pos[a as usize][c]));
+        }
+        self.d.clear();
+        self.d.extend(atoms.iter().map(|&a| sys.diam[a as usize]));
+    }
+
+    #[inline(always)]
+    pub(super) fn slices(&self, r: std::ops::Range<usize>) -> Run<'_> {
+        (
+            &self.atoms[r.clone()],
+            &self.x[r.clone()],
+            &self.y[r.clone()],
+            &self.z[r.clone()],
+            &self.d[r],
+        )
+    }
+}
+
+pub(super) struct CellView<'a> {
     ncell: usize,
     cs: f64,
     start: &'a [u32],
-    atoms: &'a [u32],
     cell_of: &'a [u32],
 }
 
 impl CellView<'_> {
     /// Every grain `j` in the cells that can hold an image within `cut` of grain `i`,
-    /// as slices of grains sharing the x, y and z image counts of their cells. Across the
+    /// as runs of `atoms` (index ranges, also into [`CellData`]) of grains sharing the x, y and z image counts of their cells. Across the
     /// y boundary the row of cells is displaced by the image offset, so the x range is
     /// located from `x_i` shifted by `n_y·offset` rather than from the cell index. Cells along x are consecutive in
     /// `atoms`, so each stretch of the range that does not cross the x boundary is one
     /// slice: no loop per cell, and the x image of every candidate is that of its stretch.
     /// The range spans fewer than `ncell` cells (L > 2 cut), so no grain comes twice, and
     /// a grain within `cut` of `i` lies in the range at its nearest image.
-    fn for_each_candidate(
+    #[inline(always)]
+    pub(super) fn for_each_candidate(
         &self,
         i: usize,
         ri: [f64; 3],
         off: f64,
         cut: f64,
-        mut f: impl FnMut(&[u32], i32, i32, i32),
+        mut f: impl FnMut(std::ops::Range<usize>, i32, i32, i32),
     ) {
         let nc = self.ncell as i64;
         let bias = (4 * nc) as f64;
@@ -578,7 +704,7 @@ impl CellView<'_> {
                 for &(a, b, nx) in &st[..k] {
                     let first = self.start[(row + a) as usize] as usize;
                     let last = self.start[(row + b + 1) as usize] as usize;
-                    f(&self.atoms[first..last], nx, ny, nz);
+                    f(first..last, nx, ny, nz);
                 }
             }
         }
@@ -605,23 +731,34 @@ mod tests {
     use super::*;
 
     /// The cell search takes each candidate's x image from its cell, the brute force from
-    /// the nearest image: the lists must agree slot for slot (same bits of every distance
-    /// test), including pairs across the sheared y boundary at any offset.
+    /// the nearest image, and the AVX-512 scan tests eight candidates at once: the lists
+    /// must agree slot for slot (same bits of every distance test), including pairs across
+    /// the sheared y boundary at any offset, and rows that outgrow the width of the first
+    /// fill (the default width is far below the 60-odd pairs of a skin of 1.5).
     #[test]
-    fn cell_search_lists_the_same_slots_as_testing_every_pair() {
+    fn cell_search_lists_the_same_slots_on_every_path() {
         let mix = [0.7, 0.8, 0.9, 1.0];
+        #[cfg(target_arch = "x86_64")]
+        let wide = avx512::available();
+        #[cfg(not(target_arch = "x86_64"))]
+        let wide = false;
+        if !wide {
+            eprintln!("no AVX-512 on this CPU: the AVX-512 scan is not compared");
+        }
+        let mut outgrew = false;
         for (n, phi, skin, gamma) in [
             (400, 0.66, 0.1, 0.0),
             (400, 0.66, 0.1, 0.31),
             (1000, 0.62, 0.3, -0.77),
             (300, 0.5, 0.05, 1.5),
+            (2000, 0.64, 1.5, 0.12),
         ] {
             let mut sys = crate::prep::random_system(n, phi, &mix, 11);
             sys.space.offset = gamma * sys.space.l;
             let mut by_cells = NeighborList::new(skin);
-            by_cells.build_by(&mut sys, true).unwrap();
+            by_cells.build_by(&mut sys, true, Scan::Scalar).unwrap();
             let mut by_pairs = NeighborList::new(skin);
-            by_pairs.build_by(&mut sys, false).unwrap();
+            by_pairs.build_by(&mut sys, false, Scan::Scalar).unwrap();
             let ncell = (sys.space.l / (sys.max_diameter() + skin)).floor();
             assert!(
                 ncell >= 3.0,
@@ -629,7 +766,19 @@ mod tests {
             );
             assert!(by_cells.len() > n, "n {n}: too few pairs to test anything");
             assert_eq!(by_cells.counts(), by_pairs.counts(), "n {n}, gamma {gamma}");
+            outgrew |= by_cells
+                .counts()
+                .iter()
+                .any(|&c| c as usize > DEFAULT_WIDTH);
             assert_eq!(by_cells.slots(), by_pairs.slots(), "n {n}, gamma {gamma}");
+            #[cfg(target_arch = "x86_64")]
+            if wide {
+                let mut by_simd = NeighborList::new(skin);
+                by_simd.build_by(&mut sys, true, Scan::Avx512).unwrap();
+                assert_eq!(by_simd.counts(), by_cells.counts(), "n {n}, gamma {gamma}");
+                assert_eq!(by_simd.slots(), by_cells.slots(), "n {n}, gamma {gamma}");
+            }
         }
+        assert!(outgrew, "no row outgrew the first fill's width");
     }
 }
