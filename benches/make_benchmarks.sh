@@ -42,7 +42,7 @@ if [[ $paste_only == no ]]; then
     OUT=benches/results/fire_vs_lammps_16000.md benches/fire_vs_lammps.sh
     benches/cache.sh "$head"
 fi
-for name in vs_lammps vs_lammps_16000_rerun vs_lammps_amd_16000 vs_lammps_amd_16000_omp vs_lammps_amd_small vs_base vs_base_build vs_base_slots profile profile_build profile_build_16000 profile_slots profile_slots_16000 fire_vs_lammps fire_vs_lammps_16000 fire_vs_lammps_amd_4000 fire_vs_lammps_amd_16000 vs_base_avx512_16000 vs_base_avx512_4000 vs_lammps_avx512_16000 vs_lammps_avx512_16000_rerun vs_lammps_placement_16000 vs_lammps_placement_16000_rerun vs_lammps_gather_16000 vs_lammps_gather_16000_rerun vs_lammps_gather_16000_third profile_gather_16000 fire_vs_lammps_avx512_16000 cache; do
+for name in vs_lammps vs_lammps_16000_rerun vs_lammps_amd_16000 vs_lammps_amd_16000_omp vs_lammps_amd_small vs_base vs_base_build vs_base_slots profile profile_build profile_build_16000 profile_slots profile_slots_16000 fire_vs_lammps fire_vs_lammps_16000 fire_vs_lammps_amd_4000 fire_vs_lammps_amd_16000 vs_base_avx512_16000 vs_base_avx512_4000 vs_lammps_avx512_16000 vs_lammps_avx512_16000_rerun vs_lammps_placement_16000 vs_lammps_placement_16000_rerun vs_lammps_gather_16000 vs_lammps_gather_16000_rerun vs_lammps_gather_16000_third vs_lammps_scan_16000 profile_gather_16000 fire_vs_lammps_avx512_16000 cache; do
     f=benches/results/$name.md
     [[ -f $f ]] || continue
     awk -v name="$name" -v file="$f" '

@@ -1,9 +1,15 @@
-//! Time shear steps of both integrators on one stored packing, for before/after
-//! comparisons of the force kernel on a busy machine, where the criterion bench's own
-//! preparation of three packings takes minutes per run. Usage:
-//! `cargo run --release --example step_timing -- PACKING.data [STEPS] [REPS]`
-//! (the packing, N = 4000 at φ = 0.66 from damped MD, is written first if absent).
-//! Prints the median wall time per step and atom-steps/s of each integrator.
+//! Time shear steps of both integrators on one stored packing, interleaved: block k of
+//! `sllod` is followed at once by block k of the `lammps` integrator, each integrator
+//! carrying its own trajectory on from block to block, so that both sample the same state
+//! of a shared, drifting host. The ratio of the two is taken block pair by block pair,
+//! which is steadier than the ratio of two medians measured minutes apart. Usage:
+//! `cargo run --release --example step_timing -- PACKING.data [STEPS] [BLOCKS] [SKIN]`
+//! (STEPS per block, default 500; BLOCKS 20; skin 0.1). The shear is the benchmarks'
+//! cosine, γ0 = 1e-2, ω = 2π/(2000 Δt), Δt = 0.2 τ, Hooke; the packing, N = 4000 at
+//! φ = 0.66 from damped MD, is written first if absent. Prints, per integrator, the
+//! median time per step and atom-steps/s, the rebuilds per 1000 steps, and the median
+//! and range of the per-block ratio `sllod` time / `lammps` time (the issue's
+//! "`lammps` integrator within 15 % of `sllod`" is this ratio ≥ 0.87).
 use std::path::Path;
 use std::time::Instant;
 
@@ -15,66 +21,97 @@ use granshear::md::par::on_pool;
 use granshear::run::scene::Scene;
 use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
 
+const STAGE: &str = "[[stage]]\ngamma0 = 1e-2\nomega = 1e-4\ncycles = 1\n";
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let path = Path::new(a.get(1).map_or("packing4000.data", |s| s.as_str())).to_path_buf();
-    let steps: u64 = a.get(2).map_or(400, |s| s.parse().expect("STEPS"));
-    let reps: usize = a.get(3).map_or(5, |s| s.parse().expect("REPS"));
+    let steps: u64 = a.get(2).map_or(500, |s| s.parse().expect("STEPS"));
+    let blocks: usize = a.get(3).map_or(20, |s| s.parse().expect("BLOCKS"));
+    let skin: f64 = a.get(4).map_or(0.1, |s| s.parse().expect("SKIN"));
     if !path.exists() {
-        let scene = Scene::from_toml(
-            "n = 4000\nphi = 0.66\n[preparation]\nmethod = \"damped\"\ndrag = 0.01\n[[stage]]\ngamma0 = 1e-2\nomega = 1e-4\ncycles = 1\n",
-            Path::new("step_timing.toml"),
-        )
-        .expect("scene");
+        let text = format!(
+            "n = 4000\nphi = 0.66\n[preparation]\nmethod = \"damped\"\ndrag = 0.01\n{STAGE}"
+        );
+        let scene = Scene::from_toml(&text, Path::new("step_timing.toml")).expect("scene");
         let (eng, _) = granshear::run::prepare(&scene, &mut |_| {}).expect("prepare");
         write_data(&path, &eng.sys, None, "step_timing packing").expect("write");
     }
     let text = format!(
-        "[preparation]\nmethod = \"file\"\nfile = {:?}\n[[stage]]\ngamma0 = 1e-2\nomega = 1e-4\ncycles = 1\n",
+        "[preparation]\nmethod = \"file\"\nfile = {:?}\n{STAGE}",
         std::fs::canonicalize(&path).unwrap()
     );
     let scene = Scene::from_toml(&text, Path::new("step_timing.toml")).expect("scene");
     let (eng0, _) = granshear::run::initial_engine(&scene).expect("engine");
     let sorted = Reorder::spatial(&eng0.sys).system_to_internal(&eng0.sys);
-    let base = Engine::new(sorted, eng0.ff.clone(), 0.2);
+    let base = Engine::new(sorted, eng0.ff.clone(), skin);
+    let dt = 0.2;
     let sched = Schedule::new(
-        0.2,
+        dt,
         &[StageSpec {
             waveform: Waveform::Cosine,
             gamma0: 1e-2,
-            omega: 1e-4,
-            cycles: 1,
+            omega: 2.0 * std::f64::consts::PI / (2000.0 * dt),
+            cycles: 1_000_000,
             warmup: 0,
         }],
     );
     let n = base.sys.n() as f64;
-    for name in ["sllod", "lammps_order"] {
-        let mut times = Vec::new();
-        for _ in 0..reps {
-            let mut eng = base.clone();
-            let mut st = if name == "sllod" {
-                Stepper::Sllod(SllodLeapfrog::new())
-            } else {
-                LammpsVerlet::to_lab_frame(&mut eng, &sched);
-                Stepper::Lammps(LammpsVerlet::new(true))
-            };
-            on_pool(|| {
-                for k in 0..20 {
-                    st.step(&mut eng, &sched, k).expect("step");
-                }
-                let t = Instant::now();
-                for k in 20..20 + steps {
-                    st.step(&mut eng, &sched, k).expect("step");
-                }
-                times.push(t.elapsed().as_secs_f64() / steps as f64);
-            });
+    let mut eng_s = base.clone();
+    let mut st_s = Stepper::Sllod(SllodLeapfrog::new());
+    let mut eng_l = base.clone();
+    LammpsVerlet::to_lab_frame(&mut eng_l, &sched);
+    let mut st_l = Stepper::Lammps(LammpsVerlet::new(true));
+    let (mut ts, mut tl, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
+    let (b_s0, b_l0, k0) = (eng_s.nl.builds, eng_l.nl.builds, 20);
+    on_pool(|| {
+        for k in 0..k0 {
+            st_s.step(&mut eng_s, &sched, k).expect("step");
+            st_l.step(&mut eng_l, &sched, k).expect("step");
         }
-        times.sort_by(f64::total_cmp);
-        let med = times[times.len() / 2];
+        let mut k = k0;
+        for _ in 0..blocks {
+            let t = Instant::now();
+            for s in k..k + steps {
+                st_s.step(&mut eng_s, &sched, s).expect("step");
+            }
+            let a = t.elapsed().as_secs_f64() / steps as f64;
+            let t = Instant::now();
+            for s in k..k + steps {
+                st_l.step(&mut eng_l, &sched, s).expect("step");
+            }
+            let b = t.elapsed().as_secs_f64() / steps as f64;
+            k += steps;
+            ts.push(a);
+            tl.push(b);
+            ratio.push(a / b);
+        }
+    });
+    let total = (k0 + blocks as u64 * steps) as f64;
+    let threads = rayon::current_num_threads();
+    println!("N = {n}, skin {skin}, {threads} thread(s), {blocks} blocks of {steps} steps");
+    for (name, t, b) in [
+        ("sllod", &mut ts, eng_s.nl.builds - b_s0),
+        ("lammps", &mut tl, eng_l.nl.builds - b_l0),
+    ] {
+        let med = median(t);
         println!(
-            "{name}: median {:.3} us/step, {:.4e} atom-steps/s (reps {reps} x {steps} steps)",
+            "{name}: median {:.1} us/step ({:.2} ns/atom-step), {:.3e} atom-steps/s, {:.1} rebuilds/1000 steps",
             med * 1e6,
-            n / med
+            med * 1e9 / n,
+            n / med,
+            1000.0 * b as f64 / total
         );
     }
+    let med = median(&mut ratio);
+    println!(
+        "sllod / lammps time per block: median {med:.3}, range {:.3} - {:.3}",
+        ratio[0],
+        ratio[ratio.len() - 1]
+    );
 }
