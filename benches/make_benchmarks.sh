@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Regenerate BENCHMARKS.md: run the measurements and paste their tables between the
 # <!-- BEGIN name --> / <!-- END name --> markers of BENCHMARKS.md (the prose around them
-# is kept). The three measurements:
+# is kept). The measurements:
 #   benches/vs_lammps.sh                   -> benches/results/vs_lammps.md   (~25 min)
 #   benches/vs_base.sh base=... head=...   -> benches/results/vs_base.md     (~5 min)
 #   benches/profile.sh  base=... head=...  -> benches/results/profile.md     (~4 min)
 #   N=4000 benches/fire_vs_lammps.sh       -> benches/results/fire_vs_lammps.md (~10 min)
 #   benches/fire_vs_lammps.sh (N = 16000)  -> benches/results/fire_vs_lammps_16000.md (~50 min)
 #   benches/cache.sh                       -> benches/results/cache.md       (~8 min)
+#   benches/integrators.sh                 -> benches/results/integrators_16000.md (~2 min)
 # Pasted too when present (made by hand, the commands are in BENCHMARKS.md §2):
 #   profile_build.md, profile_build_16000.md, vs_base_build.md (the neighbour build of 64e8f99)
 #   profile_slots.md, profile_slots_16000.md, vs_base_slots.md (the per-build slot data of
@@ -41,8 +42,9 @@ if [[ $paste_only == no ]]; then
     N=4000 benches/fire_vs_lammps.sh
     OUT=benches/results/fire_vs_lammps_16000.md benches/fire_vs_lammps.sh
     benches/cache.sh "$head"
+    benches/integrators.sh
 fi
-for name in vs_lammps vs_lammps_16000_rerun vs_lammps_amd_16000 vs_lammps_amd_16000_omp vs_lammps_amd_small vs_base vs_base_build vs_base_slots profile profile_build profile_build_16000 profile_slots profile_slots_16000 fire_vs_lammps fire_vs_lammps_16000 fire_vs_lammps_amd_4000 fire_vs_lammps_amd_16000 vs_base_avx512_16000 vs_base_avx512_4000 vs_lammps_avx512_16000 vs_lammps_avx512_16000_rerun vs_lammps_placement_16000 vs_lammps_placement_16000_rerun vs_lammps_gather_16000 vs_lammps_gather_16000_rerun vs_lammps_gather_16000_third vs_lammps_scan_16000 profile_gather_16000 fire_vs_lammps_avx512_16000 cache; do
+for name in vs_lammps vs_lammps_16000_rerun vs_lammps_amd_16000 vs_lammps_amd_16000_omp vs_lammps_amd_small vs_base vs_base_build vs_base_slots profile profile_build profile_build_16000 profile_slots profile_slots_16000 fire_vs_lammps fire_vs_lammps_16000 fire_vs_lammps_amd_4000 fire_vs_lammps_amd_16000 vs_base_avx512_16000 vs_base_avx512_4000 vs_lammps_avx512_16000 vs_lammps_avx512_16000_rerun vs_lammps_placement_16000 vs_lammps_placement_16000_rerun vs_lammps_gather_16000 vs_lammps_gather_16000_rerun vs_lammps_gather_16000_third vs_lammps_scan_16000 integrators_16000 profile_gather_16000 fire_vs_lammps_avx512_16000 cache; do
     f=benches/results/$name.md
     [[ -f $f ]] || continue
     awk -v name="$name" -v file="$f" '

@@ -5,8 +5,10 @@
 //! which is steadier than the ratio of two medians measured minutes apart. Usage:
 //! `cargo run --release --example step_timing -- PACKING.data [STEPS] [BLOCKS] [SKIN]`
 //! (STEPS per block, default 500; BLOCKS 20; skin 0.1). The shear is the benchmarks'
-//! cosine, γ0 = 1e-2, ω = 2π/(2000 Δt), Δt = 0.2 τ, Hooke; the packing, N = 4000 at
-//! φ = 0.66 from damped MD, is written first if absent. Prints, per integrator, the
+//! cosine, γ0 = 1e-2, ω = 2π/(2000 Δt), Δt = 0.2 τ, Hooke, with full force detail on
+//! every 100th step and lean evaluations between, as a run takes them; the packing,
+//! N = 4000 at φ = 0.66 from damped MD, is written first if absent (`benches/integrators.sh`
+//! runs it on the benchmarks' packing). Prints, per integrator, the
 //! median time per step and atom-steps/s, the rebuilds per 1000 steps, and the median
 //! and range of the per-block ratio `sllod` time / `lammps` time (the issue's
 //! "`lammps` integrator within 15 % of `sllod`" is this ratio ≥ 0.87).
@@ -15,6 +17,7 @@ use std::time::Instant;
 
 use granshear::io::data::write_data;
 use granshear::md::engine::Engine;
+use granshear::md::forces::Detail;
 use granshear::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper};
 use granshear::md::order::Reorder;
 use granshear::md::par::on_pool;
@@ -22,6 +25,17 @@ use granshear::run::scene::Scene;
 use granshear::shear::protocol::{Schedule, StageSpec, Waveform};
 
 const STAGE: &str = "[[stage]]\ngamma0 = 1e-2\nomega = 1e-4\ncycles = 1\n";
+
+/// One step as a run takes it: full force detail on sample steps (every 100), lean ones
+/// between (`run::pipeline`).
+fn step(st: &mut Stepper, eng: &mut Engine, sched: &Schedule, k: u64) {
+    eng.detail = if k.is_multiple_of(100) {
+        Detail::Full
+    } else {
+        Detail::Lean
+    };
+    st.step(eng, sched, k).expect("step");
+}
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -71,19 +85,19 @@ fn main() {
     let (b_s0, b_l0, k0) = (eng_s.nl.builds, eng_l.nl.builds, 20);
     on_pool(|| {
         for k in 0..k0 {
-            st_s.step(&mut eng_s, &sched, k).expect("step");
-            st_l.step(&mut eng_l, &sched, k).expect("step");
+            step(&mut st_s, &mut eng_s, &sched, k);
+            step(&mut st_l, &mut eng_l, &sched, k);
         }
         let mut k = k0;
         for _ in 0..blocks {
             let t = Instant::now();
             for s in k..k + steps {
-                st_s.step(&mut eng_s, &sched, s).expect("step");
+                step(&mut st_s, &mut eng_s, &sched, s);
             }
             let a = t.elapsed().as_secs_f64() / steps as f64;
             let t = Instant::now();
             for s in k..k + steps {
-                st_l.step(&mut eng_l, &sched, s).expect("step");
+                step(&mut st_l, &mut eng_l, &sched, s);
             }
             let b = t.elapsed().as_secs_f64() / steps as f64;
             k += steps;
