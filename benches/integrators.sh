@@ -19,6 +19,8 @@ mkdir -p "$work" "$(dirname "$OUT")"
 cargo build --release --quiet --bin granshear --example step_timing
 omega=$(awk 'BEGIN { printf "%.17g", 2 * 3.14159265358979323846 / (2000 * 0.2) }')
 bench_packing target/release/granshear "$N" "$work" "$omega"
+# Provenance before anything is written (the output file may be tracked).
+prov="granshear $(git rev-parse --short HEAD)$(git diff --quiet || echo ', uncommitted changes')"
 rows=()
 for t in $THREADS_LIST; do
     load=$(cut -d' ' -f1 /proc/loadavg)
@@ -36,7 +38,7 @@ for t in $THREADS_LIST; do
 done
 {
     echo "<!-- written by benches/integrators.sh; do not edit by hand -->"
-    echo "N = $N, φ = 0.66, Hooke, skin 0.1, cosine γ0 = 1e-2, ω = 2π/(2000 Δt); $BLOCKS alternating blocks of $STEPS steps per integrator; $(date -u '+%Y-%m-%d %H:%M UTC'), $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)), granshear $(git rev-parse --short HEAD)$(git diff --quiet || echo ', uncommitted changes')."
+    echo "N = $N, φ = 0.66, Hooke, skin 0.1, cosine γ0 = 1e-2, ω = 2π/(2000 Δt); $BLOCKS alternating blocks of $STEPS steps per integrator; $(date -u '+%Y-%m-%d %H:%M UTC'), $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)), $prov."
     echo
     echo "| threads | sllod µs/step (median block) | lammps µs/step | sllod ns/atom-step | lammps ns/atom-step | sllod rebuilds / 1000 steps | lammps rebuilds / 1000 steps | sllod time / lammps time, median of block pairs (target ≥ 0.87) | range over block pairs | load before |"
     echo "|---|---|---|---|---|---|---|---|---|---|"
