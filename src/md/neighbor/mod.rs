@@ -68,8 +68,9 @@ const WIDTH_MARGIN: usize = 4;
 const SLACK: usize = 8;
 
 /// How the rows are filled: the scalar scan, or the same tests eight candidates at a time.
-/// Both list the same slots (tested); the choice follows the force kernel's
-/// (`GRANSHEAR_KERNEL=scalar` or `avx2` keeps the scalar scan).
+/// Both list the same slots (tested). AVX-512 where the CPU has it, unless the process's
+/// `GRANSHEAR_KERNEL` is `scalar` or `avx2` (read once, as `KernelPath::default`); an
+/// engine's own `kernel` field chooses its pair loop only, not the scan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Scan {
     Scalar,
