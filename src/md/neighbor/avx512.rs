@@ -96,3 +96,63 @@ pub(super) unsafe fn scan_grain(
     });
     m
 }
+
+/// The compare-exchange stages `(k, j)` of a bitonic sort of 16 lanes.
+const STAGES: [(u32, u32); 10] = [
+    (2, 1),
+    (4, 2),
+    (4, 1),
+    (8, 4),
+    (8, 2),
+    (8, 1),
+    (16, 8),
+    (16, 4),
+    (16, 2),
+    (16, 1),
+];
+
+/// Per stage, the lanes that take the larger of their pair (lane `i` pairs with `i ^ j`;
+/// in a block of `k` lanes sorted upwards the lower lane takes the smaller).
+const TAKE_MAX: [u16; 10] = {
+    let mut out = [0u16; 10];
+    let mut s = 0;
+    while s < 10 {
+        let (k, j) = STAGES[s];
+        let mut i = 0u32;
+        while i < 16 {
+            if ((i & j) == 0) != ((i & k) == 0) {
+                out[s] |= 1 << i;
+            }
+            i += 1;
+        }
+        s += 1;
+    }
+    out
+};
+
+/// Sort `row` (at most 16 slots) ascending in one register by a bitonic network: the row
+/// sort of a build, with no data-dependent branch (the insertion sort a short
+/// `sort_unstable` runs mispredicts about once per slot). Integers, so the result is the
+/// one of any sort (tested against the scalar scan's `sort_unstable`).
+///
+/// # Safety
+/// The CPU must have AVX-512 F ([`available`]), and `row.len() ≤ 16`.
+#[target_feature(enable = "avx512f")]
+pub(super) unsafe fn sort16(row: &mut [u32]) {
+    debug_assert!(row.len() <= 16);
+    let lanes = ((1u32 << row.len()) - 1) as __mmask16;
+    let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    // Lanes past the row hold u32::MAX, which sorts last (a slot is below 2^32 − 1).
+    // SAFETY: masked load and store touch the row's slots only.
+    let mut v = unsafe {
+        _mm512_mask_loadu_epi32(_mm512_set1_epi32(-1), lanes, row.as_ptr() as *const i32)
+    };
+    for (&(_, j), &take_max) in STAGES.iter().zip(&TAKE_MAX) {
+        let other =
+            _mm512_permutexvar_epi32(_mm512_xor_si512(iota, _mm512_set1_epi32(j as i32)), v);
+        let lo = _mm512_min_epu32(v, other);
+        let hi = _mm512_max_epu32(v, other);
+        v = _mm512_mask_blend_epi32(take_max, lo, hi);
+    }
+    unsafe { _mm512_mask_storeu_epi32(row.as_mut_ptr() as *mut i32, lanes, v) };
+}

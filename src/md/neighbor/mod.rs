@@ -33,8 +33,10 @@
 //! [`near`] with the same operations in the same order, and the kept slots are packed by a
 //! register compress: the same list slot for slot (tested). A build tests ~75 candidates
 //! per grain to keep ~4.7; at N = 16000 on one thread a build took 331 ns per grain before
-//! and 250 after, the `lammps` integrator (which rebuilds ~1.6× as often) gaining most
-//! (BENCHMARKS.md §1).
+//! and 250 after (BENCHMARKS.md §1, "AMD B, evening"). The AVX-512 scan also sorts each
+//! row of up to 16 slots in one register (a bitonic network, no data-dependent branch),
+//! which took a build from ~260 to ~240 ns per grain: the insertion sort of a short row
+//! had cost about as much as skipping the sort saved.
 //!
 //! **Rebuild criterion.** Positions are wrapped into the primary cell only at a build
 //! (as LAMMPS does), so between builds they are continuous. With `δ_i = r_i − r_i(b) −
@@ -480,7 +482,7 @@ impl NeighborList {
                     {
                         let m = scan(c * CHUNK + k, row);
                         if m <= w {
-                            row[..m].sort_unstable();
+                            sort_row(how, &mut row[..m]);
                         }
                         *out = m as u32;
                         longest = longest.max(m);
@@ -593,6 +595,22 @@ impl NeighborList {
         }
         self.cell_data.fill_coordinates(sys);
     }
+}
+
+/// Sort a row's slots ascending: in one AVX-512 register where the scan is AVX-512's and
+/// the row holds at most 16 slots (almost all: ~4.7 on average at φ = 0.66, skin 0.1),
+/// else by `sort_unstable`; integers, so the same result either way.
+#[inline(always)]
+fn sort_row(how: Scan, row: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    if how == Scan::Avx512 && row.len() <= 16 {
+        // SAFETY: `Scan::Avx512` is only chosen where the CPU has AVX-512 F; ≤ 16 slots.
+        unsafe { avx512::sort16(row) };
+        return;
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = how;
+    row.sort_unstable();
 }
 
 /// `(n_y·offset, n_x L, n_y L, n_z L)`: the shift of image `(n_x, n_y, n_z)` as [`near`]
