@@ -131,8 +131,8 @@ const TAKE_MAX: [u16; 10] = {
 };
 
 /// Sort `row` (at most 16 slots) ascending in one register by a bitonic network: the row
-/// sort of a build, with no data-dependent branch (the insertion sort a short
-/// `sort_unstable` runs mispredicts about once per slot). Integers, so the result is the
+/// sort of a build, with no data-dependent branch (std's `sort_unstable` of these short
+/// rows cost 35–43 ns per grain and build, BENCHMARKS.md §1). Integers, so the result is the
 /// one of any sort (tested against the scalar scan's `sort_unstable`).
 ///
 /// # Safety

@@ -35,8 +35,8 @@
 //! per grain to keep ~4.7; at N = 16000 on one thread a build took 331 ns per grain before
 //! and 250 after (BENCHMARKS.md §1, "AMD B, evening"). The AVX-512 scan also sorts each
 //! row of up to 16 slots in one register (a bitonic network, no data-dependent branch),
-//! which took a build from ~260 to ~240 ns per grain: the insertion sort of a short row
-//! had cost about as much as skipping the sort saved.
+//! which took a build from ~260 to ~240 ns per grain, about what skipping the sort
+//! altogether saved.
 //!
 //! **Rebuild criterion.** Positions are wrapped into the primary cell only at a build
 //! (as LAMMPS does), so between builds they are continuous. With `δ_i = r_i − r_i(b) −
@@ -668,12 +668,13 @@ pub(super) struct CellView<'a> {
 }
 
 impl CellView<'_> {
-    /// Every grain `j` in the cells that can hold an image within `cut` of grain `i`,
-    /// as runs of `atoms` (index ranges, also into [`CellData`]) of grains sharing the x, y and z image counts of their cells. Across the
-    /// y boundary the row of cells is displaced by the image offset, so the x range is
-    /// located from `x_i` shifted by `n_y·offset` rather than from the cell index. Cells along x are consecutive in
-    /// `atoms`, so each stretch of the range that does not cross the x boundary is one
-    /// slice: no loop per cell, and the x image of every candidate is that of its stretch.
+    /// Every grain `j` in the cells that can hold an image within `cut` of grain `i`, as
+    /// runs (index ranges into [`CellData`]) of grains sharing the x, y and z image counts
+    /// of their cells. Across the y boundary the row of cells is displaced by the image
+    /// offset, so the x range is located from `x_i` shifted by `n_y·offset` rather than
+    /// from the cell index. Cells along x are consecutive in the cell order, so each
+    /// stretch of the range that does not cross the x boundary is one run: no loop per
+    /// cell, and the x image of every candidate is that of its stretch.
     /// The range spans fewer than `ncell` cells (L > 2 cut), so no grain comes twice, and
     /// a grain within `cut` of `i` lies in the range at its nearest image.
     #[inline(always)]
