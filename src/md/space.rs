@@ -69,22 +69,44 @@ impl LeBox {
     /// which a lab-frame integrator needs to shift the velocity by `n_y·γ̇·L`.
     #[inline]
     pub fn wrap(&self, r: &mut [f64; 3]) -> i32 {
+        self.wrap_counted(r)[1]
+    }
+
+    /// [`Self::wrap`], returning the whole image removed: the new position is the old one
+    /// minus [`Self::shift`]`(n)` (up to the rounding of the subtractions), so that a list
+    /// of image pairs can follow the wrap by integer arithmetic alone.
+    #[inline]
+    pub fn wrap_counted(&self, r: &mut [f64; 3]) -> Image {
         let l = self.l;
-        let ny = (r[1] / l).floor();
+        let mut ny = (r[1] / l).floor();
         r[1] -= ny * l;
+        // Round-off can leave a coordinate exactly at L: one image more. For y this must
+        // be known before the x shift, which it decides.
+        if r[1] >= l {
+            r[1] -= l;
+            ny += 1.0;
+        }
         r[0] -= ny * self.offset;
-        r[0] -= (r[0] / l).floor() * l;
-        r[2] -= (r[2] / l).floor() * l;
-        // Guard against round-off putting a coordinate exactly at L.
+        let mut nx = (r[0] / l).floor();
+        r[0] -= nx * l;
+        if r[0] >= l {
+            r[0] -= l;
+            nx += 1.0;
+        }
+        let mut nz = (r[2] / l).floor();
+        r[2] -= nz * l;
+        if r[2] >= l {
+            r[2] -= l;
+            nz += 1.0;
+        }
+        // A tiny negative coordinate whose image rounds to exactly L has been taken back
+        // to L − L = 0 above; anything still negative is rounding below zero.
         for c in r.iter_mut() {
-            if *c >= l {
-                *c -= l;
-            }
             if *c < 0.0 {
                 *c = 0.0;
             }
         }
-        ny as i32
+        [nx as i32, ny as i32, nz as i32]
     }
 }
 
@@ -178,6 +200,44 @@ mod tests {
         assert!(r.iter().all(|&c| (0.0..4.0).contains(&c)));
         let (d, _) = b.min_image(r, r0);
         assert!(d.iter().all(|c| c.abs() < 1e-12), "{d:?}");
+    }
+
+    /// The image `wrap_counted` reports is the one it removed, at any offset, including
+    /// coordinates that round to exactly L (where the y count decides the x shift).
+    #[test]
+    fn wrap_counted_reports_the_image_removed() {
+        let mut rng = 99u64;
+        let mut next = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let l = 4.0;
+        for &offset in &[0.0, 1.3, -2.4, 7.7, -12.6] {
+            let b = LeBox { l, offset };
+            let mut starts: Vec<[f64; 3]> = (0..2000)
+                .map(|_| [next() * 5.0 * l - 2.0 * l, next() * 3.0 * l - l, next() * l])
+                .collect();
+            // y just below 0: y + L rounds to L.
+            starts.push([1.0, -1e-17, 1.0]);
+            starts.push([-1e-17, 2.0, -1e-17]);
+            for r0 in starts {
+                let mut r = r0;
+                let n = b.wrap_counted(&mut r);
+                assert!(r.iter().all(|&c| (0.0..l).contains(&c)), "{r0:?} -> {r:?}");
+                let s = b.shift(n);
+                for c in 0..3 {
+                    assert!(
+                        (r0[c] - s[c] - r[c]).abs() < 1e-12,
+                        "{r0:?} -> {r:?}, n {n:?}"
+                    );
+                }
+                let mut r2 = r0;
+                assert_eq!(b.wrap(&mut r2), n[1]);
+                assert_eq!(r2.map(f64::to_bits), r.map(f64::to_bits));
+            }
+        }
     }
 
     #[test]

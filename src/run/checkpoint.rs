@@ -29,7 +29,7 @@ use crate::md::order::Reorder;
 use crate::md::system::System;
 use crate::prep::PrepReport;
 
-const MAGIC: &[u8; 8] = b"GSCKPT\0\x01";
+const MAGIC: &[u8; 8] = b"GSCKPT\0\x02";
 
 /// File name of the checkpoint in a run folder.
 pub const FILE: &str = "checkpoint.bin";

@@ -11,9 +11,10 @@
 //! 1. half kick `v += Δt/2 f/m`, drift `x += Δt v` (v is now v_{n−1/2});
 //! 2. LAMMPS' re-neighbour test (`neigh_modify delay 0 every 1 check yes`): with D the
 //!    displacement of the tilted box corners since the last build (|Δxy| for simple shear),
-//!    rebuild if any grain moved more than `max(0, (skin − 2D)/2)` from where it was at the
-//!    build. Only then are grains wrapped, and a grain wrapped across y gets
-//!    `v_x ∓= h_rate` (`remap v`), h_rate being the rate set at the end of step n−1;
+//!    re-neighbour if any grain moved more than `max(0, (skin − 2D)/2)` from where it was
+//!    at the last re-neighbouring. Only then are grains wrapped, and a grain wrapped
+//!    across y gets `v_x ∓= h_rate` (`remap v`), h_rate being the rate set at the end of
+//!    step n−1;
 //! 3. pair forces from x_n and **v_{n−1/2}**, with the image offset **xy(t_{n−1})** and the
 //!    image velocity offset h_rate(t_{n−1}): the box is only moved at the end of the step;
 //! 4. body force `m γ̈(t_n) y` on x (SLLOD written for lab velocities is Newton plus this
@@ -24,6 +25,18 @@
 //! Observables at step n: the virial of the forces of 3 (not the body force), the kinetic
 //! tensor of `compute temp/deform`: `v' = v − h_rate(t_n)·y/L e_x`.
 //!
+//! **The neighbour list is not LAMMPS'.** LAMMPS rebuilds its list at every
+//! re-neighbouring; here only the wraps and `remap v` happen on LAMMPS' schedule. The list
+//! is rebuilt by its own test (`NeighborList::needs_rebuild_given`, on the non-affine
+//! displacement), and at a re-neighbouring where it is still valid it follows the wrap
+//! (`NeighborList::rewrap`); where it goes stale between two re-neighbourings it is built
+//! without wrapping (`NeighborList::build_unwrapped`). LAMMPS' trigger counts the
+//! streaming motion, so it fires about 1.5 times as often as the list goes stale (31
+//! against 20 per 1000 steps in the benchmarks). Forces are summed over neighbours in
+//! ascending id with exact zeros for pairs that do not touch, so which list holds the
+//! pairs changes no bit (tests/lammps_wraps.rs, against `follow_wraps = false`, which
+//! rebuilds at every re-neighbouring).
+//!
 //! Not reproduced: LAMMPS' box flip (`fix deform … flip yes` when |xy| > L/2); this mode
 //! behaves like `flip no`, which is what the validation decks use. The λ-coordinate round
 //! trips of LAMMPS change positions by an ulp and are not reproduced either.
@@ -33,7 +46,7 @@ use rayon::prelude::*;
 
 use super::{StepObs, StrainPath};
 use crate::md::engine::Engine;
-use crate::md::neighbor::NeighborError;
+use crate::md::neighbor::{NeighborError, NeighborList};
 use crate::md::par::{self, CHUNK};
 use crate::md::system::MomentumFrame;
 
@@ -41,6 +54,9 @@ use crate::md::system::MomentumFrame;
 pub struct LammpsVerlet {
     /// Add the SLLOD body force (the deck's `sllod_force yes`).
     pub body_force: bool,
+    /// Let the neighbour list follow LAMMPS' wraps instead of being rebuilt at each of
+    /// its re-neighbourings (module docs); the same bits either way (tested).
+    pub follow_wraps: bool,
     tilt: f64,
     h_rate: f64,
     tilt_start: f64,
@@ -51,12 +67,24 @@ pub struct LammpsVerlet {
     started: bool,
     /// Re-neighbourings done (LAMMPS' own count, setup included).
     pub builds: u64,
+    /// Of those, the ones where the neighbour list followed the wrap instead of being
+    /// rebuilt.
+    pub kept: u64,
+    /// Re-neighbourings where the list was valid but could not follow the wrap (the
+    /// reduced offset changed its whole box lengths, `NeighborList::rewrap`): rebuilt.
+    pub refused: u64,
+    /// Neighbour-list builds between re-neighbourings (the list went stale first).
+    pub between: u64,
 }
 
 impl LammpsVerlet {
     pub fn new(body_force: bool) -> Self {
         Self {
             body_force,
+            follow_wraps: true,
+            kept: 0,
+            refused: 0,
+            between: 0,
             tilt: 0.0,
             h_rate: 0.0,
             tilt_start: 0.0,
@@ -84,12 +112,24 @@ impl LammpsVerlet {
         }
     }
 
-    fn rebuild(&mut self, eng: &mut Engine) -> Result<(), NeighborError> {
+    /// LAMMPS' re-neighbouring: wrap every grain, `remap v` for those wrapped across y,
+    /// and a new reference for the trigger. The neighbour list is rebuilt only where it
+    /// has gone stale (`list_valid` false); else it follows the wrap
+    /// (`NeighborList::rewrap`), which wraps the same grains to the same bits.
+    fn reneighbor(&mut self, eng: &mut Engine, list_valid: bool) -> Result<(), NeighborError> {
         eng.sys.space.offset = self.tilt;
-        eng.nl.build(&mut eng.sys)?;
+        let kept = list_valid && eng.nl.rewrap(&mut eng.sys);
+        if kept {
+            self.kept += 1;
+        } else {
+            self.refused += list_valid as u64;
+            eng.nl.build(&mut eng.sys)?;
+        }
         let m = eng.sys.mass;
-        for &(i, ny) in eng.nl.wrapped() {
-            eng.sys.mom[i as usize][0] -= m * ny as f64 * self.h_rate;
+        for &(i, n) in eng.nl.wrapped() {
+            if n[1] != 0 {
+                eng.sys.mom[i as usize][0] -= m * n[1] as f64 * self.h_rate;
+            }
         }
         self.xhold.clear();
         self.xhold.extend_from_slice(&eng.sys.pos);
@@ -107,11 +147,52 @@ impl LammpsVerlet {
     }
 
     /// Steps 1 and the test of 2 in one sweep: half kick `v += h f/m`, drift `x += Δt v`,
-    /// and the largest squared displacement since the last build (compared with the
-    /// trigger afterwards: `max > δ²` is `any(> δ²)`, and a maximum is exact in any
-    /// order).
-    fn kick_drift(&self, eng: &mut Engine, h: f64, dt_over_m: f64) -> f64 {
-        par::chunks_mut(&mut eng.sys.mom)
+    /// and the largest squared displacement since LAMMPS' last re-neighbouring (compared
+    /// with the trigger afterwards: `max > δ²` is `any(> δ²)`, and a maximum is exact in
+    /// any order). Where the list can follow wraps (`follow`), also the largest squared
+    /// non-affine displacement since the list's reference, for its own rebuild test.
+    fn kick_drift(
+        &self,
+        eng: &mut Engine,
+        h: f64,
+        dt_over_m: f64,
+        follow: bool,
+    ) -> (f64, Option<f64>) {
+        let list_ref = if follow {
+            eng.nl.displacement_reference(&eng.sys)
+        } else {
+            None
+        };
+        if let Some((refs, dg)) = list_ref {
+            let (a, b) = par::chunks_mut(&mut eng.sys.mom)
+                .zip(eng.sys.pos.par_chunks_mut(CHUNK))
+                .zip(eng.force.par_chunks(CHUNK))
+                .zip(self.xhold.par_chunks(CHUNK))
+                .zip(refs.par_chunks(CHUNK))
+                .map(|((((pc, rc), fc), hc), bc)| {
+                    par::mark_worker();
+                    let (mut m, mut ml): (f64, f64) = (0.0, 0.0);
+                    for ((((p, r), f), x0), b) in
+                        pc.iter_mut().zip(rc.iter_mut()).zip(fc).zip(hc).zip(bc)
+                    {
+                        for c in 0..3 {
+                            p[c] += h * f[c];
+                        }
+                        for c in 0..3 {
+                            r[c] += dt_over_m * p[c];
+                        }
+                        let dx = r[0] - x0[0];
+                        let dy = r[1] - x0[1];
+                        let dz = r[2] - x0[2];
+                        m = m.max(dx * dx + dy * dy + dz * dz);
+                        ml = ml.max(NeighborList::disp2(r, b, dg));
+                    }
+                    (m, ml)
+                })
+                .reduce(|| (0.0, 0.0), |x, y| (x.0.max(y.0), x.1.max(y.1)));
+            return (a, Some(b));
+        }
+        let moved = par::chunks_mut(&mut eng.sys.mom)
             .zip(eng.sys.pos.par_chunks_mut(CHUNK))
             .zip(eng.force.par_chunks(CHUNK))
             .zip(self.xhold.par_chunks(CHUNK))
@@ -132,7 +213,8 @@ impl LammpsVerlet {
                 }
                 m
             })
-            .reduce(|| 0.0, f64::max)
+            .reduce(|| 0.0, f64::max);
+        (moved, None)
     }
 
     /// Pair forces of step 3 (the virial is theirs alone, without the body force).
@@ -201,14 +283,22 @@ impl LammpsVerlet {
             self.tilt_start = eng.offset0;
             self.tilt = eng.offset0;
             self.h_rate = 0.0;
-            self.rebuild(eng)?;
+            self.reneighbor(eng, false)?;
             self.started = true;
             let pair = self.pair_forces(eng);
             (pair, self.body_kick_kinetic(eng, acc_n, None))
         } else {
-            let moved2 = self.kick_drift(eng, 0.5 * dt, dt / eng.sys.mass);
+            // The box of this step's forces (the list's rebuild test reads it).
+            eng.sys.space.offset = self.tilt;
+            let follow = self.follow_wraps && eng.nl.follows_wraps(l);
+            let (moved2, list2) = self.kick_drift(eng, 0.5 * dt, dt / eng.sys.mass, follow);
+            let list_valid = list2.map(|m2| !eng.nl.needs_rebuild_lagged(&eng.sys, m2));
             if moved2 > self.trigger2(eng) {
-                self.rebuild(eng)?;
+                self.reneighbor(eng, list_valid == Some(true))?;
+            } else if list_valid == Some(false) {
+                // Stale between two re-neighbourings: LAMMPS wraps nothing now.
+                eng.nl.build_unwrapped(&mut eng.sys)?;
+                self.between += 1;
             }
             let pair = self.pair_forces(eng);
             // fix deform, end of step n (before the kinetic tensor, which reads h_rate(t_n);

@@ -47,6 +47,24 @@
 //! rebuilt as soon as that fails. The affine part is subtracted so that large strains
 //! (γ₀ = 1 sweeps the offset over two box lengths) do not force a rebuild every few steps,
 //! while the change of the image offset still enters through the `|Δγ|` terms.
+//!
+//! **Wraps between builds.** An integrator that must wrap at times of its own (the
+//! LAMMPS-order one wraps when LAMMPS re-neighbours, which is more often than this list
+//! goes stale: its trigger counts the streaming motion) can keep the list through a wrap
+//! ([`NeighborList::rewrap`]). A grain moved by the image `n` (`r → r − s(n)`) keeps its
+//! pairs if each stored image `c` of a pair `(i, j)` becomes `c − n_i + n_j`; only the
+//! rows and columns of wrapped grains change. Its reference position moves by the same
+//! image at the offset of the build, `s(n)` evaluated there, which leaves `δ_i` unchanged
+//! (the `n_y` offset terms cancel against `Δγ n_y L`). Where such an integrator's list goes
+//! stale between two of its wraps, [`NeighborList::build_unwrapped`] builds from wrapped
+//! copies and moves the images back (`c + m_i − m_j`) onto the positions as they are.
+//! Relabelled images stay in −1..=1 when every grain lies within `skin/2` of the primary
+//! cell (LAMMPS' trigger sees to that) and `L > 2 (d_max + 2 skin)` ([`NeighborList::follows_wraps`]):
+//! the y and z images of a pair closer than the cut-off then differ by at most one box,
+//! and the x image, shifted by at most half a box by the reduced offset, too. The frame
+//! of the stored images (the offset they refer to) is moved to the wrap's offset, so the
+//! shifts have the bits of a list built there; `rewrap` refuses, and the caller builds,
+//! when the reduced offset changes its whole box lengths (γ₀ = 1).
 
 use rayon::prelude::*;
 
@@ -111,6 +129,10 @@ pub enum NeighborError {
         "box edge L = {l} is too small for the neighbour cut-off {cut} (largest diameter plus skin): need L > 2 × cut-off, i.e. more grains or a smaller skin"
     )]
     BoxTooSmall { l: f64, cut: f64 },
+    #[error(
+        "a grain lies more than half the skin outside the box of edge L = {l} at a build that must not wrap it (LAMMPS-order stepping): the re-neighbour test let it stray; this is a bug"
+    )]
+    FarOutside { l: f64 },
 }
 
 /// A stored slot's neighbour `j` and image code (a slot packs `j << 5 | code`, [`code_of`]).
@@ -148,9 +170,14 @@ pub struct NeighborList {
     col_start: Vec<u32>,
     col_slot: Vec<u32>,
     ref_pos: Vec<[f64; 3]>,
+    /// The offset at the build (the rebuild test's reference).
     ref_offset: f64,
-    /// The offset reduced into [-L/2, L/2) at the build; stored images refer to it.
+    /// The frame of the stored images: the offset `table_offset` it was set at and that
+    /// offset reduced into [-L/2, L/2) (`off_ref`); the shifts are `off_ref + (offset −
+    /// table_offset)`. A build sets it; [`Self::rewrap`] moves it to the offset of the
+    /// wrap, so that the shifts have the bits of a list built there.
     off_ref: f64,
+    table_offset: f64,
     d_max: f64,
     built: bool,
     /// Number of builds so far.
@@ -167,7 +194,13 @@ pub struct NeighborList {
     #[serde(skip)]
     cell_data: CellData,
     cell_of: Vec<u32>,
-    wrapped: Vec<(u32, i32)>,
+    wrapped: Vec<(u32, Image)>,
+    /// Scratch of [`Self::build_unwrapped`]: the positions as they were.
+    #[serde(skip)]
+    held: Vec<[f64; 3]>,
+    /// Scratch of the relabelling: the slots a wrap touches, with their image change.
+    #[serde(skip)]
+    moves: Vec<(u32, Image)>,
 }
 
 impl NeighborList {
@@ -185,6 +218,7 @@ impl NeighborList {
             ref_pos: Vec::new(),
             ref_offset: 0.0,
             off_ref: 0.0,
+            table_offset: 0.0,
             d_max: 0.0,
             built: false,
             builds: 0,
@@ -193,6 +227,8 @@ impl NeighborList {
             cell_data: CellData::default(),
             cell_of: Vec::new(),
             wrapped: Vec::new(),
+            held: Vec::new(),
+            moves: Vec::new(),
         }
     }
 
@@ -234,7 +270,7 @@ impl NeighborList {
 
     /// The 27 image shift vectors under the box's current offset, indexed by image code.
     pub fn shift_table(&self, space: &LeBox) -> [[f64; 3]; 27] {
-        let off = self.off_ref + (space.offset - self.ref_offset);
+        let off = self.off_ref + (space.offset - self.table_offset);
         let l = space.l;
         let mut t = [[0.0; 3]; 27];
         for (c, s) in t.iter_mut().enumerate() {
@@ -333,11 +369,188 @@ impl NeighborList {
         2.0 * m * (1.0 + dg) + dg * self.d_max >= self.skin
     }
 
-    /// Grains moved across the y boundary by the last build, with their y image count
-    /// `n_y` (+1: left through the top). A lab-frame integrator needs them for LAMMPS'
-    /// `remap v`; peculiar momenta are unchanged by a wrap.
-    pub fn wrapped(&self) -> &[(u32, i32)] {
+    /// Grains moved to another image by the last build or [`Self::rewrap`], with the
+    /// image removed (`LeBox::wrap_counted`; `n_y = +1`: left through the top). A lab-frame
+    /// integrator needs the y counts for LAMMPS' `remap v`; peculiar momenta are unchanged
+    /// by a wrap.
+    pub fn wrapped(&self) -> &[(u32, Image)] {
         &self.wrapped
+    }
+
+    /// [`Self::needs_rebuild_given`] for a list whose reference positions have followed
+    /// wraps ([`Self::rewrap`], [`Self::build_unwrapped`]): each such shift by a box vector
+    /// rounds by an ulp of L, so the displacement is taken 1e-12 L larger than measured.
+    pub fn needs_rebuild_lagged(&self, sys: &System, max_disp2: f64) -> bool {
+        let m = max_disp2.sqrt() + 1e-12 * sys.space.l;
+        self.needs_rebuild_given(sys, m * m)
+    }
+
+    /// Whether the list can follow wraps that are not its own builds ([`Self::rewrap`],
+    /// [`Self::build_unwrapped`]) for grains that never stray more than `skin/2` outside
+    /// the primary cell: then every relabelled image lies in −1..=1 (module docs, wraps
+    /// between builds). False before the first build.
+    pub fn follows_wraps(&self, l: f64) -> bool {
+        self.built && l > 2.0 * (self.d_max + 2.0 * self.skin)
+    }
+
+    /// The whole box lengths `k` that reducing `offset` to `reduced` removed.
+    fn frame_k(offset: f64, reduced: f64, l: f64) -> i32 {
+        ((offset - reduced) / l).round() as i32
+    }
+
+    /// The image of shift `space.shift(n)` in the frame of the stored images, whose
+    /// shifts use the reduced offset: `(n_x + k n_y, n_y, n_z)`, `k L` the whole box
+    /// lengths the reduction removed.
+    fn list_frame(&self, l: f64, n: Image) -> Image {
+        let k = Self::frame_k(self.table_offset, self.off_ref, l);
+        [n[0] + k * n[1], n[1], n[2]]
+    }
+
+    /// Wrap every grain into the primary cell as a build would (the same positions, bit
+    /// for bit, and the same [`Self::wrapped`]), but keep the list: the images of the
+    /// pairs of each wrapped grain, and its reference position, follow the wrap, so the
+    /// pairs, their order and [`Self::needs_rebuild_given`] are unchanged (module docs).
+    /// For an integrator whose wrap times are fixed by something else (LAMMPS'
+    /// re-neighbouring) while the list is still valid. Returns false, and changes
+    /// nothing, where an image would leave −1..=1 (the offset drifted far since the
+    /// build): then the caller builds instead.
+    pub fn rewrap(&mut self, sys: &mut System) -> bool {
+        if !self.built || self.ref_pos.len() != sys.n() {
+            return false;
+        }
+        let space = sys.space;
+        let l = space.l;
+        let reduced = space.reduced_offset();
+        // The frame of a list built now must be the stored one but for its offset.
+        if Self::frame_k(space.offset, reduced, l)
+            != Self::frame_k(self.table_offset, self.off_ref, l)
+        {
+            return false;
+        }
+        // Grains whose wrap changes any bit (a whole image, or a coordinate rounded onto
+        // the cell's edge), wrapped as a build wraps them.
+        let changed: Vec<(u32, [f64; 3], Image)> = sys
+            .pos
+            .iter()
+            .enumerate()
+            .filter_map(|(i, r)| {
+                let mut w = *r;
+                let n = space.wrap_counted(&mut w);
+                (w.map(f64::to_bits) != r.map(f64::to_bits)).then_some((i as u32, w, n))
+            })
+            .collect();
+        let moved: Vec<(u32, Image)> = changed
+            .iter()
+            .filter(|(_, _, n)| *n != [0, 0, 0])
+            .map(|&(i, _, n)| (i, self.list_frame(l, n)))
+            .collect();
+        if !self.relabel(&moved, -1) {
+            return false;
+        }
+        self.wrapped.clear();
+        for &(i, w, n) in &changed {
+            sys.pos[i as usize] = w;
+            if n != [0, 0, 0] {
+                self.wrapped.push((i, n));
+            }
+        }
+        // The reference moves by the same image, at the offset of the build, which keeps
+        // the non-affine displacement (module docs).
+        for &(i, n) in &self.wrapped {
+            let r = &mut self.ref_pos[i as usize];
+            r[0] -= n[0] as f64 * l + n[1] as f64 * self.ref_offset;
+            r[1] -= n[1] as f64 * l;
+            r[2] -= n[2] as f64 * l;
+        }
+        self.off_ref = reduced;
+        self.table_offset = space.offset;
+        true
+    }
+
+    /// A build that leaves the positions where they are: the list is built from wrapped
+    /// copies and its images are then moved back onto the grains' own positions, which
+    /// become the reference. For an integrator that must not wrap now (LAMMPS wraps only
+    /// when it re-neighbours) but whose list has gone stale; the positions must lie within
+    /// `skin/2` of the primary cell and [`Self::follows_wraps`] must hold (module docs).
+    /// [`Self::wrapped`] is empty afterwards: nothing was wrapped.
+    pub fn build_unwrapped(&mut self, sys: &mut System) -> Result<(), NeighborError> {
+        self.held.clear();
+        self.held.extend_from_slice(&sys.pos);
+        let frame = self.built.then_some((self.off_ref, self.table_offset));
+        self.build(sys)?;
+        let l = sys.space.l;
+        let moved: Vec<(u32, Image)> = self
+            .wrapped
+            .iter()
+            .filter(|(_, n)| *n != [0, 0, 0])
+            .map(|&(i, n)| (i, self.list_frame(l, n)))
+            .collect();
+        std::mem::swap(&mut sys.pos, &mut self.held);
+        self.wrapped.clear();
+        if !moved.iter().all(|(_, m)| m.iter().all(|c| c.abs() <= 1)) || !self.relabel(&moved, 1) {
+            self.built = false;
+            return Err(NeighborError::FarOutside { l });
+        }
+        self.ref_pos.clear();
+        self.ref_pos.extend_from_slice(&sys.pos);
+        // Keep the frame of the stored images where it was (the last wrap's), so that the
+        // shifts keep their bits, unless its whole box lengths differ from the new one's.
+        if let Some((off, at)) = frame {
+            if Self::frame_k(at, off, l) == Self::frame_k(self.table_offset, self.off_ref, l) {
+                self.off_ref = off;
+                self.table_offset = at;
+            }
+        }
+        Ok(())
+    }
+
+    /// Add `sign·(m_i − m_j)` to the image of every stored pair `(i, j)`, `m` the images
+    /// of `moved` (list frame; all others zero). Returns false, and changes nothing, where
+    /// an image would leave −1..=1. Only the rows and columns of the moved grains are
+    /// visited.
+    fn relabel(&mut self, moved: &[(u32, Image)], sign: i32) -> bool {
+        self.moves.clear();
+        for &(i, m) in moved {
+            let i = i as usize;
+            let row = self.row_start[i] as usize;
+            let up = m.map(|c| sign * c);
+            for s in row..row + self.count[i] as usize {
+                self.moves.push((s as u32, up));
+            }
+            let down = m.map(|c| -sign * c);
+            for &s in &self.col_slot[self.col_start[i] as usize..self.col_start[i + 1] as usize] {
+                self.moves.push((s, down));
+            }
+        }
+        // A pair of two moved grains comes twice: merge.
+        self.moves.sort_unstable_by_key(|&(s, _)| s);
+        let mut out = 0;
+        for k in 0..self.moves.len() {
+            if out > 0 && self.moves[out - 1].0 == self.moves[k].0 {
+                let d = self.moves[k].1;
+                for c in 0..3 {
+                    self.moves[out - 1].1[c] += d[c];
+                }
+            } else {
+                self.moves[out] = self.moves[k];
+                out += 1;
+            }
+        }
+        self.moves.truncate(out);
+        for e in self.moves.iter_mut() {
+            let (_, code) = slot_parts(self.slots[e.0 as usize]);
+            let n = image_of(code as u32);
+            let new = [n[0] + e.1[0], n[1] + e.1[1], n[2] + e.1[2]];
+            if new.iter().any(|c| c.abs() > 1) {
+                return false;
+            }
+            e.1 = new;
+        }
+        for &(s, n) in &self.moves {
+            let v = &mut self.slots[s as usize];
+            *v = (*v & !31) | code_of(n);
+        }
+        true
     }
 
     /// Wrap all positions into the primary cell and build the list.
@@ -353,9 +566,9 @@ impl NeighborList {
         let l = space.l;
         self.wrapped.clear();
         for (i, r) in sys.pos.iter_mut().enumerate() {
-            let ny = space.wrap(r);
-            if ny != 0 {
-                self.wrapped.push((i as u32, ny));
+            let n = space.wrap_counted(r);
+            if n != [0, 0, 0] {
+                self.wrapped.push((i as u32, n));
             }
         }
         let n = sys.n();
@@ -559,6 +772,7 @@ impl NeighborList {
         self.ref_pos.extend_from_slice(&sys.pos);
         self.ref_offset = space.offset;
         self.off_ref = off;
+        self.table_offset = space.offset;
         self.built = true;
         self.builds += 1;
         static BUILDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
