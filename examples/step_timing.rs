@@ -9,7 +9,8 @@
 //! every 100th step and lean evaluations between, as a run takes them; the packing,
 //! N = 4000 at φ = 0.66 from damped MD, is written first if absent (`benches/integrators.sh`
 //! runs it on the benchmarks' packing). Prints, per integrator, the
-//! median time per step and atom-steps/s, the rebuilds per 1000 steps, and the median
+//! median time per step and atom-steps/s, the list builds per 1000 steps (and the
+//! `lammps` integrator's re-neighbourings, on LAMMPS' schedule), and the median
 //! and range of the per-block ratio `sllod` time / `lammps` time (the issue's
 //! "`lammps` integrator within 15 % of `sllod`" is this ratio ≥ 0.87).
 use std::path::Path;
@@ -120,6 +121,15 @@ fn main() {
             med * 1e9 / n,
             n / med,
             1000.0 * b as f64 / total
+        );
+    }
+    if let Stepper::Lammps(lv) = &st_l {
+        // LAMMPS' own schedule, which fixes the wraps; the list builds above are the list's.
+        println!(
+            "lammps: {:.1} re-neighbourings/1000 steps, {:.1} of them keeping the list, {:.1} list builds between",
+            1000.0 * lv.builds as f64 / total,
+            1000.0 * lv.kept as f64 / total,
+            1000.0 * lv.between as f64 / total
         );
     }
     let med = median(&mut ratio);
