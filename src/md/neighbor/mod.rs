@@ -428,11 +428,15 @@ impl NeighborList {
             return false;
         }
         // Grains whose wrap changes any bit (a whole image, or a coordinate rounded onto
-        // the cell's edge), wrapped as a build wraps them.
+        // the cell's edge), wrapped as a build wraps them. A coordinate in [0, inner) has
+        // c/L < 1 after rounding and is left alone by the wrap, bit for bit; only the
+        // grains near or outside a face take the wrap itself.
+        let inner = l * (1.0 - 1e-9);
         let changed: Vec<(u32, [f64; 3], Image)> = sys
             .pos
             .iter()
             .enumerate()
+            .filter(|(_, r)| !r.iter().all(|&c| (0.0..inner).contains(&c)))
             .filter_map(|(i, r)| {
                 let mut w = *r;
                 let n = space.wrap_counted(&mut w);
