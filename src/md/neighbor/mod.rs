@@ -412,8 +412,8 @@ impl NeighborList {
     /// pairs, their order and [`Self::needs_rebuild_given`] are unchanged (module docs).
     /// For an integrator whose wrap times are fixed by something else (LAMMPS'
     /// re-neighbouring) while the list is still valid. Returns false, and changes
-    /// nothing, where an image would leave −1..=1 (the offset drifted far since the
-    /// build): then the caller builds instead.
+    /// nothing, where the reduced offset has changed its whole box lengths since the
+    /// images' frame was set, or an image would leave −1..=1: then the caller builds.
     pub fn rewrap(&mut self, sys: &mut System) -> bool {
         if !self.built || self.ref_pos.len() != sys.n() {
             return false;
@@ -481,7 +481,10 @@ impl NeighborList {
         self.held.clear();
         self.held.extend_from_slice(&sys.pos);
         let frame = self.built.then_some((self.off_ref, self.table_offset));
-        self.build(sys)?;
+        if let Err(e) = self.build(sys) {
+            std::mem::swap(&mut sys.pos, &mut self.held);
+            return Err(e);
+        }
         let l = sys.space.l;
         let moved: Vec<(u32, Image)> = self
             .wrapped
