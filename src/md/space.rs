@@ -134,16 +134,21 @@ pub fn box_edge(diameters: &[f64], phi: f64) -> f64 {
 mod tests {
     use super::*;
 
-    #[test]
-    fn min_image_with_large_offsets_matches_brute_force() {
-        let l = 5.0;
-        let mut rng = 12345u64;
-        let mut next = || {
+    /// Uniform numbers in [0, 1) from a 64-bit LCG (no dependency for a test).
+    fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut rng = seed;
+        move || {
             rng = rng
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (rng >> 11) as f64 / (1u64 << 53) as f64
-        };
+        }
+    }
+
+    #[test]
+    fn min_image_with_large_offsets_matches_brute_force() {
+        let l = 5.0;
+        let mut next = uniform(12345);
         for &offset in &[0.0, 1.3, -2.4, 7.7, 10.0, -12.6] {
             let b = LeBox { l, offset };
             for _ in 0..2000 {
@@ -206,13 +211,7 @@ mod tests {
     /// coordinates that round to exactly L (where the y count decides the x shift).
     #[test]
     fn wrap_counted_reports_the_image_removed() {
-        let mut rng = 99u64;
-        let mut next = || {
-            rng = rng
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (rng >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(99);
         let l = 4.0;
         for &offset in &[0.0, 1.3, -2.4, 7.7, -12.6] {
             let b = LeBox { l, offset };

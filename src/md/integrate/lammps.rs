@@ -50,6 +50,28 @@ use crate::md::neighbor::{NeighborError, NeighborList};
 use crate::md::par::{self, CHUNK};
 use crate::md::system::MomentumFrame;
 
+/// One grain of step 1: half kick, drift, and the squared displacement from `x0`.
+#[inline(always)]
+fn kick_drift_one(
+    p: &mut [f64; 3],
+    r: &mut [f64; 3],
+    f: &[f64; 3],
+    x0: &[f64; 3],
+    h: f64,
+    dt_over_m: f64,
+) -> f64 {
+    for c in 0..3 {
+        p[c] += h * f[c];
+    }
+    for c in 0..3 {
+        r[c] += dt_over_m * p[c];
+    }
+    let dx = r[0] - x0[0];
+    let dy = r[1] - x0[1];
+    let dz = r[2] - x0[2];
+    dx * dx + dy * dy + dz * dz
+}
+
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct LammpsVerlet {
     /// Add the SLLOD body force (the deck's `sllod_force yes`).
@@ -175,16 +197,7 @@ impl LammpsVerlet {
                     for ((((p, r), f), x0), b) in
                         pc.iter_mut().zip(rc.iter_mut()).zip(fc).zip(hc).zip(bc)
                     {
-                        for c in 0..3 {
-                            p[c] += h * f[c];
-                        }
-                        for c in 0..3 {
-                            r[c] += dt_over_m * p[c];
-                        }
-                        let dx = r[0] - x0[0];
-                        let dy = r[1] - x0[1];
-                        let dz = r[2] - x0[2];
-                        m = m.max(dx * dx + dy * dy + dz * dz);
+                        m = m.max(kick_drift_one(p, r, f, x0, h, dt_over_m));
                         ml = ml.max(NeighborList::disp2(r, b, dg));
                     }
                     (m, ml)
@@ -200,16 +213,7 @@ impl LammpsVerlet {
                 par::mark_worker();
                 let mut m: f64 = 0.0;
                 for (((p, r), f), x0) in pc.iter_mut().zip(rc.iter_mut()).zip(fc).zip(hc) {
-                    for c in 0..3 {
-                        p[c] += h * f[c];
-                    }
-                    for c in 0..3 {
-                        r[c] += dt_over_m * p[c];
-                    }
-                    let dx = r[0] - x0[0];
-                    let dy = r[1] - x0[1];
-                    let dz = r[2] - x0[2];
-                    m = m.max(dx * dx + dy * dy + dz * dz);
+                    m = m.max(kick_drift_one(p, r, f, x0, h, dt_over_m));
                 }
                 m
             })
