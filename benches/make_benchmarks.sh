@@ -24,7 +24,8 @@
 #   vs_lammps_sort_16000.md, integrators_sort_16000.md (the row sort of 3cce589 on "B"),
 #   vs_base_follow_16000.md, vs_lammps_follow_16000.md, vs_lammps_follow_big_16000.md (the
 #   lammps integrator's list following LAMMPS' wraps, 13a40b7 and 01348f1, on "B"),
-#   vs_lammps_hertz_16000.md, vs_lammps_follow_small.md (01348f1 on "B")
+#   vs_lammps_hertz_16000.md, vs_lammps_follow_small.md (01348f1 on "B"); profile_follow_4000.md
+#   (INTEGRATORS=lammps benches/profile.sh 3cce589=... aad34e9=..., quoted in §4, not pasted)
 # usage: benches/make_benchmarks.sh [--paste-only] BASE_BINARY [PRE_BINARY]
 #   BASE_BINARY: granshear built from 742f740 (before the contact models of issue 9),
 #   PRE_BINARY: granshear built from the commit this branch started from (9853536);

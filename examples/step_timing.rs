@@ -127,7 +127,7 @@ fn main() {
         // LAMMPS' own schedule, which fixes the wraps; the list builds above are the list's.
         println!(
             "lammps: {:.1} re-neighbourings/1000 steps, {:.1} of them keeping the list, {:.1} list builds between",
-            1000.0 * lv.builds as f64 / total,
+            1000.0 * lv.reneighbors as f64 / total,
             1000.0 * lv.kept as f64 / total,
             1000.0 * lv.between as f64 / total
         );

@@ -89,11 +89,11 @@ fn compare(gamma0: f64, omega: f64, steps: u64) -> ([u64; 4], u64, u64) {
         unreachable!()
     };
     assert_eq!(
-        la.builds, lb.builds,
+        la.reneighbors, lb.reneighbors,
         "the re-neighbouring schedule is LAMMPS'"
     );
     assert_eq!(
-        la.builds, a.nl.builds,
+        la.reneighbors, a.nl.builds,
         "rebuilding at every re-neighbouring"
     );
     assert!(
@@ -101,7 +101,7 @@ fn compare(gamma0: f64, omega: f64, steps: u64) -> ([u64; 4], u64, u64) {
         "same box"
     );
     (
-        [lb.builds, lb.kept, lb.refused, lb.between],
+        [lb.reneighbors, lb.kept, lb.refused, lb.between],
         b.nl.builds,
         a.nl.builds,
     )

@@ -10,7 +10,8 @@
 //! Step n ≥ 1:
 //! 1. half kick `v += Δt/2 f/m`, drift `x += Δt v` (v is now v_{n−1/2});
 //! 2. LAMMPS' re-neighbour test (`neigh_modify delay 0 every 1 check yes`): with D the
-//!    displacement of the tilted box corners since the last build (|Δxy| for simple shear),
+//!    displacement of the tilted box corners since the last re-neighbouring (|Δxy| for
+//!    simple shear),
 //!    re-neighbour if any grain moved more than `max(0, (skin − 2D)/2)` from where it was
 //!    at the last re-neighbouring. Only then are grains wrapped, and a grain wrapped
 //!    across y gets `v_x ∓= h_rate` (`remap v`), h_rate being the rate set at the end of
@@ -88,7 +89,7 @@ pub struct LammpsVerlet {
     partials: Vec<[f64; 6]>,
     started: bool,
     /// Re-neighbourings done (LAMMPS' own count, setup included).
-    pub builds: u64,
+    pub reneighbors: u64,
     /// Of those, the ones where the neighbour list followed the wrap instead of being
     /// rebuilt.
     pub kept: u64,
@@ -114,7 +115,7 @@ impl LammpsVerlet {
             xhold: Vec::new(),
             partials: Vec::new(),
             started: false,
-            builds: 0,
+            reneighbors: 0,
         }
     }
 
@@ -156,7 +157,7 @@ impl LammpsVerlet {
         self.xhold.clear();
         self.xhold.extend_from_slice(&eng.sys.pos);
         self.tilt_hold = self.tilt;
-        self.builds += 1;
+        self.reneighbors += 1;
         Ok(())
     }
 
