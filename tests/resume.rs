@@ -203,3 +203,49 @@ fn sigterm_writes_a_checkpoint_and_exits_130() {
     assert!(st.success());
     assert!(dir.join("summary.json").exists());
 }
+
+/// The `lammps` integrator's state survives a checkpoint too: its neighbour list follows
+/// LAMMPS' wraps between builds (tests/lammps_wraps.rs), with reference positions and an
+/// image frame that a build did not set, and all of it must come back from the file. Two
+/// processes are aborted in the middle of a checkpoint write (each resumed from the
+/// checkpoint before), then the run is finished and compared byte for byte.
+#[test]
+fn a_resumed_lammps_order_run_writes_the_bytes_of_an_uninterrupted_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("resume.toml");
+    std::fs::write(
+        &scene,
+        SCENE.replace(
+            "name = \"resume\"",
+            "name = \"resume\"\nintegrator = \"lammps\"",
+        ),
+    )
+    .unwrap();
+    let reference = tmp.path().join("reference");
+    assert!(start(&scene, &reference, true, 2, None)
+        .status()
+        .unwrap()
+        .success());
+    let dir = tmp.path().join("killed");
+    let mut first = true;
+    for (fault, threads) in [("checkpoint-write:3", 1), ("checkpoint-write:4", 2)] {
+        let st = start(&scene, &dir, first, threads, Some(fault))
+            .status()
+            .unwrap();
+        assert!(!st.success(), "{fault} aborted the process");
+        assert!(
+            dir.join("checkpoint.bin").exists(),
+            "{fault}: a checkpoint to resume"
+        );
+        first = false;
+    }
+    assert!(start(&scene, &dir, false, 1, None)
+        .status()
+        .unwrap()
+        .success());
+    for f in COMPARED {
+        let a = std::fs::read(reference.join(f)).unwrap();
+        let b = std::fs::read(dir.join(f)).unwrap();
+        assert!(a == b, "{f} differs after two resumes");
+    }
+}
