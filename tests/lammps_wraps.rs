@@ -96,8 +96,9 @@ fn compare(gamma0: f64, omega: f64, steps: u64) -> ([u64; 4], u64, u64) {
         la.reneighbors, a.nl.builds,
         "rebuilding at every re-neighbouring"
     );
-    assert!(
-        (b.sys.space.offset - a.sys.space.offset).abs() == 0.0,
+    assert_eq!(
+        b.sys.space.offset.to_bits(),
+        a.sys.space.offset.to_bits(),
         "same box"
     );
     (

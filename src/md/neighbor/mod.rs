@@ -195,7 +195,8 @@ pub struct NeighborList {
     cell_data: CellData,
     cell_of: Vec<u32>,
     wrapped: Vec<(u32, Image)>,
-    /// Scratch of [`Self::build_unwrapped`]: the positions as they were.
+    /// Scratch of [`Self::build_unwrapped`] (the positions as they were) and of
+    /// [`Self::rewrap`] (the wrapped positions of the grains in `wrapped`).
     #[serde(skip)]
     held: Vec<[f64; 3]>,
     /// Scratch of the relabelling: the slots a wrap touches, with their image change.
@@ -398,22 +399,15 @@ impl NeighborList {
         ((offset - reduced) / l).round() as i32
     }
 
-    /// The image of shift `space.shift(n)` in the frame of the stored images, whose
-    /// shifts use the reduced offset: `(n_x + k n_y, n_y, n_z)`, `k L` the whole box
-    /// lengths the reduction removed.
-    fn list_frame(&self, l: f64, n: Image) -> Image {
-        let k = Self::frame_k(self.table_offset, self.off_ref, l);
-        [n[0] + k * n[1], n[1], n[2]]
-    }
-
     /// Wrap every grain into the primary cell as a build would (the same positions, bit
     /// for bit, and the same [`Self::wrapped`]), but keep the list: the images of the
     /// pairs of each wrapped grain, and its reference position, follow the wrap, so the
     /// pairs, their order and [`Self::needs_rebuild_given`] are unchanged (module docs).
     /// For an integrator whose wrap times are fixed by something else (LAMMPS'
-    /// re-neighbouring) while the list is still valid. Returns false, and changes
-    /// nothing, where the reduced offset has changed its whole box lengths since the
-    /// images' frame was set, or an image would leave −1..=1: then the caller builds.
+    /// re-neighbouring) while the list is still valid. Returns false, and moves no grain
+    /// and changes no image, where the reduced offset has changed its whole box lengths
+    /// since the images' frame was set, or an image would leave −1..=1: then the caller
+    /// builds.
     pub fn rewrap(&mut self, sys: &mut System) -> bool {
         if !self.built || self.ref_pos.len() != sys.n() {
             return false;
@@ -432,31 +426,31 @@ impl NeighborList {
         // c/L < 1 after rounding and is left alone by the wrap, bit for bit; only the
         // grains near or outside a face take the wrap itself.
         let inner = l * (1.0 - 1e-9);
-        let changed: Vec<(u32, [f64; 3], Image)> = sys
-            .pos
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| !r.iter().all(|&c| (0.0..inner).contains(&c)))
-            .filter_map(|(i, r)| {
-                let mut w = *r;
-                let n = space.wrap_counted(&mut w);
-                (w.map(f64::to_bits) != r.map(f64::to_bits)).then_some((i as u32, w, n))
-            })
-            .collect();
-        let moved: Vec<(u32, Image)> = changed
-            .iter()
-            .filter(|(_, _, n)| *n != [0, 0, 0])
-            .map(|&(i, _, n)| (i, self.list_frame(l, n)))
-            .collect();
-        if !self.relabel(&moved, -1) {
+        self.wrapped.clear();
+        self.held.clear();
+        let mut rounded = Vec::new();
+        for (i, r) in sys.pos.iter().enumerate() {
+            if r.iter().all(|&c| (0.0..inner).contains(&c)) {
+                continue;
+            }
+            let mut w = *r;
+            let n = space.wrap_counted(&mut w);
+            if n != [0, 0, 0] {
+                self.wrapped.push((i as u32, n));
+                self.held.push(w);
+            } else if w.map(f64::to_bits) != r.map(f64::to_bits) {
+                rounded.push((i, w));
+            }
+        }
+        if !self.relabel(l, -1) {
+            self.wrapped.clear();
             return false;
         }
-        self.wrapped.clear();
-        for &(i, w, n) in &changed {
-            sys.pos[i as usize] = w;
-            if n != [0, 0, 0] {
-                self.wrapped.push((i, n));
-            }
+        for (&(i, _), w) in self.wrapped.iter().zip(&self.held) {
+            sys.pos[i as usize] = *w;
+        }
+        for (i, w) in rounded {
+            sys.pos[i] = w;
         }
         // The reference moves by the same image, at the offset of the build, which keeps
         // the non-affine displacement (module docs).
@@ -486,15 +480,10 @@ impl NeighborList {
             return Err(e);
         }
         let l = sys.space.l;
-        let moved: Vec<(u32, Image)> = self
-            .wrapped
-            .iter()
-            .filter(|(_, n)| *n != [0, 0, 0])
-            .map(|&(i, n)| (i, self.list_frame(l, n)))
-            .collect();
         std::mem::swap(&mut sys.pos, &mut self.held);
+        let moved_back = self.relabel(l, 1);
         self.wrapped.clear();
-        if !moved.iter().all(|(_, m)| m.iter().all(|c| c.abs() <= 1)) || !self.relabel(&moved, 1) {
+        if !moved_back {
             self.built = false;
             return Err(NeighborError::FarOutside { l });
         }
@@ -511,13 +500,17 @@ impl NeighborList {
         Ok(())
     }
 
-    /// Add `sign·(m_i − m_j)` to the image of every stored pair `(i, j)`, `m` the images
-    /// of `moved` (list frame; all others zero). Returns false, and changes nothing, where
-    /// an image would leave −1..=1. Only the rows and columns of the moved grains are
-    /// visited.
-    fn relabel(&mut self, moved: &[(u32, Image)], sign: i32) -> bool {
+    /// Add `sign·(m_i − m_j)` to the image of every stored pair `(i, j)`, `m_i` the image
+    /// [`Self::wrapped`] lists for grain `i` (zero for the others) in the frame of the
+    /// stored images, whose shifts use the reduced offset: `(n_x + k n_y, n_y, n_z)`, `k L`
+    /// the whole box lengths the reduction removed. Returns false, and changes nothing,
+    /// where an image would leave −1..=1. Only the rows and columns of the wrapped grains
+    /// are visited.
+    fn relabel(&mut self, l: f64, sign: i32) -> bool {
+        let k = Self::frame_k(self.table_offset, self.off_ref, l);
         self.moves.clear();
-        for &(i, m) in moved {
+        for &(i, n) in &self.wrapped {
+            let m = [n[0] + k * n[1], n[1], n[2]];
             let i = i as usize;
             let row = self.row_start[i] as usize;
             let up = m.map(|c| sign * c);
