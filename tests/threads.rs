@@ -4,7 +4,10 @@
 //! with the step loop alternating lean and full force evaluations; and a lean evaluation
 //! gives the bits of a full one in everything it computes. tests/determinism.rs checks the
 //! same through the CLI (FIRE, SLLOD, resume) with full evaluations at every step; this
-//! file covers the LAMMPS-order integrator and the lean kernel variant.
+//! file covers the LAMMPS-order integrator and the lean kernel variant. On several threads
+//! every run is made twice, with the hot loops on fixed domains (the default, `md::par`)
+//! and with work stealing, and each is checked to have run as named: 6400 grains make two
+//! to four domains, so the exchanges between domains run in both directions.
 
 use granshear::md::contact::Normal;
 use granshear::md::engine::{DashpotVelocity, Engine};
@@ -39,8 +42,9 @@ fn sched() -> Schedule {
     )
 }
 
-/// Everything a run reads from the MD core, as bits: per-step sums and the final state.
-fn fingerprint(mk: fn() -> Stepper) -> (Vec<u64>, u32) {
+/// Everything a run reads from the MD core, as bits: per-step sums and the final state;
+/// the pool threads that ran chunks, and whether a loop ran on domains.
+fn fingerprint(mk: fn() -> Stepper) -> (Vec<u64>, u32, bool) {
     let mut eng = start();
     let sched = sched();
     let mut st = mk();
@@ -72,7 +76,7 @@ fn fingerprint(mk: fn() -> Stepper) -> (Vec<u64>, u32) {
         bits.extend(v.iter().map(|x| x.to_bits()));
     }
     bits.push(eng.nl.builds);
-    (bits, par::workers_seen())
+    (bits, par::workers_seen(), par::domains_seen())
 }
 
 /// One test function: the worker counter is process-wide, so no other test may run force
@@ -88,34 +92,50 @@ fn one_to_four_threads_give_identical_bits_and_lean_equals_full() {
         ("lammps", || Stepper::Lammps(LammpsVerlet::new(true))),
     ] {
         let mut reference = None;
-        for threads in 1..=4usize {
+        for (threads, domains) in [(1, true), (2, true), (2, false), (3, true), (3, false)]
+            .into_iter()
+            .chain([(4, true), (4, false)])
+        {
+            par::set_domains_enabled(domains);
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            let (mut bits, mut seen) = pool.install(|| fingerprint(mk));
+            let (mut bits, mut seen, mut on_domains) = pool.install(|| fingerprint(mk));
             // On a loaded machine a pool thread may not be scheduled during a whole
             // (short) run, so that another one steals every task: such a run proves
             // nothing about the split, and is repeated (its bits are checked too).
             let mut tries = 1;
             while threads > 1 && seen < 2 && tries < 10 {
-                let (b, s) = pool.install(|| fingerprint(mk));
+                let (b, s, d) = pool.install(|| fingerprint(mk));
                 assert!(b == bits, "{name}: {threads} threads, two runs differ");
-                (bits, seen) = (b, s);
+                (bits, seen, on_domains) = (b, s, d);
                 tries += 1;
             }
-            println!("{name}, {threads} threads: {seen} pool threads ran chunks ({tries} runs)");
+            par::set_domains_enabled(true);
+            let how = if domains { "domains" } else { "work stealing" };
+            println!(
+                "{name}, {threads} threads, {how}: {seen} pool threads ran chunks ({tries} runs)"
+            );
             if threads > 1 {
                 assert!(
                     seen >= 2,
                     "{name}: {threads} threads, only {seen} ran chunks in {tries} runs"
                 );
+                assert_eq!(
+                    on_domains, domains,
+                    "{name}: {threads} threads, {how} not run"
+                );
             } else {
                 assert_eq!(seen, 1, "{name}: one thread, but {seen} ran chunks");
+                assert!(!on_domains, "{name}: one thread ran on domains");
             }
             match &reference {
                 None => reference = Some(bits),
-                Some(r) => assert!(*r == bits, "{name}: {threads} threads differ from 1"),
+                Some(r) => assert!(
+                    *r == bits,
+                    "{name}: {threads} threads ({how}) differ from 1"
+                ),
             }
         }
     }

@@ -36,7 +36,7 @@ pub struct Engine {
     /// Which pair loop the force evaluations may use (`forces::KernelPath`; the same bits
     /// either way).
     pub kernel: KernelPath,
-    ws: ForceWorkspace,
+    pub(crate) ws: ForceWorkspace,
 }
 
 impl Engine {

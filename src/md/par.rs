@@ -6,8 +6,24 @@
 //! thread instead makes each region a cheap work-stealing `join`, and a region too small
 //! to split (`neighbor::MIN_TASK_CHUNKS`) runs inline. Results do not depend on where the
 //! loop runs: every reduction is combined in a fixed chunk order.
+//!
+//! **Domains.** The hot loops of a step (the SIMD force evaluation, `sllod`'s kick and
+//! drift, the rebuild test) do not use work stealing when the pool has several threads:
+//! each thread owns a fixed, contiguous range of chunks (its *domain*) in every one of them
+//! ([`domains`], [`on_domains`]), so that what it writes it reads again itself, from its
+//! own caches. With stealing, the chunks a thread runs change from loop to loop, and every
+//! line another thread wrote last is a transfer between cores; where the host puts the two
+//! vCPUs on cores that share no cache (about 200 ns core to core), those transfers made a
+//! two-thread step about twice as long as at near placement, every loop slowed alike
+//! (BENCHMARKS.md §1, "Domains"). What one domain needs of another's grains (positions and
+//! momenta of the partners across the boundary, pair forces of the pairs it shares) is
+//! copied once per step through buffers written and read in order (`forces::domain`),
+//! as LAMMPS' MPI ranks exchange their ghost atoms. Results do not change: the same
+//! operations on the same values, partials combined in chunk order.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::ops::Range;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Mutex, OnceLock};
 
 use rayon::iter::MinLen;
 use rayon::prelude::*;
@@ -71,9 +87,109 @@ pub fn workers_seen() -> u32 {
 /// Forget the threads seen so far, so that a test can ask about one pool at a time.
 pub fn reset_workers_seen() {
     WORKERS.store(0, Ordering::Relaxed);
+    DOMAIN_LOOPS.store(0, Ordering::Relaxed);
 }
 
 /// Run `f` on a worker thread of the global pool (inline if already on one).
 pub fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     rayon::scope(|_| f())
+}
+
+/// Whether the hot loops run on fixed domains when the pool has several threads (module
+/// docs): on unless the environment variable `GRANSHEAR_DOMAINS` is `off` (read once), or
+/// [`set_domains_enabled`] says otherwise. Either way the results are the same bits.
+pub fn domains_enabled() -> bool {
+    static FROM_ENV: OnceLock<bool> = OnceLock::new();
+    let env = *FROM_ENV.get_or_init(|| {
+        !std::env::var("GRANSHEAR_DOMAINS").is_ok_and(|v| v.eq_ignore_ascii_case("off"))
+    });
+    env && !DOMAINS_OFF.load(Ordering::Relaxed)
+}
+
+static DOMAINS_OFF: AtomicBool = AtomicBool::new(false);
+
+/// Switch the domains off (`false`) or back on for this process: for benchmarks that time
+/// one scheme against the other in one run, and the tests that compare their bits.
+pub fn set_domains_enabled(on: bool) {
+    DOMAINS_OFF.store(!on, Ordering::Relaxed);
+}
+
+/// The domains of `nchunks` chunks on the current pool: one contiguous chunk range per
+/// thread, each at least [`MIN_TASK_CHUNKS`] chunks, as equal as chunk counts allow. A
+/// single domain (one thread, a small system, or domains switched off) means the loops
+/// keep work stealing, or run inline where too small to split.
+pub fn domains(nchunks: usize) -> Vec<Range<usize>> {
+    let threads = rayon::current_num_threads();
+    let nd = if domains_enabled() {
+        threads.min(nchunks / MIN_TASK_CHUNKS).max(1)
+    } else {
+        1
+    };
+    (0..nd)
+        .map(|d| nchunks * d / nd..nchunks * (d + 1) / nd)
+        .collect()
+}
+
+/// Run `f(d)` for every domain `d < nd` on pool thread `d`, all at once; returns when all
+/// are done. The same thread runs the same domain every time, which is the point.
+pub fn on_domains(nd: usize, f: impl Fn(usize) + Sync) {
+    debug_assert!(nd <= rayon::current_num_threads());
+    if DOMAIN_LOOPS.load(Ordering::Relaxed) == 0 {
+        DOMAIN_LOOPS.fetch_add(1, Ordering::Relaxed);
+    }
+    rayon::broadcast(|ctx| {
+        if ctx.index() < nd {
+            mark_worker();
+            f(ctx.index())
+        }
+    });
+}
+
+/// Set once a loop ran on domains since the last [`reset_workers_seen`].
+static DOMAIN_LOOPS: AtomicU64 = AtomicU64::new(0);
+
+/// Whether a loop ran on domains since the last [`reset_workers_seen`]: for the tests that
+/// compare domains with work stealing, which must know that each ran.
+pub fn domains_seen() -> bool {
+    DOMAIN_LOOPS.load(Ordering::Relaxed) != 0
+}
+
+/// Per-domain pieces of mutable data, each handed to the one domain that owns it
+/// ([`Parts::take`]): how a loop on [`on_domains`] gets disjoint `&mut` slices without
+/// unsafe code. The lock is taken once per domain and loop, uncontended.
+pub struct Parts<T>(Vec<Mutex<Option<T>>>);
+
+impl<T> Parts<T> {
+    pub fn new(v: Vec<T>) -> Self {
+        Self(v.into_iter().map(|t| Mutex::new(Some(t))).collect())
+    }
+
+    /// Domain `d`'s piece.
+    ///
+    /// # Panics
+    /// If it was taken already (each domain takes its own piece once).
+    pub fn take(&self, d: usize) -> T {
+        self.0[d]
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+            .expect("a domain's piece is taken once")
+    }
+}
+
+/// `v` (`per` elements per chunk, the last chunk possibly short) cut at the domains' chunk
+/// boundaries, one mutable piece per domain.
+pub fn split_mut<'a, T>(mut v: &'a mut [T], per: usize, doms: &[Range<usize>]) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(doms.len());
+    for (k, r) in doms.iter().enumerate() {
+        let len = if k + 1 == doms.len() {
+            v.len()
+        } else {
+            ((r.end - r.start) * per).min(v.len())
+        };
+        let (a, b) = v.split_at_mut(len);
+        out.push(a);
+        v = b;
+    }
+    out
 }

@@ -28,6 +28,7 @@
 #![cfg(target_arch = "x86_64")]
 
 use std::arch::x86_64::*;
+use std::ops::Range;
 
 use rayon::prelude::*;
 
@@ -133,6 +134,33 @@ impl GatherPlan {
     pub(super) fn chunk(&self, c: usize) -> &[u32] {
         &self.entries[self.start[c]..self.start[c + 1]]
     }
+
+    /// The entries of the chunks `cs`, in the order the gather reads them.
+    pub(super) fn entries(&self, cs: Range<usize>) -> &[u32] {
+        &self.entries[self.start[cs.start]..self.start[cs.end]]
+    }
+
+    /// [`Self::entries`], to point some at other slots ([`with_slot`]).
+    pub(super) fn entries_mut(&mut self, cs: Range<usize>) -> &mut [u32] {
+        &mut self.entries[self.start[cs.start]..self.start[cs.end]]
+    }
+}
+
+/// The slot an entry reads (padding reads the first zero slot past the rows).
+pub(super) fn slot_of(entry: u32) -> usize {
+    (entry >> 2) as usize / 3
+}
+
+/// `entry` reading slot `slot` instead, its flags kept.
+///
+/// # Panics
+/// If the slot's offset does not fit the entry's 30 bits.
+pub(super) fn with_slot(entry: u32, slot: usize) -> u32 {
+    let off = u32::try_from(3 * slot)
+        .ok()
+        .filter(|&o| o <= u32::MAX >> 2)
+        .expect("pair-force offsets exceed the gather's 30 bits");
+    off << 2 | (entry & (SUB | LAST))
 }
 
 /// The forces of one chunk's grains into `out` from `pair_f` (as doubles), by its plan

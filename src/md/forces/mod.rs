@@ -42,6 +42,8 @@ mod avx2;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
 #[cfg(target_arch = "x86_64")]
+mod domain;
+#[cfg(target_arch = "x86_64")]
 mod gather;
 use crate::md::neighbor::{slot_parts, NeighborList, CHUNK, MIN_TASK_CHUNKS};
 use crate::md::par;
@@ -264,6 +266,11 @@ pub struct ForceWorkspace {
     touch: Vec<bool>,
     /// Whether `touch` describes the last evaluation (false after a lean one).
     touch_valid: bool,
+    /// The exchanges of an evaluation on domains (`domain`), and whether `plan` has its
+    /// cross entries pointed at them (then only the domain evaluation may read it).
+    #[cfg(target_arch = "x86_64")]
+    domains: domain::DomainPlan,
+    plan_remapped: bool,
 }
 
 /// How much of the pair sums one evaluation computes. Every result the step loop needs at
@@ -444,7 +451,7 @@ fn compute_model<N: NormalLaw, D: DampingLaw, C: Coeffs, const FULL: bool>(
     let n = sys.n();
     let cw = nl.chunk_width();
     let img = image_table(sys, nl, dash.image_vx);
-    ws.size_for(n, cw);
+    ws.size_for(n, cw, 0);
     let pos = &sys.pos;
     let diam = &sys.diam;
     let mom = dash.mom;
@@ -665,9 +672,60 @@ fn compute_avx2<const HERTZ: bool, const SUMS: bool, const FULL: bool, const DAM
     let n = sys.n();
     let cw = nl.chunk_width();
     let img = image_table(sys, nl, dash.image_vx);
-    ws.size_for(n, cw);
-    if nl.generation() == 0 || ws.slot_gen != nl.generation() {
+    let doms = par::domains(n.div_ceil(CHUNK));
+    if doms.len() > 1 {
+        if nl.generation() == 0
+            || ws.slot_gen != nl.generation()
+            || !ws.plan_remapped
+            || !ws.domains.is_for(nl, &doms)
+        {
+            ws.size_for(n, cw, 0);
+            label_slots(sys, nl, ws);
+            ws.domains.make(nl, n, &doms, &ws.chunk_total, &mut ws.plan);
+            ws.plan_remapped = true;
+        }
+        ws.size_for(n, cw, ws.domains.ghost_slots());
+        assert!(
+            ws.chunk_total.len() == n.div_ceil(CHUNK)
+                && ws.owner.len() == nl.slots().len()
+                && ws.pair_d.len() == nl.slots().len()
+                && ws.plan.covers(n),
+            "per-slot scratch of another neighbour list"
+        );
+        let inp = domain::Inputs {
+            sys,
+            mom: dash.mom,
+            nl,
+            owner: &ws.owner,
+            pair_d: &ws.pair_d,
+            chunk_total: &ws.chunk_total,
+            img: &img,
+            k,
+            c,
+            inv_m: 1.0 / sys.mass,
+            srate: dash.stream_rate,
+            wide,
+        };
+        // SAFETY: `simd_law` checked AVX2 (and AVX-512 where `wide`); `label_slots` and
+        // `DomainPlan::make` ran for this list and these domains; `size_for` gave
+        // `pair_f` the rows, the zero slots and the plan's regions.
+        unsafe {
+            domain::evaluate::<HERTZ, SUMS, FULL, DAMP>(
+                &mut ws.domains,
+                &inp,
+                &ws.plan,
+                &mut ws.pair_f,
+                &mut ws.touch,
+                &mut ws.partials,
+                force,
+            )
+        };
+        return sum_partials(ws);
+    }
+    ws.size_for(n, cw, 0);
+    if nl.generation() == 0 || ws.slot_gen != nl.generation() || ws.plan_remapped {
         label_slots(sys, nl, ws);
+        ws.plan_remapped = false;
     }
     // The unsafe loops index by these arrays unchecked: their shapes must be this list's.
     assert!(
@@ -860,14 +918,15 @@ pub fn rattlers_and_z(n: usize, contacts: &[(usize, usize)]) -> (Vec<bool>, f64)
 
 impl ForceWorkspace {
     /// Size the slot arrays of both loops for `n` grains at chunk width `cw`.
-    fn size_for(&mut self, n: usize, cw: usize) {
+    fn size_for(&mut self, n: usize, cw: usize, ghost_slots: usize) {
         let nchunks = n.div_ceil(CHUNK);
-        // Two zero slots at the end: the SIMD gather reads four doubles from a slot's
+        // Two zero slots after the rows: the SIMD gather reads four doubles from a slot's
         // three, and pads its streams with the first (`gather::GatherPlan`). A shorter
-        // list leaves old forces there, so they are zeroed each time.
-        self.pair_f.resize(nchunks * cw + 2, [0.0; 3]);
-        let len = self.pair_f.len();
-        self.pair_f[len - 2..].fill([0.0; 3]);
+        // list leaves old forces there, so they are zeroed each time. On domains, the
+        // regions of the shared pair forces follow (`domain`), written before every read.
+        let rows = nchunks * cw;
+        self.pair_f.resize(rows + 2 + ghost_slots, [0.0; 3]);
+        self.pair_f[rows..rows + 2].fill([0.0; 3]);
         // Sized in either detail (the zips want its shape), written only by a full one.
         self.touch.resize(nchunks * cw, false);
         self.partials.resize(nchunks, PairSums::default());

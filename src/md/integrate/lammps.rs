@@ -186,6 +186,39 @@ impl LammpsVerlet {
         } else {
             None
         };
+        let n = eng.sys.n();
+        let doms = par::domains(n.div_ceil(CHUNK));
+        if doms.len() > 1 {
+            let parts = par::Parts::new(
+                par::split_mut(&mut eng.sys.mom, CHUNK, &doms)
+                    .into_iter()
+                    .zip(par::split_mut(&mut eng.sys.pos, CHUNK, &doms))
+                    .collect(),
+            );
+            let most = std::sync::Mutex::new((0.0f64, 0.0f64));
+            let (force, xhold) = (&eng.force, &self.xhold);
+            par::on_domains(doms.len(), |d| {
+                let (mom, pos) = parts.take(d);
+                let g = doms[d].start * CHUNK..(doms[d].end * CHUNK).min(n);
+                let (fd, hd) = (&force[g.clone()], &xhold[g.clone()]);
+                let (mut m, mut ml): (f64, f64) = (0.0, 0.0);
+                let grains = mom.iter_mut().zip(pos.iter_mut()).zip(fd).zip(hd);
+                if let Some((refs, dg)) = list_ref {
+                    for ((((p, r), f), x0), b) in grains.zip(&refs[g]) {
+                        m = m.max(kick_drift_one(p, r, f, x0, h, dt_over_m));
+                        ml = ml.max(NeighborList::disp2(r, b, dg));
+                    }
+                } else {
+                    for (((p, r), f), x0) in grains {
+                        m = m.max(kick_drift_one(p, r, f, x0, h, dt_over_m));
+                    }
+                }
+                let mut w = most.lock().unwrap_or_else(|e| e.into_inner());
+                *w = (w.0.max(m), w.1.max(ml));
+            });
+            let (a, b) = most.into_inner().unwrap_or_else(|e| e.into_inner());
+            return (a, list_ref.map(|_| b));
+        }
         if let Some((refs, dg)) = list_ref {
             let (a, b) = par::chunks_mut(&mut eng.sys.mom)
                 .zip(eng.sys.pos.par_chunks_mut(CHUNK))
@@ -238,32 +271,58 @@ impl LammpsVerlet {
         let inv_m = 1.0 / m;
         let u_per_y = self.h_rate / eng.sys.space.l;
         let body = self.body_force;
-        self.partials.resize(eng.sys.n().div_ceil(CHUNK), [0.0; 6]);
-        par::chunks_mut(&mut eng.sys.mom)
-            .zip(eng.force.par_chunks_mut(CHUNK))
-            .zip(eng.sys.pos.par_chunks(CHUNK))
-            .zip(self.partials.par_iter_mut())
-            .for_each(|(((pc, fc), rc), out)| {
-                let mut k = [0.0; 6];
-                for ((p, f), r) in pc.iter_mut().zip(fc.iter_mut()).zip(rc) {
-                    if body {
-                        f[0] += m * gamma_ddot * r[1];
-                    }
-                    if let Some(h) = h {
-                        for c in 0..3 {
-                            p[c] += h * f[c];
-                        }
-                    }
-                    let v = [p[0] * inv_m - u_per_y * r[1], p[1] * inv_m, p[2] * inv_m];
-                    k[0] += m * v[0] * v[0];
-                    k[1] += m * v[1] * v[1];
-                    k[2] += m * v[2] * v[2];
-                    k[3] += m * v[0] * v[1];
-                    k[4] += m * v[0] * v[2];
-                    k[5] += m * v[1] * v[2];
+        let n = eng.sys.n();
+        self.partials.resize(n.div_ceil(CHUNK), [0.0; 6]);
+        let sweep = |pc: &mut [[f64; 3]], fc: &mut [[f64; 3]], rc: &[[f64; 3]]| {
+            let mut k = [0.0; 6];
+            for ((p, f), r) in pc.iter_mut().zip(fc.iter_mut()).zip(rc) {
+                if body {
+                    f[0] += m * gamma_ddot * r[1];
                 }
-                *out = k;
+                if let Some(h) = h {
+                    for c in 0..3 {
+                        p[c] += h * f[c];
+                    }
+                }
+                let v = [p[0] * inv_m - u_per_y * r[1], p[1] * inv_m, p[2] * inv_m];
+                k[0] += m * v[0] * v[0];
+                k[1] += m * v[1] * v[1];
+                k[2] += m * v[2] * v[2];
+                k[3] += m * v[0] * v[1];
+                k[4] += m * v[0] * v[2];
+                k[5] += m * v[1] * v[2];
+            }
+            k
+        };
+        let doms = par::domains(n.div_ceil(CHUNK));
+        if doms.len() > 1 {
+            let parts = par::Parts::new(
+                par::split_mut(&mut eng.sys.mom, CHUNK, &doms)
+                    .into_iter()
+                    .zip(par::split_mut(&mut eng.force, CHUNK, &doms))
+                    .zip(par::split_mut(&mut self.partials, 1, &doms))
+                    .collect(),
+            );
+            let pos = &eng.sys.pos;
+            par::on_domains(doms.len(), |d| {
+                let ((mom, force), part) = parts.take(d);
+                let rd = &pos[doms[d].start * CHUNK..(doms[d].end * CHUNK).min(n)];
+                for (((pc, fc), rc), out) in mom
+                    .chunks_mut(CHUNK)
+                    .zip(force.chunks_mut(CHUNK))
+                    .zip(rd.chunks(CHUNK))
+                    .zip(part.iter_mut())
+                {
+                    *out = sweep(pc, fc, rc);
+                }
             });
+        } else {
+            par::chunks_mut(&mut eng.sys.mom)
+                .zip(eng.force.par_chunks_mut(CHUNK))
+                .zip(eng.sys.pos.par_chunks(CHUNK))
+                .zip(self.partials.par_iter_mut())
+                .for_each(|(((pc, fc), rc), out)| *out = sweep(pc, fc, rc));
+        }
         let mut kin = [0.0; 6];
         for p in &self.partials {
             for c in 0..6 {

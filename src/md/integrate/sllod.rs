@@ -77,37 +77,63 @@ impl SllodLeapfrog {
         let n_atoms = eng.sys.n();
         self.partials.resize(n_atoms.div_ceil(CHUNK), [0.0; 6]);
         let force = &eng.force;
-        par::chunks_mut(&mut eng.sys.mom)
-            .zip(eng.sys.pos.par_chunks_mut(CHUNK))
-            .zip(force.par_chunks(CHUNK))
-            .zip(self.partials.par_iter_mut())
-            .for_each(|(((pc, rc), fc), part)| {
-                par::mark_worker();
-                let mut k = [0.0; 6];
-                for ((p, r), f) in pc.iter_mut().zip(rc.iter_mut()).zip(fc) {
-                    let old = *p;
-                    let py = a * old[1] + b * f[1];
-                    let pz = a * old[2] + b * f[2];
-                    let px = a * old[0] + b * f[0] - dg_kick * 0.5 * (old[1] + py);
-                    *p = [px, py, pz];
-                    let h = [
-                        0.5 * (old[0] + px),
-                        0.5 * (old[1] + py),
-                        0.5 * (old[2] + pz),
-                    ];
-                    k[0] += h[0] * h[0];
-                    k[1] += h[1] * h[1];
-                    k[2] += h[2] * h[2];
-                    k[3] += h[0] * h[1];
-                    k[4] += h[0] * h[2];
-                    k[5] += h[1] * h[2];
-                    let y_new = r[1] + dt * py * inv_m;
-                    r[0] += dt * px * inv_m + dg_drift * 0.5 * (r[1] + y_new);
-                    r[1] = y_new;
-                    r[2] += dt * pz * inv_m;
+        let sweep = |pc: &mut [[f64; 3]], rc: &mut [[f64; 3]], fc: &[[f64; 3]]| {
+            let mut k = [0.0; 6];
+            for ((p, r), f) in pc.iter_mut().zip(rc.iter_mut()).zip(fc) {
+                let old = *p;
+                let py = a * old[1] + b * f[1];
+                let pz = a * old[2] + b * f[2];
+                let px = a * old[0] + b * f[0] - dg_kick * 0.5 * (old[1] + py);
+                *p = [px, py, pz];
+                let h = [
+                    0.5 * (old[0] + px),
+                    0.5 * (old[1] + py),
+                    0.5 * (old[2] + pz),
+                ];
+                k[0] += h[0] * h[0];
+                k[1] += h[1] * h[1];
+                k[2] += h[2] * h[2];
+                k[3] += h[0] * h[1];
+                k[4] += h[0] * h[2];
+                k[5] += h[1] * h[2];
+                let y_new = r[1] + dt * py * inv_m;
+                r[0] += dt * px * inv_m + dg_drift * 0.5 * (r[1] + y_new);
+                r[1] = y_new;
+                r[2] += dt * pz * inv_m;
+            }
+            k
+        };
+        let doms = par::domains(n_atoms.div_ceil(CHUNK));
+        if doms.len() > 1 {
+            let parts = par::Parts::new(
+                par::split_mut(&mut eng.sys.mom, CHUNK, &doms)
+                    .into_iter()
+                    .zip(par::split_mut(&mut eng.sys.pos, CHUNK, &doms))
+                    .zip(par::split_mut(&mut self.partials, 1, &doms))
+                    .collect(),
+            );
+            par::on_domains(doms.len(), |d| {
+                let ((mom, pos), part) = parts.take(d);
+                let fd = &force[doms[d].start * CHUNK..(doms[d].end * CHUNK).min(n_atoms)];
+                for (((pc, rc), fc), out) in mom
+                    .chunks_mut(CHUNK)
+                    .zip(pos.chunks_mut(CHUNK))
+                    .zip(fd.chunks(CHUNK))
+                    .zip(part.iter_mut())
+                {
+                    *out = sweep(pc, rc, fc);
                 }
-                *part = k;
             });
+        } else {
+            par::chunks_mut(&mut eng.sys.mom)
+                .zip(eng.sys.pos.par_chunks_mut(CHUNK))
+                .zip(force.par_chunks(CHUNK))
+                .zip(self.partials.par_iter_mut())
+                .for_each(|(((pc, rc), fc), part)| {
+                    par::mark_worker();
+                    *part = sweep(pc, rc, fc);
+                });
+        }
         let mut kin = [0.0; 6];
         for p in &self.partials {
             for cc in 0..6 {

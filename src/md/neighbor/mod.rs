@@ -328,6 +328,22 @@ impl NeighborList {
     /// Largest squared non-affine displacement since the last build.
     fn max_disp2(&self, sys: &System) -> f64 {
         let dg = (sys.space.offset - self.ref_offset) / sys.space.l;
+        let doms = par::domains(sys.n().div_ceil(CHUNK));
+        if doms.len() > 1 {
+            // Each domain reads the grains it moved (`par`, "Domains"); a maximum is
+            // exact in any order.
+            let found = std::sync::Mutex::new(0.0f64);
+            par::on_domains(doms.len(), |d| {
+                let g = doms[d].start * CHUNK..(doms[d].end * CHUNK).min(sys.n());
+                let mut m: f64 = 0.0;
+                for (a, b) in sys.pos[g.clone()].iter().zip(&self.ref_pos[g]) {
+                    m = m.max(Self::disp2(a, b, dg));
+                }
+                let mut f = found.lock().unwrap_or_else(|e| e.into_inner());
+                *f = f.max(m);
+            });
+            return found.into_inner().unwrap_or_else(|e| e.into_inner());
+        }
         par::chunks(&sys.pos)
             .zip(self.ref_pos.par_chunks(CHUNK))
             .map(|(p, r)| {
