@@ -124,7 +124,6 @@ impl DomainPlan {
         };
         let owner_of_chunk = label(doms);
         let pairs = balanced(chunk_total, nd);
-        let pair_of_chunk = label(&pairs);
         debug_assert_eq!(owner_of_chunk.len(), nchunks);
         // Ghosts: the grains each pair range names (rows' grains and partners) that
         // another domain packs.
@@ -164,12 +163,14 @@ impl DomainPlan {
         // the order its plan consumes them.
         self.pf_src = vec![vec![Vec::new(); nd]; nd];
         let rows = nchunks * cw;
+        // Slot ranges of the pair ranges, to test entries without a division.
+        let bounds: Vec<Range<usize>> = pairs.iter().map(|r| r.start * cw..r.end * cw).collect();
         let mut cross = Vec::new();
         for (e, r) in doms.iter().enumerate() {
             for (q, &entry) in plan.entries(r.clone()).iter().enumerate() {
                 let s = gather::slot_of(entry);
-                if s < rows && pair_of_chunk[s / cw] != e {
-                    let d = pair_of_chunk[s / cw];
+                if s < rows && !bounds[e].contains(&s) {
+                    let d = bounds.iter().position(|b| b.contains(&s)).unwrap_or(e);
                     cross.push((e, q, d, self.pf_src[d][e].len()));
                     self.pf_src[d][e].push(s as u32);
                 }

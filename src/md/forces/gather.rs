@@ -147,6 +147,7 @@ impl GatherPlan {
 }
 
 /// The slot an entry reads (padding reads the first zero slot past the rows).
+#[inline]
 pub(super) fn slot_of(entry: u32) -> usize {
     (entry >> 2) as usize / 3
 }
