@@ -270,6 +270,7 @@ pub struct ForceWorkspace {
     /// cross entries pointed at them (then only the domain evaluation may read it).
     #[cfg(target_arch = "x86_64")]
     domains: domain::DomainPlan,
+    #[cfg(target_arch = "x86_64")]
     plan_remapped: bool,
 }
 
@@ -685,13 +686,7 @@ fn compute_avx2<const HERTZ: bool, const SUMS: bool, const FULL: bool, const DAM
             ws.plan_remapped = true;
         }
         ws.size_for(n, cw, ws.domains.ghost_slots());
-        assert!(
-            ws.chunk_total.len() == n.div_ceil(CHUNK)
-                && ws.owner.len() == nl.slots().len()
-                && ws.pair_d.len() == nl.slots().len()
-                && ws.plan.covers(n),
-            "per-slot scratch of another neighbour list"
-        );
+        check_slot_scratch(ws, nl, n);
         let inp = domain::Inputs {
             sys,
             mom: dash.mom,
@@ -727,14 +722,7 @@ fn compute_avx2<const HERTZ: bool, const SUMS: bool, const FULL: bool, const DAM
         label_slots(sys, nl, ws);
         ws.plan_remapped = false;
     }
-    // The unsafe loops index by these arrays unchecked: their shapes must be this list's.
-    assert!(
-        ws.chunk_total.len() == n.div_ceil(CHUNK)
-            && ws.owner.len() == nl.slots().len()
-            && ws.pair_d.len() == nl.slots().len()
-            && ws.plan.covers(n),
-        "per-slot scratch of another neighbour list"
-    );
+    check_slot_scratch(ws, nl, n);
     ws.pos4.resize(n, [0.0; 4]);
     ws.mom4.resize(n, [0.0; 4]);
     // Without a dashpot the loop reads no momenta, so none are packed (`mom4` is stale).
@@ -794,6 +782,18 @@ fn compute_avx2<const HERTZ: bool, const SUMS: bool, const FULL: bool, const DAM
         });
     gather(ws, nl, force, true);
     sum_partials(ws)
+}
+
+/// The unsafe loops index by the per-slot scratch unchecked: its shapes must be this list's.
+#[cfg(target_arch = "x86_64")]
+fn check_slot_scratch(ws: &ForceWorkspace, nl: &NeighborList, n: usize) {
+    assert!(
+        ws.chunk_total.len() == n.div_ceil(CHUNK)
+            && ws.owner.len() == nl.slots().len()
+            && ws.pair_d.len() == nl.slots().len()
+            && ws.plan.covers(n),
+        "per-slot scratch of another neighbour list"
+    );
 }
 
 /// The AVX2 loop's per-build inputs: each slot's row within its chunk, its contact
