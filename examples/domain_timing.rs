@@ -113,7 +113,11 @@ fn main() {
         let mut us = [0.0; 2];
         for v in 0..2 {
             lat[v] = probe();
-            par::set_domains_enabled(v == 0);
+            par::set_domain_mode(Some(if v == 0 {
+                par::DomainMode::Always
+            } else {
+                par::DomainMode::Never
+            }));
             let (eng, st) = (&mut engs[v], &mut sts[v]);
             let t = Instant::now();
             on_pool(|| {
@@ -132,7 +136,7 @@ fn main() {
         k += steps;
         rows.push((lat, us));
     }
-    par::set_domains_enabled(true);
+    par::set_domain_mode(None);
     assert!(
         engs[0].sys.pos == engs[1].sys.pos,
         "the two schemes' trajectories differ"

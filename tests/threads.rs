@@ -96,7 +96,11 @@ fn one_to_four_threads_give_identical_bits_and_lean_equals_full() {
             .into_iter()
             .chain([(4, true), (4, false)])
         {
-            par::set_domains_enabled(domains);
+            par::set_domain_mode(Some(if domains {
+                par::DomainMode::Always
+            } else {
+                par::DomainMode::Never
+            }));
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
@@ -112,7 +116,7 @@ fn one_to_four_threads_give_identical_bits_and_lean_equals_full() {
                 (bits, seen, on_domains) = (b, s, d);
                 tries += 1;
             }
-            par::set_domains_enabled(true);
+            par::set_domain_mode(None);
             let how = if domains { "domains" } else { "work stealing" };
             println!(
                 "{name}, {threads} threads, {how}: {seen} pool threads ran chunks ({tries} runs)"

@@ -22,7 +22,7 @@
 //! operations on the same values, partials combined in chunk order.
 
 use std::ops::Range;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, OnceLock};
 
 use rayon::iter::MinLen;
@@ -95,36 +95,69 @@ pub fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     rayon::scope(|_| f())
 }
 
-/// Whether the hot loops run on fixed domains when the pool has several threads (module
-/// docs): on unless the environment variable `GRANSHEAR_DOMAINS` is `off` (read once), or
-/// [`set_domains_enabled`] says otherwise. Either way the results are the same bits.
-pub fn domains_enabled() -> bool {
-    static FROM_ENV: OnceLock<bool> = OnceLock::new();
-    let env = *FROM_ENV.get_or_init(|| {
-        !std::env::var("GRANSHEAR_DOMAINS").is_ok_and(|v| v.eq_ignore_ascii_case("off"))
-    });
-    env && !DOMAINS_OFF.load(Ordering::Relaxed)
+/// When the hot loops run on fixed domains (module docs). The results are the same bits
+/// in every mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DomainMode {
+    /// Domains when the pool has several threads and no more than the CPUs available to
+    /// the process; work stealing when it has more. A domain waits for its own thread,
+    /// and an oversubscribed thread waits for a time slice: 4 threads on the 2-core VM took
+    /// 4.2–5.3 s on domains against 3.2–3.3 s with work stealing (N = 16000, 4 cycles).
+    Auto,
+    /// Domains whenever the pool has several threads (the tests use it to run three and
+    /// four domains on two cores).
+    Always,
+    /// Work stealing always.
+    Never,
 }
 
-static DOMAINS_OFF: AtomicBool = AtomicBool::new(false);
+/// 0: as the environment says; else `DomainMode` + 1.
+static MODE: AtomicU64 = AtomicU64::new(0);
 
-/// Switch the domains off (`false`) or back on for this process: for benchmarks that time
-/// one scheme against the other in one run, and the tests that compare their bits.
-pub fn set_domains_enabled(on: bool) {
-    DOMAINS_OFF.store(!on, Ordering::Relaxed);
+/// The mode in force: [`set_domain_mode`]'s, else the environment variable
+/// `GRANSHEAR_DOMAINS` (`on`: `Always`, `off`: `Never`, anything else or unset: `Auto`;
+/// read once).
+pub fn domain_mode() -> DomainMode {
+    static FROM_ENV: OnceLock<DomainMode> = OnceLock::new();
+    match MODE.load(Ordering::Relaxed) {
+        1 => DomainMode::Auto,
+        2 => DomainMode::Always,
+        3 => DomainMode::Never,
+        _ => *FROM_ENV.get_or_init(|| match std::env::var("GRANSHEAR_DOMAINS") {
+            Ok(v) if v.eq_ignore_ascii_case("on") => DomainMode::Always,
+            Ok(v) if v.eq_ignore_ascii_case("off") => DomainMode::Never,
+            _ => DomainMode::Auto,
+        }),
+    }
+}
+
+/// Set the mode for this process (`None`: back to the environment's): for benchmarks that
+/// time one scheme against the other in one run, and the tests that compare their bits.
+pub fn set_domain_mode(mode: Option<DomainMode>) {
+    let v = match mode {
+        None => 0,
+        Some(DomainMode::Auto) => 1,
+        Some(DomainMode::Always) => 2,
+        Some(DomainMode::Never) => 3,
+    };
+    MODE.store(v, Ordering::Relaxed);
 }
 
 /// The domains of `nchunks` chunks on the current pool: one contiguous chunk range per
 /// thread, each at least [`MIN_TASK_CHUNKS`] chunks, as equal as chunk counts allow. A
-/// single domain (one thread, a small system, or domains switched off) means the loops
-/// keep work stealing, or run inline where too small to split.
+/// single domain (one thread, a small system, an oversubscribed pool under
+/// [`DomainMode::Auto`], or [`DomainMode::Never`]) means the loops keep work stealing, or
+/// run inline where too small to split.
 pub fn domains(nchunks: usize) -> Vec<Range<usize>> {
+    static CPUS: OnceLock<usize> = OnceLock::new();
+    let cpus = *CPUS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let threads = rayon::current_num_threads();
-    let nd = if domains_enabled() {
-        threads.min(nchunks / MIN_TASK_CHUNKS).max(1)
-    } else {
-        1
+    let wanted = match domain_mode() {
+        DomainMode::Always => threads,
+        DomainMode::Auto if threads <= cpus => threads,
+        _ => 1,
     };
+    let nd = wanted.min(nchunks / MIN_TASK_CHUNKS).max(1);
     (0..nd)
         .map(|d| nchunks * d / nd..nchunks * (d + 1) / nd)
         .collect()

@@ -410,9 +410,9 @@ mod tests {
             );
         }
         let mut other = eng.clone();
-        crate::md::par::set_domains_enabled(false);
+        crate::md::par::set_domain_mode(Some(crate::md::par::DomainMode::Never));
         let b = pool.install(|| other.compute_forces(dash));
-        crate::md::par::set_domains_enabled(true);
+        crate::md::par::set_domain_mode(None);
         assert_eq!(fa, other.force, "forces");
         assert_eq!(
             (a.virial, a.energy, a.contacts, a.max_overlap),
