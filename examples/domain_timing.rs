@@ -9,7 +9,8 @@
 //! (STEPS per block, default 200; BLOCKS pairs, default 100). The shear is the
 //! benchmarks' (cosine, γ0 = 1e-2, ω = 2π/(2000 Δt), Δt = 0.2 τ, skin 0.1), full force
 //! detail every 100th step. Prints one line per block (`block scheme latency_ns
-//! us_per_step`) and, per placement (near: latency < 100 ns, far: ≥ 150 ns), the median
+//! us_per_step`) and, per placement (near: latency < 100 ns, far: 150 ns to 100 µs; a
+//! longer reading is a probe the host preempted, counted in neither), the (upper) median
 //! µs per step of each scheme and the median ratio work-stealing / domains over the pairs
 //! whose two probes agree. Both schemes give the same bits; the example checks that the
 //! two trajectories end with the same positions.

@@ -92,10 +92,16 @@ fn one_to_four_threads_give_identical_bits_and_lean_equals_full() {
         ("lammps", || Stepper::Lammps(LammpsVerlet::new(true))),
     ] {
         let mut reference = None;
-        for (threads, domains) in [(1, true), (2, true), (2, false), (3, true), (3, false)]
-            .into_iter()
-            .chain([(4, true), (4, false)])
-        {
+        let runs = [
+            (1, true),
+            (2, true),
+            (2, false),
+            (3, true),
+            (3, false),
+            (4, true),
+            (4, false),
+        ];
+        for (threads, domains) in runs {
             par::set_domain_mode(Some(if domains {
                 par::DomainMode::Always
             } else {

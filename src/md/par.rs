@@ -8,7 +8,8 @@
 //! loop runs: every reduction is combined in a fixed chunk order.
 //!
 //! **Domains.** The hot loops of a step (the SIMD force evaluation, `sllod`'s kick and
-//! drift, the rebuild test) do not use work stealing when the pool has several threads:
+//! drift, the rebuild test, the `lammps` integrator's two sweeps; not the neighbour build)
+//! do not use work stealing when the pool has several threads:
 //! each thread owns a fixed, contiguous range of chunks (its *domain*) in every one of them
 //! ([`domains`], [`on_domains`]), so that what it writes it reads again itself, from its
 //! own caches. With stealing, the chunks a thread runs change from loop to loop, and every
@@ -208,6 +209,11 @@ impl<T> Parts<T> {
             .take()
             .expect("a domain's piece is taken once")
     }
+}
+
+/// The grains of the chunk range `chunks` among `n` grains (the last chunk may be short).
+pub fn grains(chunks: &Range<usize>, n: usize) -> Range<usize> {
+    (chunks.start * CHUNK).min(n)..(chunks.end * CHUNK).min(n)
 }
 
 /// `v` (`per` elements per chunk, the last chunk possibly short) cut at the domains' chunk

@@ -70,23 +70,21 @@ pub(super) struct DomainPlan {
     packed: Vec<Packed>,
 }
 
-/// `nd` contiguous chunk ranges of about equal sums of `weight`, each at least one chunk.
+/// `nd` contiguous chunk ranges covering `weight` with about equal sums of it: range `k`
+/// starts at the first chunk where the sum before it reaches `k/nd` of the total (never
+/// empty but for the last ones when there are fewer chunks than ranges).
 fn balanced(weight: &[usize], nd: usize) -> Vec<Range<usize>> {
     let total: usize = weight.iter().sum();
     let mut cuts = vec![0];
     let mut acc = 0;
-    let mut k = 1;
     for (c, &w) in weight.iter().enumerate() {
-        if k < nd && acc * nd >= total * k && c > *cuts.last().unwrap_or(&0) {
+        let k = cuts.len();
+        if k < nd && acc * nd >= total * k && c > cuts[k - 1] {
             cuts.push(c);
-            k += 1;
         }
         acc += w;
     }
-    while cuts.len() < nd + 1 {
-        cuts.push(weight.len());
-    }
-    *cuts.last_mut().unwrap_or(&mut 0) = weight.len();
+    cuts.resize(nd + 1, weight.len());
     cuts.windows(2).map(|w| w[0]..w[1]).collect()
 }
 
@@ -244,23 +242,34 @@ pub(super) unsafe fn evaluate<
     partials: &mut [PairSums],
     force: &mut [[f64; 3]],
 ) {
+    let DomainPlan {
+        doms,
+        pairs,
+        ghosts,
+        exports,
+        pf_src,
+        pf_base,
+        writers,
+        packed,
+        ..
+    } = dp;
+    let (doms, pairs) = (&doms[..], &pairs[..]);
     let n = a.sys.n();
-    let nd = dp.doms.len();
+    let nd = doms.len();
     let cw = a.nl.chunk_width();
-    let (doms, pairs) = (dp.doms.clone(), dp.pairs.clone());
     let (pos, mom) = (&a.sys.pos, a.mom);
     // Pass 0: each domain packs its grains and exports those other threads' rows name.
     {
-        let ghosts = &dp.ghosts;
+        let ghosts = &*ghosts;
         let parts = Parts::new(
-            dp.packed
+            packed
                 .iter_mut()
-                .zip(dp.exports.iter_mut())
+                .zip(exports.iter_mut())
                 .collect::<Vec<_>>(),
         );
         par::on_domains(nd, |o| {
             let (pk, ex) = parts.take(o);
-            for i in doms[o].start * CHUNK..(doms[o].end * CHUNK).min(n) {
+            for i in par::grains(&doms[o], n) {
                 let (r, p) = (pos[i], mom[i]);
                 pk.pos4[i] = [r[0], r[1], r[2], 0.0];
                 if DAMP {
@@ -287,21 +296,21 @@ pub(super) unsafe fn evaluate<
         let mut rest = &mut tail[2..];
         let mut blocks = Vec::with_capacity(nd);
         for d in 0..nd {
-            let (blk, r) = rest.split_at_mut(dp.writers[d + 1] - dp.writers[d]);
+            let (blk, r) = rest.split_at_mut(writers[d + 1] - writers[d]);
             blocks.push(blk);
             rest = r;
         }
         let parts = Parts::new(
-            dp.packed
+            packed
                 .iter_mut()
-                .zip(par::split_mut(row_f, cw, &pairs))
-                .zip(par::split_mut(touch, cw, &pairs))
-                .zip(par::split_mut(partials, 1, &pairs))
+                .zip(par::split_mut(row_f, cw, pairs))
+                .zip(par::split_mut(touch, cw, pairs))
+                .zip(par::split_mut(partials, 1, pairs))
                 .zip(blocks)
                 .collect::<Vec<_>>(),
         );
-        let (ghosts, exports, pf_src) = (&dp.ghosts, &dp.exports, &dp.pf_src);
-        let (pf_base, writers) = (&dp.pf_base, &dp.writers);
+        let (ghosts, exports, pf_src) = (&*ghosts, &*exports, &*pf_src);
+        let (pf_base, writers) = (&*pf_base, &*writers);
         par::on_domains(nd, |d| {
             let ((((pk, pf), tf), part), blk) = parts.take(d);
             for o in (0..nd).filter(|&o| o != d) {
@@ -350,7 +359,7 @@ pub(super) unsafe fn evaluate<
     // Pass 2: each domain gathers its grains' forces.
     {
         let pf = pair_f.as_flattened();
-        let parts = Parts::new(par::split_mut(force, CHUNK, &doms));
+        let parts = Parts::new(par::split_mut(force, CHUNK, doms));
         par::on_domains(nd, |d| {
             let out = parts.take(d);
             for (fch, c) in out.chunks_mut(CHUNK).zip(doms[d].clone()) {
@@ -368,6 +377,17 @@ mod tests {
     use crate::md::forces::ForceField;
     use crate::md::order::Reorder;
     use crate::prep::random_system;
+
+    #[test]
+    fn balanced_ranges_cover_the_chunks_with_near_equal_weights() {
+        let w = [5, 1, 1, 1, 1, 1, 1, 1, 1, 5];
+        let r = super::balanced(&w, 2);
+        assert_eq!(r, vec![0..5, 5..10]);
+        let r = super::balanced(&[1; 10], 3);
+        assert_eq!(r, vec![0..4, 4..7, 7..10]);
+        // Fewer chunks than ranges: the last ones are empty, all chunks covered.
+        assert_eq!(super::balanced(&[1, 1], 3), vec![0..1, 1..2, 2..2]);
+    }
 
     /// On two domains of a dense packing both exchanges run both ways: the first
     /// domain's rows name grains of the second, the pair ranges (split by slots) end
@@ -391,6 +411,7 @@ mod tests {
             .num_threads(2)
             .build()
             .unwrap();
+        crate::md::par::set_domain_mode(Some(crate::md::par::DomainMode::Always));
         let (a, fa, plan) = pool.install(|| {
             let s = eng.compute_forces(dash);
             (s, eng.force.clone(), eng.ws.domains.clone())

@@ -199,7 +199,7 @@ impl LammpsVerlet {
             let (force, xhold) = (&eng.force, &self.xhold);
             par::on_domains(doms.len(), |d| {
                 let (mom, pos) = parts.take(d);
-                let g = doms[d].start * CHUNK..(doms[d].end * CHUNK).min(n);
+                let g = par::grains(&doms[d], n);
                 let (fd, hd) = (&force[g.clone()], &xhold[g.clone()]);
                 let (mut m, mut ml): (f64, f64) = (0.0, 0.0);
                 let grains = mom.iter_mut().zip(pos.iter_mut()).zip(fd).zip(hd);
@@ -306,7 +306,7 @@ impl LammpsVerlet {
             let pos = &eng.sys.pos;
             par::on_domains(doms.len(), |d| {
                 let ((mom, force), part) = parts.take(d);
-                let rd = &pos[doms[d].start * CHUNK..(doms[d].end * CHUNK).min(n)];
+                let rd = &pos[par::grains(&doms[d], n)];
                 for (((pc, fc), rc), out) in mom
                     .chunks_mut(CHUNK)
                     .zip(force.chunks_mut(CHUNK))

@@ -114,7 +114,7 @@ impl SllodLeapfrog {
             );
             par::on_domains(doms.len(), |d| {
                 let ((mom, pos), part) = parts.take(d);
-                let fd = &force[doms[d].start * CHUNK..(doms[d].end * CHUNK).min(n_atoms)];
+                let fd = &force[par::grains(&doms[d], n_atoms)];
                 for (((pc, rc), fc), out) in mom
                     .chunks_mut(CHUNK)
                     .zip(pos.chunks_mut(CHUNK))

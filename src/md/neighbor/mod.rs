@@ -334,7 +334,7 @@ impl NeighborList {
             // exact in any order.
             let found = std::sync::Mutex::new(0.0f64);
             par::on_domains(doms.len(), |d| {
-                let g = doms[d].start * CHUNK..(doms[d].end * CHUNK).min(sys.n());
+                let g = par::grains(&doms[d], sys.n());
                 let mut m: f64 = 0.0;
                 for (a, b) in sys.pos[g.clone()].iter().zip(&self.ref_pos[g]) {
                     m = m.max(Self::disp2(a, b, dg));
