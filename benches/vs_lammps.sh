@@ -30,6 +30,10 @@
 #
 # usage: benches/vs_lammps.sh            (SIZES="1000 4000 16000" REPEAT=3 MIN_S=10)
 #        FULL_AT=16000: the size that gets every code (others: a subset, see below)
+#        WAIT_FAR=S: before each two-worker run, probe every 2 s for up to S seconds until
+#        the vCPUs sit far apart (a probe >= NEAR_NS), to collect runs at far placement;
+#        the report then has more runs that start far (where a run ends is still the
+#        host's choice, and both probes are what classes it)
 #        TIMEOUT=150: a LAMMPS run still going after this many seconds is killed and recorded
 #        as a timeout (2 ranks or 2 OpenMP threads on a loaded 2-core machine can spin-wait
 #        for orders of magnitude longer than the work)
@@ -88,6 +92,13 @@ run_one() {
     [[ $key == big_* ]] && g0=1 && flip=yes
     [[ $key == *hertz* ]] && law=hertz
     local l0 t builds lat0 lat1
+    if [[ -n ${WAIT_FAR:-} && $key =~ (np2|omp2|_t2)$ ]]; then
+        local waited=0
+        while (($("$LAT" | awk '{ print int($1) }') < NEAR_NS && waited < WAIT_FAR)); do
+            sleep 2
+            waited=$((waited + 2))
+        done
+    fi
     l0=$(load)
     lat0=$("$LAT")
     case $key in
@@ -185,7 +196,7 @@ done
     echo "<!-- written by benches/vs_lammps.sh; do not edit by hand -->"
     echo "Measured $(date -u '+%Y-%m-%d %H:%M UTC') on $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)),"
     echo "$(head -1 "$work/n$(echo $SIZES | awk '{print $1}')/lmp/log.granular_np1" | sed 's/^LAMMPS/LAMMPS/'), granshear $("$GS" --version | awk '{print $2}') ($(git rev-parse --short HEAD)$(git diff --quiet || echo ', uncommitted changes'))."
-    echo "Median of the alternating runs (the steps column lists each run), each ≥ $MIN_S s; spread = (max − min)/median; load = 1-min load average before each run (2 cores, shared); core-to-core = one-way latency in ns before/after each run (examples/core_latency.rs), a two-worker run is *near* when both are below $NEAR_NS ns."
+    echo "Median of the alternating runs (the steps column lists each run), each ≥ $MIN_S s; spread = (max − min)/median; load = 1-min load average before each run (2 cores, shared); core-to-core = one-way latency in ns before/after each run (examples/core_latency.rs), a two-worker run is *near* when both are below $NEAR_NS ns, *far* when both are at or above it, *mixed* otherwise.${WAIT_FAR:+ Each two-worker run waited up to $WAIT_FAR s for far placement before it started (WAIT_FAR).}"
     echo
     awk -F'\t' -v full="$FULL_AT" -v near_ns="$NEAR_NS" '
     function label(k) {
@@ -233,10 +244,12 @@ done
         if ($4 ~ /^timeout/) { tout[id] = tout[id] + 1; tlim = $4; next }
         # rate per run (steps may differ between repeats)
         rate[id] = rate[id] " " ($1 * $3 / $4); secs[id] = secs[id] " " $4
-        # two-worker runs by placement: near when both latency probes are below near_ns
+        # two-worker runs by placement: near when both latency probes are below near_ns,
+        # far when both are at or above it, mixed when the host moved the vCPUs between
         if ($2 ~ /(np2|omp2|_t2)$/ && $7 ~ /^[0-9]/ && $8 ~ /^[0-9]/) {
             if ($7 + 0 < near_ns && $8 + 0 < near_ns) nrate[id] = nrate[id] " " ($1 * $3 / $4)
-            else frate[id] = frate[id] " " ($1 * $3 / $4)
+            else if ($7 + 0 >= near_ns && $8 + 0 >= near_ns) frate[id] = frate[id] " " ($1 * $3 / $4)
+            else mrate[id] = mrate[id] " " ($1 * $3 / $4)
         }
         builds[id] = builds[id] " " $5 / ($3 / 1000)
     }
@@ -276,19 +289,23 @@ done
         for (i = 1; i <= nk; i++) {
             split(order[i], p, SUBSEP)
             if (p[1] != full || p[2] !~ /(np2|omp2|_t2)$/) continue
-            nm = split(nrate[order[i]], tmp, " "); fm = split(frate[order[i]], tmp, " ")
-            nmed[p[2]] = nm ? median(nrate[order[i]]) : 0; fmed[p[2]] = fm ? median(frate[order[i]]) : 0
-            line = line sprintf("%s%s: near %s (%d run%s), far %s (%d run%s)", line == "" ? "" : "; ", label(p[2]), nm ? sprintf("%.2f M", nmed[p[2]] / 1e6) : "–", nm, nm == 1 ? "" : "s", fm ? sprintf("%.2f M", fmed[p[2]] / 1e6) : "–", fm, fm == 1 ? "" : "s")
+            nm = split(nrate[order[i]], tmp, " "); fm = split(frate[order[i]], tmp, " "); mm = split(mrate[order[i]], tmp, " ")
+            nmed[p[2]] = nm ? median(nrate[order[i]]) : 0; fmed[p[2]] = fm ? median(frate[order[i]]) : 0; mmed[p[2]] = mm ? median(mrate[order[i]]) : 0
+            line = line sprintf("%s%s: near %s (%d run%s), far %s (%d run%s), mixed %s (%d run%s)", line == "" ? "" : "; ", label(p[2]), nm ? sprintf("%.2f M", nmed[p[2]] / 1e6) : "–", nm, nm == 1 ? "" : "s", fm ? sprintf("%.2f M", fmed[p[2]] / 1e6) : "–", fm, fm == 1 ? "" : "s", mm ? sprintf("%.2f M", mmed[p[2]] / 1e6) : "–", mm, mm == 1 ? "" : "s")
         }
         if (line != "") {
-            printf "\n**Two workers by placement at N = %d** (median M atom-steps/s of the runs whose core-to-core latency stayed below %d ns before and after, *near*, and of the others, *far*): %s.", full, near_ns, line
-            for (pl = 1; pl <= 2; pl++) {
+            printf "\n**Two workers by placement at N = %d** (median M atom-steps/s of the runs whose core-to-core latency was below %d ns before and after, *near*; at or above it before and after, *far*; and of the others, *mixed*): %s.", full, near_ns, line
+            for (pl = 1; pl <= 3; pl++) {
                 best = 0; bk = ""
                 split("granular_np2 granhooke_np2 granhooke_omp2", cand, " ")
-                for (c = 1; c <= 3; c++) { v = (pl == 1) ? nmed[cand[c]] : fmed[cand[c]]; if (v > best) { best = v; bk = label(cand[c]) } }
-                g = (pl == 1) ? nmed["gs_sllod_t2"] : fmed["gs_sllod_t2"]
-                printf " %s: granshear sllod 2 threads / best LAMMPS on 2 (%s) = %s (target ≥ 3).", (pl == 1) ? "Near" : "Far", bk == "" ? "none" : bk, ratio(g, best)
+                for (c = 1; c <= 3; c++) { v = (pl == 1) ? nmed[cand[c]] : (pl == 2 ? fmed[cand[c]] : mmed[cand[c]]); if (v > best) { best = v; bk = label(cand[c]) } }
+                g = (pl == 1) ? nmed["gs_sllod_t2"] : (pl == 2 ? fmed["gs_sllod_t2"] : mmed["gs_sllod_t2"])
+                printf " %s: granshear sllod 2 threads / best LAMMPS on 2 (%s) = %s (target ≥ 3).", (pl == 1) ? "Near" : (pl == 2 ? "Far" : "Mixed"), bk == "" ? "none" : bk, ratio(g, best)
             }
+            # granshear far against the best LAMMPS at any placement: the harder comparison
+            best = 0; bk = ""
+            for (c = 1; c <= 3; c++) { v = med[full, cand[c]]; if (v > best) { best = v; bk = label(cand[c]) } }
+            printf " Far granshear against all runs of the best LAMMPS on 2 (%s) = %s (target ≥ 3).", bk == "" ? "none" : bk, ratio(fmed["gs_sllod_t2"], best)
             printf "\n"
         }
     }' "$raw"

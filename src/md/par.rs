@@ -144,12 +144,32 @@ pub fn set_domain_mode(mode: Option<DomainMode>) {
     MODE.store(v, Ordering::Relaxed);
 }
 
+/// Most domains a loop runs on: a larger pool runs this many, the other threads idle in
+/// those loops. Fixed, so that the per-step domain lists ([`Domains`], [`Parts`]) live on
+/// the stack: a step allocates nothing (tests/allocation.rs).
+pub const MAX_DOMAINS: usize = 64;
+
+/// The chunk ranges of the domains of one loop (at most [`MAX_DOMAINS`]), a slice by
+/// `Deref`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Domains {
+    ranges: [Range<usize>; MAX_DOMAINS],
+    len: usize,
+}
+
+impl std::ops::Deref for Domains {
+    type Target = [Range<usize>];
+    fn deref(&self) -> &[Range<usize>] {
+        &self.ranges[..self.len]
+    }
+}
+
 /// The domains of `nchunks` chunks on the current pool: one contiguous chunk range per
 /// thread, each at least [`MIN_TASK_CHUNKS`] chunks, as equal as chunk counts allow. A
 /// single domain (one thread, a small system, an oversubscribed pool under
 /// [`DomainMode::Auto`], or [`DomainMode::Never`]) means the loops keep work stealing, or
 /// run inline where too small to split.
-pub fn domains(nchunks: usize) -> Vec<Range<usize>> {
+pub fn domains(nchunks: usize) -> Domains {
     static CPUS: OnceLock<usize> = OnceLock::new();
     let cpus = *CPUS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let threads = rayon::current_num_threads();
@@ -158,19 +178,24 @@ pub fn domains(nchunks: usize) -> Vec<Range<usize>> {
         DomainMode::Auto if threads <= cpus => threads,
         _ => 1,
     };
-    let nd = wanted.min(nchunks / MIN_TASK_CHUNKS).max(1);
-    (0..nd)
-        .map(|d| nchunks * d / nd..nchunks * (d + 1) / nd)
-        .collect()
+    let nd = wanted.min(nchunks / MIN_TASK_CHUNKS).clamp(1, MAX_DOMAINS);
+    Domains {
+        ranges: std::array::from_fn(|d| {
+            if d < nd {
+                nchunks * d / nd..nchunks * (d + 1) / nd
+            } else {
+                0..0
+            }
+        }),
+        len: nd,
+    }
 }
 
 /// Run `f(d)` for every domain `d < nd` on pool thread `d`, all at once; returns when all
 /// are done. The same thread runs the same domain every time, which is the point.
 pub fn on_domains(nd: usize, f: impl Fn(usize) + Sync) {
     debug_assert!(nd <= rayon::current_num_threads());
-    if DOMAIN_LOOPS.load(Ordering::Relaxed) == 0 {
-        DOMAIN_LOOPS.fetch_add(1, Ordering::Relaxed);
-    }
+    DOMAIN_LOOPS.fetch_add(1, Ordering::Relaxed);
     rayon::broadcast(|ctx| {
         if ctx.index() < nd {
             mark_worker();
@@ -179,29 +204,39 @@ pub fn on_domains(nd: usize, f: impl Fn(usize) + Sync) {
     });
 }
 
-/// Set once a loop ran on domains since the last [`reset_workers_seen`].
+/// Loops run on domains since the last [`reset_workers_seen`] (one uncontended atomic add
+/// per loop, on the calling thread).
 static DOMAIN_LOOPS: AtomicU64 = AtomicU64::new(0);
 
 /// Whether a loop ran on domains since the last [`reset_workers_seen`]: for the tests that
 /// compare domains with work stealing, which must know that each ran.
 pub fn domains_seen() -> bool {
-    DOMAIN_LOOPS.load(Ordering::Relaxed) != 0
+    domain_loops() != 0
+}
+
+/// How many loops ran on domains since the last [`reset_workers_seen`]: each is one
+/// `rayon::broadcast`, whose list of per-thread jobs is the one heap allocation a step on
+/// domains makes (tests/allocation.rs).
+pub fn domain_loops() -> u64 {
+    DOMAIN_LOOPS.load(Ordering::Relaxed)
 }
 
 /// Per-domain pieces of mutable data, each handed to the one domain that owns it
 /// ([`Parts::take`]): how a loop on [`on_domains`] gets disjoint `&mut` slices without
 /// unsafe code. The lock is taken once per domain and loop, uncontended.
-pub struct Parts<T>(Vec<Mutex<Option<T>>>);
+pub struct Parts<T>([Mutex<Option<T>>; MAX_DOMAINS]);
 
 impl<T> Parts<T> {
-    pub fn new(v: Vec<T>) -> Self {
-        Self(v.into_iter().map(|t| Mutex::new(Some(t))).collect())
+    /// The pieces of domains 0, 1, … in order (at most [`MAX_DOMAINS`]; more are dropped).
+    pub fn new(pieces: impl IntoIterator<Item = T>) -> Self {
+        let mut it = pieces.into_iter();
+        Self(std::array::from_fn(|_| Mutex::new(it.next())))
     }
 
     /// Domain `d`'s piece.
     ///
     /// # Panics
-    /// If it was taken already (each domain takes its own piece once).
+    /// If it was taken already (each domain takes its own piece once), or there was none.
     pub fn take(&self, d: usize) -> T {
         self.0[d]
             .lock()
@@ -216,19 +251,40 @@ pub fn grains(chunks: &Range<usize>, n: usize) -> Range<usize> {
     (chunks.start * CHUNK).min(n)..(chunks.end * CHUNK).min(n)
 }
 
-/// `v` (`per` elements per chunk, the last chunk possibly short) cut at the domains' chunk
-/// boundaries, one mutable piece per domain.
-pub fn split_mut<'a, T>(mut v: &'a mut [T], per: usize, doms: &[Range<usize>]) -> Vec<&'a mut [T]> {
-    let mut out = Vec::with_capacity(doms.len());
-    for (k, r) in doms.iter().enumerate() {
-        let len = if k + 1 == doms.len() {
-            v.len()
-        } else {
-            ((r.end - r.start) * per).min(v.len())
-        };
-        let (a, b) = v.split_at_mut(len);
-        out.push(a);
-        v = b;
+/// `v` (`per` elements per chunk, the last chunk possibly short) cut at the chunk
+/// boundaries of the consecutive ranges `doms`, one mutable piece per range, in order: an
+/// iterator, so that cutting allocates nothing.
+pub fn split_mut<'a, 'r, T>(
+    v: &'a mut [T],
+    per: usize,
+    doms: &'r [Range<usize>],
+) -> SplitMut<'a, 'r, T> {
+    SplitMut {
+        rest: v,
+        per,
+        doms: doms.iter(),
     }
-    out
+}
+
+/// The iterator of [`split_mut`].
+pub struct SplitMut<'a, 'r, T> {
+    rest: &'a mut [T],
+    per: usize,
+    doms: std::slice::Iter<'r, Range<usize>>,
+}
+
+impl<'a, T> Iterator for SplitMut<'a, '_, T> {
+    type Item = &'a mut [T];
+    fn next(&mut self) -> Option<&'a mut [T]> {
+        let r = self.doms.next()?;
+        let rest = std::mem::take(&mut self.rest);
+        let len = if self.doms.len() == 0 {
+            rest.len()
+        } else {
+            ((r.end - r.start) * self.per).min(rest.len())
+        };
+        let (a, b) = rest.split_at_mut(len);
+        self.rest = b;
+        Some(a)
+    }
 }

@@ -261,12 +261,7 @@ pub(super) unsafe fn evaluate<
     // Pass 0: each domain packs its grains and exports those other threads' rows name.
     {
         let ghosts = &*ghosts;
-        let parts = Parts::new(
-            packed
-                .iter_mut()
-                .zip(exports.iter_mut())
-                .collect::<Vec<_>>(),
-        );
+        let parts = Parts::new(packed.iter_mut().zip(exports.iter_mut()));
         par::on_domains(nd, |o| {
             let (pk, ex) = parts.take(o);
             for i in par::grains(&doms[o], n) {
@@ -294,20 +289,18 @@ pub(super) unsafe fn evaluate<
         let rows = n.div_ceil(CHUNK) * cw;
         let (row_f, tail) = pair_f.split_at_mut(rows);
         let mut rest = &mut tail[2..];
-        let mut blocks = Vec::with_capacity(nd);
-        for d in 0..nd {
-            let (blk, r) = rest.split_at_mut(writers[d + 1] - writers[d]);
-            blocks.push(blk);
+        let blocks = (0..nd).map(|d| {
+            let (blk, r) = std::mem::take(&mut rest).split_at_mut(writers[d + 1] - writers[d]);
             rest = r;
-        }
+            blk
+        });
         let parts = Parts::new(
             packed
                 .iter_mut()
                 .zip(par::split_mut(row_f, cw, pairs))
                 .zip(par::split_mut(touch, cw, pairs))
                 .zip(par::split_mut(partials, 1, pairs))
-                .zip(blocks)
-                .collect::<Vec<_>>(),
+                .zip(blocks),
         );
         let (ghosts, exports, pf_src) = (&*ghosts, &*exports, &*pf_src);
         let (pf_base, writers) = (&*pf_base, &*writers);

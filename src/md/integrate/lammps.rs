@@ -190,10 +190,11 @@ impl LammpsVerlet {
         let doms = par::domains(n.div_ceil(CHUNK));
         if doms.len() > 1 {
             let parts = par::Parts::new(
-                par::split_mut(&mut eng.sys.mom, CHUNK, &doms)
-                    .into_iter()
-                    .zip(par::split_mut(&mut eng.sys.pos, CHUNK, &doms))
-                    .collect(),
+                par::split_mut(&mut eng.sys.mom, CHUNK, &doms).zip(par::split_mut(
+                    &mut eng.sys.pos,
+                    CHUNK,
+                    &doms,
+                )),
             );
             let most = std::sync::Mutex::new((0.0f64, 0.0f64));
             let (force, xhold) = (&eng.force, &self.xhold);
@@ -298,10 +299,8 @@ impl LammpsVerlet {
         if doms.len() > 1 {
             let parts = par::Parts::new(
                 par::split_mut(&mut eng.sys.mom, CHUNK, &doms)
-                    .into_iter()
                     .zip(par::split_mut(&mut eng.force, CHUNK, &doms))
-                    .zip(par::split_mut(&mut self.partials, 1, &doms))
-                    .collect(),
+                    .zip(par::split_mut(&mut self.partials, 1, &doms)),
             );
             let pos = &eng.sys.pos;
             par::on_domains(doms.len(), |d| {

@@ -107,10 +107,8 @@ impl SllodLeapfrog {
         if doms.len() > 1 {
             let parts = par::Parts::new(
                 par::split_mut(&mut eng.sys.mom, CHUNK, &doms)
-                    .into_iter()
                     .zip(par::split_mut(&mut eng.sys.pos, CHUNK, &doms))
-                    .zip(par::split_mut(&mut self.partials, 1, &doms))
-                    .collect(),
+                    .zip(par::split_mut(&mut self.partials, 1, &doms)),
             );
             par::on_domains(doms.len(), |d| {
                 let ((mom, pos), part) = parts.take(d);
