@@ -6,8 +6,8 @@
 //! per-thread jobs in a `Vec`; so on domains a step may allocate at most once per domain
 //! loop (`par::domain_loops`), and any allocation of granshear's own pushes the count past
 //! that. Measured: 0 allocations per step on one thread and with work stealing; on two
-//! domains exactly one per domain loop (5 per `sllod` and `lammps` step, 4 per
-//! `trapezoid` step), all of them rayon's.
+//! domains exactly one per domain loop (4 per `sllod` and `trapezoid` step, 5 per
+//! `lammps` step), all of them rayon's.
 //!
 //! The counting allocator is this test binary's global allocator, so the file holds this
 //! one test: another running beside it would be counted too.

@@ -8,7 +8,9 @@
 //! loop runs: every reduction is combined in a fixed chunk order.
 //!
 //! **Domains.** The hot loops of a step (the SIMD force evaluation, `sllod`'s kick and
-//! drift, the rebuild test, the `lammps` integrator's two sweeps; not the neighbour build)
+//! drift, which also measures the next rebuild test's displacement, the rebuild test's own
+//! sweep where an integrator needs one, the `lammps` integrator's two sweeps; not the
+//! neighbour build)
 //! do not use work stealing when the pool has several threads:
 //! each thread owns a fixed, contiguous range of chunks (its *domain*) in every one of them
 //! ([`domains`], [`on_domains`]), so that what it writes it reads again itself, from its

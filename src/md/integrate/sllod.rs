@@ -32,19 +32,44 @@ use rayon::prelude::*;
 
 use super::{StepObs, StrainPath};
 use crate::md::engine::Engine;
-use crate::md::neighbor::NeighborError;
+use crate::md::neighbor::{NeighborError, NeighborList};
 use crate::md::par::{self, CHUNK};
 
-/// The SLLOD leapfrog (module docs). Holds only per-step scratch.
+/// The SLLOD leapfrog (module docs). Holds per-step scratch, and the rebuild test's
+/// largest displacement as measured by the last drift ([`NextTest`]).
 #[derive(Debug, Default, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SllodLeapfrog {
+    /// Per chunk: the six kinetic sums, then the largest squared displacement of the drift.
     #[serde(skip)]
-    partials: Vec<[f64; 6]>,
+    partials: Vec<[f64; 7]>,
+    #[serde(skip)]
+    next: Option<NextTest>,
+}
+
+/// The largest squared displacement since the last neighbour build of the positions a
+/// drift wrote, against the list's reference at the next step's strain: the rebuild test
+/// of that step then needs no sweep of its own (`NeighborList::needs_rebuild_given`; the
+/// same maximum, so the same answer and the same bits). It is used only by the step it
+/// was measured for, on the same list and at the same image offset; a caller that moves
+/// grains between two consecutive steps of one stepper must not (nothing in granshear
+/// does), or must call [`SllodLeapfrog::forget`] first.
+#[derive(Debug, Clone, Copy)]
+struct NextTest {
+    step: u64,
+    generation: u64,
+    offset_bits: u64,
+    max_disp2: f64,
 }
 
 impl SllodLeapfrog {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Drop the displacement the last drift measured, so that the next step's rebuild test
+    /// sweeps the positions itself: for a caller that moved grains since ([`NextTest`]).
+    pub fn forget(&mut self) {
+        self.next = None;
     }
 
     /// Advance the engine from step `n` to `n + 1` under `sched`, with global drag `drag`
@@ -60,7 +85,13 @@ impl SllodLeapfrog {
         let nf = n as f64;
         let [g_n, rate_n, _] = sched.eval(nf);
         eng.set_strain(g_n);
-        eng.refresh_neighbors()?;
+        let given = self.next.take().and_then(|t| {
+            (t.step == n
+                && t.generation == eng.nl.generation()
+                && t.offset_bits == eng.sys.space.offset.to_bits())
+            .then_some(t.max_disp2)
+        });
+        eng.refresh_neighbors_given(given)?;
         let stream = if n == 0 {
             rate_n
         } else {
@@ -75,33 +106,60 @@ impl SllodLeapfrog {
         let c = 0.5 * drag * dt;
         let (a, b) = ((1.0 - c) / (1.0 + c), dt / (1.0 + c));
         let n_atoms = eng.sys.n();
-        self.partials.resize(n_atoms.div_ceil(CHUNK), [0.0; 6]);
+        self.partials.resize(n_atoms.div_ceil(CHUNK), [0.0; 7]);
+        // The drift's positions are those of step n + 1: their displacement is measured
+        // against the list at that step's offset (the sweep itself does not read it).
+        eng.set_strain(sched.strain(nf + 1.0));
+        let list_ref = eng.nl.displacement_reference(&eng.sys);
+        let (refs, dg_ref): (&[[f64; 3]], f64) = list_ref.unwrap_or((&[], 0.0));
         let force = &eng.force;
-        let sweep = |pc: &mut [[f64; 3]], rc: &mut [[f64; 3]], fc: &[[f64; 3]]| {
-            let mut k = [0.0; 6];
-            for ((p, r), f) in pc.iter_mut().zip(rc.iter_mut()).zip(fc) {
-                let old = *p;
-                let py = a * old[1] + b * f[1];
-                let pz = a * old[2] + b * f[2];
-                let px = a * old[0] + b * f[0] - dg_kick * 0.5 * (old[1] + py);
-                *p = [px, py, pz];
-                let h = [
-                    0.5 * (old[0] + px),
-                    0.5 * (old[1] + py),
-                    0.5 * (old[2] + pz),
-                ];
-                k[0] += h[0] * h[0];
-                k[1] += h[1] * h[1];
-                k[2] += h[2] * h[2];
-                k[3] += h[0] * h[1];
-                k[4] += h[0] * h[2];
-                k[5] += h[1] * h[2];
-                let y_new = r[1] + dt * py * inv_m;
-                r[0] += dt * px * inv_m + dg_drift * 0.5 * (r[1] + y_new);
-                r[1] = y_new;
-                r[2] += dt * pz * inv_m;
+        // Kick and drift one grain, adding its time-centred momentum to the sums `k`.
+        let one = |p: &mut [f64; 3], r: &mut [f64; 3], f: &[f64; 3], k: &mut [f64; 7]| {
+            let old = *p;
+            let py = a * old[1] + b * f[1];
+            let pz = a * old[2] + b * f[2];
+            let px = a * old[0] + b * f[0] - dg_kick * 0.5 * (old[1] + py);
+            *p = [px, py, pz];
+            let h = [
+                0.5 * (old[0] + px),
+                0.5 * (old[1] + py),
+                0.5 * (old[2] + pz),
+            ];
+            k[0] += h[0] * h[0];
+            k[1] += h[1] * h[1];
+            k[2] += h[2] * h[2];
+            k[3] += h[0] * h[1];
+            k[4] += h[0] * h[2];
+            k[5] += h[1] * h[2];
+            let y_new = r[1] + dt * py * inv_m;
+            r[0] += dt * px * inv_m + dg_drift * 0.5 * (r[1] + y_new);
+            r[1] = y_new;
+            r[2] += dt * pz * inv_m;
+        };
+        // One chunk; `bc` the list's reference positions of its grains (empty: no list).
+        let sweep = |pc: &mut [[f64; 3]], rc: &mut [[f64; 3]], fc: &[[f64; 3]], bc: &[[f64; 3]]| {
+            let mut k = [0.0; 7];
+            let grains = pc.iter_mut().zip(rc.iter_mut()).zip(fc);
+            if bc.is_empty() {
+                for ((p, r), f) in grains {
+                    one(p, r, f, &mut k);
+                }
+            } else {
+                let mut m: f64 = 0.0;
+                for (((p, r), f), b) in grains.zip(bc) {
+                    one(p, r, f, &mut k);
+                    m = m.max(NeighborList::disp2(r, b, dg_ref));
+                }
+                k[6] = m;
             }
             k
+        };
+        let refs_of = |g: std::ops::Range<usize>| -> &[[f64; 3]] {
+            if refs.is_empty() {
+                &[]
+            } else {
+                &refs[g]
+            }
         };
         let doms = par::domains(n_atoms.div_ceil(CHUNK));
         if doms.len() > 1 {
@@ -112,14 +170,21 @@ impl SllodLeapfrog {
             );
             par::on_domains(doms.len(), |d| {
                 let ((mom, pos), part) = parts.take(d);
-                let fd = &force[par::grains(&doms[d], n_atoms)];
-                for (((pc, rc), fc), out) in mom
+                let g = par::grains(&doms[d], n_atoms);
+                let (fd, bd) = (&force[g.clone()], refs_of(g));
+                for (k, (((pc, rc), fc), out)) in mom
                     .chunks_mut(CHUNK)
                     .zip(pos.chunks_mut(CHUNK))
                     .zip(fd.chunks(CHUNK))
                     .zip(part.iter_mut())
+                    .enumerate()
                 {
-                    *out = sweep(pc, rc, fc);
+                    let bc = if bd.is_empty() {
+                        bd
+                    } else {
+                        &bd[k * CHUNK..k * CHUNK + pc.len()]
+                    };
+                    *out = sweep(pc, rc, fc, bc);
                 }
             });
         } else {
@@ -127,18 +192,27 @@ impl SllodLeapfrog {
                 .zip(eng.sys.pos.par_chunks_mut(CHUNK))
                 .zip(force.par_chunks(CHUNK))
                 .zip(self.partials.par_iter_mut())
-                .for_each(|(((pc, rc), fc), part)| {
+                .enumerate()
+                .for_each(|(c, (((pc, rc), fc), part))| {
                     par::mark_worker();
-                    *part = sweep(pc, rc, fc);
+                    let bc = refs_of(c * CHUNK..c * CHUNK + pc.len());
+                    *part = sweep(pc, rc, fc, bc);
                 });
         }
         let mut kin = [0.0; 6];
+        let mut most: f64 = 0.0;
         for p in &self.partials {
             for cc in 0..6 {
                 kin[cc] += p[cc] * inv_m;
             }
+            most = most.max(p[6]);
         }
-        eng.set_strain(sched.strain(nf + 1.0));
+        self.next = list_ref.is_some().then(|| NextTest {
+            step: n + 1,
+            generation: eng.nl.generation(),
+            offset_bits: eng.sys.space.offset.to_bits(),
+            max_disp2: most,
+        });
         Ok(StepObs {
             step: n,
             t: nf * dt,
@@ -149,5 +223,74 @@ impl SllodLeapfrog {
             volume: eng.sys.space.volume(),
             n: n_atoms,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SllodLeapfrog;
+    use crate::md::contact::Normal;
+    use crate::md::engine::Engine;
+    use crate::md::forces::ForceField;
+    use crate::md::order::Reorder;
+    use crate::prep::random_system;
+    use crate::shear::protocol::{Schedule, StageSpec, Waveform};
+
+    fn start() -> Engine {
+        let sys = random_system(2000, 0.64, &[0.7, 0.8, 0.9, 1.0], 7);
+        let sorted = Reorder::spatial(&sys).system_to_internal(&sys);
+        Engine::new(sorted, ForceField::paper(Normal::Hooke, 1.0, 2.0), 0.2)
+    }
+
+    /// The rebuild test fed by the drift's displacement takes the decisions of a test that
+    /// sweeps the positions itself (`forget` before every step), bit for bit; and a grain
+    /// moved between steps is seen once the caller says so.
+    #[test]
+    fn the_drifts_displacement_gives_the_sweeps_rebuilds() {
+        let sched = Schedule::new(
+            0.02,
+            &[StageSpec {
+                waveform: Waveform::Cosine,
+                gamma0: 0.2,
+                omega: 0.2,
+                cycles: 1,
+                warmup: 0,
+            }],
+        );
+        let (mut a, mut b) = (start(), start());
+        let (mut sa, mut sb) = (SllodLeapfrog::new(), SllodLeapfrog::new());
+        let mut used = 0;
+        for n in 0..300 {
+            used += sa.next.is_some_and(|t| t.step == n) as u32;
+            sa.step(&mut a, &sched, n, 0.0).expect("step");
+            sb.forget();
+            sb.step(&mut b, &sched, n, 0.0).expect("step");
+            assert_eq!(a.nl.builds, b.nl.builds, "step {n}");
+        }
+        let bits = |e: &Engine| -> Vec<u64> {
+            e.sys
+                .pos
+                .iter()
+                .chain(&e.sys.mom)
+                .flatten()
+                .map(|x| x.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(&a), bits(&b));
+        assert!(
+            a.nl.builds > 10,
+            "the list was rebuilt often: {}",
+            a.nl.builds
+        );
+        assert!(
+            used >= 290,
+            "the drift's displacement was used at {used} of 300 steps"
+        );
+        // A grain moved by a whole skin: the test must see it after `forget`.
+        let builds = a.nl.builds;
+        a.sys.pos[0][0] += a.nl.skin;
+        sa.forget();
+        sa.step(&mut a, &sched, 300, 0.0).expect("step");
+        assert_eq!(a.nl.builds, builds + 1, "the moved grain made a build");
     }
 }
