@@ -1,13 +1,15 @@
 //! A shear step allocates nothing on the heap between neighbour builds (and the `lammps`
 //! integrator's re-neighbourings): every integrator,
 //! both laws, lean and full force evaluations, on one thread, on two threads with work
-//! stealing and on two fixed domains (`md::par`, "Domains"). The one exception is
-//! rayon's: each loop run on domains is one `rayon::broadcast`, which collects its
+//! stealing and on two fixed domains (`md::par`, "Domains"), inside a team
+//! (`par::on_team_in`, how a run steps) and outside one. The one exception is rayon's,
+//! outside a team: each loop run on domains is one `rayon::broadcast`, which collects its
 //! per-thread jobs in a `Vec`; so on domains a step may allocate at most once per domain
 //! loop (`par::domain_loops`), and any allocation of granshear's own pushes the count past
-//! that. Measured: 0 allocations per step on one thread and with work stealing; on two
-//! domains exactly one per domain loop (4 per `sllod` and `trapezoid` step, 5 per
-//! `lammps` step), all of them rayon's.
+//! that; in a team a step must allocate nothing at all. Measured: 0 allocations per step
+//! on one thread, with work stealing and in a team; on two domains outside a team exactly
+//! one per domain loop (4 per `sllod` and `trapezoid` step, 5 per `lammps` step), all of
+//! them rayon's.
 //!
 //! The counting allocator is this test binary's global allocator, so the file holds this
 //! one test: another running beside it would be counted too.
@@ -71,13 +73,19 @@ fn list_events(st: &Stepper, eng: &Engine) -> u64 {
 
 /// Allocations and domain loops over the measured steps with no list event
 /// ([`list_events`]), and how many such steps there were.
-fn count(threads: usize, mode: DomainMode, law: Normal, mk: fn() -> Stepper) -> (u64, u64, u64) {
+fn count(
+    threads: usize,
+    mode: DomainMode,
+    team: bool,
+    law: Normal,
+    mk: fn() -> Stepper,
+) -> (u64, u64, u64) {
     par::set_domain_mode(Some(mode));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .expect("pool");
-    pool.install(|| {
+    let body = || {
         let sys = random_system(N, 0.64, &[0.7, 0.8, 0.9, 1.0], 5);
         let sorted = Reorder::spatial(&sys).system_to_internal(&sys);
         let mut eng = Engine::new(sorted, ForceField::paper(law, 1.0, 2.0), 0.2);
@@ -120,7 +128,12 @@ fn count(threads: usize, mode: DomainMode, law: Normal, mk: fn() -> Stepper) -> 
         }
         par::set_domain_mode(None);
         (allocs, loops, steps)
-    })
+    };
+    if team {
+        par::on_team_in(&pool, body)
+    } else {
+        pool.install(body)
+    }
 }
 
 #[test]
@@ -133,16 +146,25 @@ fn a_step_between_builds_allocates_nothing_but_rayons_broadcast_jobs() {
     ];
     for (name, mk) in steppers {
         for law in [Normal::Hooke, Normal::Hertz] {
-            for (threads, mode) in [
-                (1, DomainMode::Auto),
-                (2, DomainMode::Never),
-                (2, DomainMode::Always),
-            ] {
-                let (allocs, loops, steps) = count(threads, mode, law, mk);
+            let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let mut cases = vec![
+                (1, DomainMode::Auto, false),
+                (2, DomainMode::Never, false),
+                (2, DomainMode::Always, false),
+            ];
+            if cpus >= 2 {
+                cases.push((2, DomainMode::Always, true));
+            }
+            for (threads, mode, team) in cases {
+                let (allocs, loops, steps) = count(threads, mode, team, law, mk);
+                let how = if team { " in a team" } else { "" };
                 eprintln!(
-                    "{name} {law:?}, {threads} threads {mode:?}: {allocs} allocations, \
+                    "{name} {law:?}, {threads} threads {mode:?}{how}: {allocs} allocations, \
                      {loops} domain loops in {steps} steps without a list event"
                 );
+                if team {
+                    assert_eq!(allocs, 0, "{name} {law:?}: a team step allocated");
+                }
                 assert!(
                     steps >= MEASURED / 2,
                     "{name}: only {steps} steps without a list event"

@@ -7,7 +7,9 @@
 //! file covers the LAMMPS-order integrator and the lean kernel variant. On several threads
 //! every run is made twice, with the hot loops on fixed domains (the default, `md::par`)
 //! and with work stealing, and each is checked to have run as named: 6400 grains make two
-//! to four domains, so the exchanges between domains run in both directions.
+//! to four domains, so the exchanges between domains run in both directions. Two threads
+//! also run as a team (`par::on_team_in`: the domain loops handed to a spinning thread
+//! instead of one `rayon::broadcast` each), checked to have broadcast no loop.
 
 use granshear::md::contact::Normal;
 use granshear::md::engine::{DashpotVelocity, Engine};
@@ -92,16 +94,21 @@ fn one_to_four_threads_give_identical_bits_and_lean_equals_full() {
         ("lammps", || Stepper::Lammps(LammpsVerlet::new(true))),
     ] {
         let mut reference = None;
-        let runs = [
-            (1, true),
-            (2, true),
-            (2, false),
-            (3, true),
-            (3, false),
-            (4, true),
-            (4, false),
+        // (threads, domains, team): a team (`par::on_team_in`) needs a CPU per thread.
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let mut runs = vec![
+            (1, true, false),
+            (2, true, false),
+            (2, false, false),
+            (3, true, false),
+            (3, false, false),
+            (4, true, false),
+            (4, false, false),
         ];
-        for (threads, domains) in runs {
+        if cpus >= 2 {
+            runs.insert(1, (2, true, true));
+        }
+        for (threads, domains, team) in runs {
             par::set_domain_mode(Some(if domains {
                 par::DomainMode::Always
             } else {
@@ -111,19 +118,36 @@ fn one_to_four_threads_give_identical_bits_and_lean_equals_full() {
                 .num_threads(threads)
                 .build()
                 .unwrap();
-            let (mut bits, mut seen, mut on_domains) = pool.install(|| fingerprint(mk));
+            let run = || {
+                if team {
+                    par::on_team_in(&pool, || fingerprint(mk))
+                } else {
+                    pool.install(|| fingerprint(mk))
+                }
+            };
+            let (mut bits, mut seen, mut on_domains) = run();
             // On a loaded machine a pool thread may not be scheduled during a whole
             // (short) run, so that another one steals every task: such a run proves
             // nothing about the split, and is repeated (its bits are checked too).
             let mut tries = 1;
             while threads > 1 && seen < 2 && tries < 10 {
-                let (b, s, d) = pool.install(|| fingerprint(mk));
+                let (b, s, d) = run();
                 assert!(b == bits, "{name}: {threads} threads, two runs differ");
                 (bits, seen, on_domains) = (b, s, d);
                 tries += 1;
             }
+            let broadcasts = par::broadcast_loops();
             par::set_domain_mode(None);
-            let how = if domains { "domains" } else { "work stealing" };
+            let how = match (domains, team) {
+                (true, true) => "domains in a team",
+                (true, false) => "domains",
+                _ => "work stealing",
+            };
+            if team {
+                assert_eq!(broadcasts, 0, "{name}: the team ran every domain loop");
+            } else if domains && threads > 1 {
+                assert!(broadcasts > 0, "{name}: {threads} threads, broadcasts ran");
+            }
             println!(
                 "{name}, {threads} threads, {how}: {seen} pool threads ran chunks ({tries} runs)"
             );

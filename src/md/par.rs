@@ -91,6 +91,7 @@ pub fn workers_seen() -> u32 {
 pub fn reset_workers_seen() {
     WORKERS.store(0, Ordering::Relaxed);
     DOMAIN_LOOPS.store(0, Ordering::Relaxed);
+    TEAM_LOOPS_MISSED.store(0, Ordering::Relaxed);
 }
 
 /// Run `f` on a worker thread of the global pool (inline if already on one).
@@ -194,16 +195,219 @@ pub fn domains(nchunks: usize) -> Domains {
 }
 
 /// Run `f(d)` for every domain `d < nd` on pool thread `d`, all at once; returns when all
-/// are done. The same thread runs the same domain every time, which is the point.
+/// are done. The same thread runs the same domain every time, which is the point. Inside
+/// [`on_team`] the loop is handed to the team's spinning threads; else it is one
+/// `rayon::broadcast`.
 pub fn on_domains(nd: usize, f: impl Fn(usize) + Sync) {
     debug_assert!(nd <= rayon::current_num_threads());
     DOMAIN_LOOPS.fetch_add(1, Ordering::Relaxed);
+    if let Some(team) = Team::current() {
+        if nd <= team.size && !team.busy.swap(true, Ordering::Relaxed) {
+            team.run(nd, &f);
+            team.busy.store(false, Ordering::Relaxed);
+            return;
+        }
+    }
+    TEAM_LOOPS_MISSED.fetch_add(1, Ordering::Relaxed);
     rayon::broadcast(|ctx| {
         if ctx.index() < nd {
             mark_worker();
             f(ctx.index())
         }
     });
+}
+
+/// Domain loops run by `rayon::broadcast` (not by a team) since the last
+/// [`reset_workers_seen`].
+static TEAM_LOOPS_MISSED: AtomicU64 = AtomicU64::new(0);
+
+/// How many domain loops since the last [`reset_workers_seen`] were one `rayon::broadcast`
+/// each, not handed to a team ([`on_team`]): for the tests.
+pub fn broadcast_loops() -> u64 {
+    TEAM_LOOPS_MISSED.load(Ordering::Relaxed)
+}
+
+// ---------------------------------------------------------------------------- teams
+
+/// The pool's threads held for one long region ([`on_team`]): pool thread 0 runs the
+/// region, the others spin, run the domain loops it hands them ([`on_domains`]) and, in
+/// between, whatever work-stealing jobs the pool has (`rayon::yield_now`: the neighbour
+/// build still splits). Why: between two `rayon::broadcast`s an idle rayon thread spins a
+/// little and then sleeps on a futex, and waking it is an inter-processor interrupt to a
+/// halted vCPU, which the host serves in microseconds to tens of them, worse when the two
+/// vCPUs sit far apart: a two-thread `sllod` run at N = 16000 made 1.2 voluntary context
+/// switches per step at near placement and 2.9 where it started far (BENCHMARKS.md §1,
+/// "Teams"). LAMMPS' MPI ranks never sleep: they poll. A team does the same, so it is used
+/// only where no thread waits for a time slice (as the domains: [`domains`]).
+struct Team {
+    size: usize,
+    /// Bumped once per handed loop; a helper runs each value once.
+    epoch: AtomicU64,
+    /// The loop handed out: its domain count and `f`, valid while `done < size − 1`.
+    nd: std::sync::atomic::AtomicUsize,
+    job: std::cell::UnsafeCell<Option<JobPtr>>,
+    /// Helpers that finished the current loop.
+    done: std::sync::atomic::AtomicUsize,
+    /// Set while thread 0 hands a loop out, so that a loop started inside it (by a job it
+    /// runs while it waits) goes to `rayon::broadcast` instead of overwriting `job`.
+    busy: std::sync::atomic::AtomicBool,
+    stop: std::sync::atomic::AtomicBool,
+    panic: Mutex<Option<Box<dyn std::any::Any + Send>>>,
+}
+
+/// A handed-out loop body with its lifetime erased: [`Team::run`] does not return before
+/// every helper is done with it.
+#[derive(Clone, Copy)]
+struct JobPtr(*const (dyn Fn(usize) + Sync + 'static));
+
+// SAFETY: `job` is written by thread 0 only while no helper reads it (before the epoch is
+// bumped with Release, after every helper acknowledged the previous loop with Release), and
+// read by helpers only between seeing the new epoch (Acquire) and acknowledging; the
+// pointee is `Sync`.
+unsafe impl Sync for Team {}
+unsafe impl Send for JobPtr {}
+
+thread_local! {
+    /// The team whose thread 0 this thread is, while it runs the region.
+    static CURRENT: std::cell::Cell<*const Team> = const { std::cell::Cell::new(std::ptr::null()) };
+}
+
+impl Team {
+    fn current() -> Option<&'static Team> {
+        let p = CURRENT.with(|c| c.get());
+        // SAFETY: set only while `on_team_in`'s region runs on this thread, which outlives
+        // every use inside it; cleared before the team is dropped.
+        (!p.is_null()).then(|| unsafe { &*p })
+    }
+
+    /// Hand `f` to the helpers, run domain 0 here, wait for all.
+    fn run(&self, nd: usize, f: &(dyn Fn(usize) + Sync)) {
+        // SAFETY: only the lifetime is erased; `run` returns after every helper
+        // acknowledged this loop, and no helper touches `job` after that.
+        let ptr: *const (dyn Fn(usize) + Sync + 'static) =
+            unsafe { std::mem::transmute(f as *const (dyn Fn(usize) + Sync)) };
+        // SAFETY: no helper reads `job` now (all acknowledged the previous loop).
+        unsafe { *self.job.get() = Some(JobPtr(ptr)) };
+        self.nd.store(nd, Ordering::Relaxed);
+        self.done.store(0, Ordering::Relaxed);
+        self.epoch.fetch_add(1, Ordering::Release);
+        mark_worker();
+        let mine = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(0)));
+        while self.done.load(Ordering::Acquire) < self.size - 1 {
+            if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                std::hint::spin_loop();
+            }
+        }
+        if let Some(p) = self.panic.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            std::panic::resume_unwind(p);
+        }
+        if let Err(p) = mine {
+            std::panic::resume_unwind(p);
+        }
+    }
+
+    /// A helper's life: run every handed loop once, steal work in between, until stopped.
+    fn help(&self, d: usize) {
+        let mut seen = 0u64;
+        loop {
+            let e = self.epoch.load(Ordering::Acquire);
+            if e != seen {
+                seen = e;
+                if d < self.nd.load(Ordering::Relaxed) {
+                    // SAFETY: the epoch was bumped after `job` was written (Acquire above);
+                    // thread 0 waits for this helper's acknowledgement below.
+                    let JobPtr(f) = unsafe { (*self.job.get()).expect("a handed loop") };
+                    mark_worker();
+                    // SAFETY: valid until acknowledged (`run`).
+                    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe {
+                        (*f)(d)
+                    }));
+                    if let Err(p) = r {
+                        *self.panic.lock().unwrap_or_else(|e| e.into_inner()) = Some(p);
+                    }
+                }
+                self.done.fetch_add(1, Ordering::Release);
+            } else if self.stop.load(Ordering::Acquire) {
+                return;
+            } else if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                std::hint::spin_loop();
+            }
+        }
+    }
+}
+
+/// Whether a pool of `threads` may hold a team: several threads, no more than the CPUs,
+/// and domains not switched off.
+fn team_fits(threads: usize) -> bool {
+    static CPUS: OnceLock<usize> = OnceLock::new();
+    let cpus = *CPUS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    threads > 1 && threads <= cpus && domain_mode() != DomainMode::Never
+}
+
+/// Run `f` as a team on the global pool ([`Team`]) when called from outside it and the
+/// pool fits ([`team_fits`]); else as [`on_pool`]. For long regions of stepping (a run's
+/// preparation and shear): the other threads spin for its whole length.
+pub fn on_team<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    if rayon::current_thread_index().is_some() || !team_fits(rayon::current_num_threads()) {
+        return on_pool(f);
+    }
+    team_region(rayon::current_num_threads(), f, |op| {
+        rayon::broadcast(op);
+    })
+}
+
+/// [`on_team`] on `pool` (called from outside it): for the tests and benchmarks that run
+/// pools of their own size.
+pub fn on_team_in<R: Send>(pool: &rayon::ThreadPool, f: impl FnOnce() -> R + Send) -> R {
+    if !team_fits(pool.current_num_threads()) {
+        return pool.install(f);
+    }
+    team_region(pool.current_num_threads(), f, |op| {
+        pool.broadcast(op);
+    })
+}
+
+fn team_region<R: Send, F: FnOnce() -> R + Send>(
+    size: usize,
+    f: F,
+    broadcast: impl FnOnce(&(dyn Fn(rayon::BroadcastContext<'_>) + Sync)),
+) -> R {
+    let team = Team {
+        size,
+        epoch: AtomicU64::new(0),
+        nd: std::sync::atomic::AtomicUsize::new(0),
+        job: std::cell::UnsafeCell::new(None),
+        done: std::sync::atomic::AtomicUsize::new(0),
+        busy: std::sync::atomic::AtomicBool::new(false),
+        stop: std::sync::atomic::AtomicBool::new(false),
+        panic: Mutex::new(None),
+    };
+    let body = Mutex::new(Some(f));
+    let out = Mutex::new(None);
+    broadcast(&|ctx| {
+        if ctx.index() == 0 {
+            let f = body
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .take()
+                .expect("run once");
+            let prev = CURRENT.with(|c| c.replace(&team));
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+            CURRENT.with(|c| c.set(prev));
+            team.stop.store(true, Ordering::Release);
+            *out.lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+        } else {
+            team.help(ctx.index());
+        }
+    });
+    match out
+        .into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .expect("thread 0 ran")
+    {
+        Ok(r) => r,
+        Err(p) => std::panic::resume_unwind(p),
+    }
 }
 
 /// Loops run on domains since the last [`reset_workers_seen`] (one uncontended atomic add

@@ -28,7 +28,7 @@ use crate::md::forces::ForceField;
 use crate::md::integrate::{LammpsVerlet, SllodLeapfrog, Stepper, TrapezoidLeapfrog};
 use crate::md::neighbor::NeighborError;
 use crate::md::order::Reorder;
-use crate::md::par::on_pool;
+use crate::md::par::on_team;
 use crate::plot::PlotError;
 use crate::prep::{random_system, relax, static_report, PrepError, PrepReport};
 use crate::shear::cycles::StageResult;
@@ -274,7 +274,7 @@ pub fn run_with(
     // A run folder starts empty of an earlier run's checkpoint.
     let _ = std::fs::remove_file(checkpoint::path(out_dir));
     let hash = checkpoint::fnv1a(text.as_bytes());
-    on_pool(|| fresh(scene, hash, out_dir, start, opts, progress))
+    on_team(|| fresh(scene, hash, out_dir, start, opts, progress))
 }
 
 /// Continue the run in `dir` from its checkpoint (or from the start if it was killed
@@ -301,7 +301,7 @@ pub fn resume(
     let hash = checkpoint::fnv1a(text.as_bytes());
     let Some(cp) = Checkpoint::read(dir)? else {
         let start = initial_engine(&scene)?;
-        return on_pool(|| fresh(&scene, hash, dir, start, opts, progress));
+        return on_team(|| fresh(&scene, hash, dir, start, opts, progress));
     };
     if cp.scene_hash != hash {
         return Err(RunError::Checkpoint(format!(
@@ -343,7 +343,7 @@ pub fn resume(
         warnings: cp.warnings,
         dt_stable: cp.dt_stable,
     };
-    on_pool(|| {
+    on_team(|| {
         sh.run(
             dir,
             outputs,
