@@ -14,6 +14,11 @@
 //! µs per step of each scheme and the median ratio work-stealing / domains over the pairs
 //! whose two probes agree. Both schemes give the same bits; the example checks that the
 //! two trajectories end with the same positions.
+//!
+//! With a fourth argument `team`, the two schemes are instead domains in a team
+//! (`par::on_team`: the other pool thread spins and takes each domain loop from thread 0)
+//! against domains with one `rayon::broadcast` per loop (`par::on_pool`), printed in the
+//! same columns ("team" first, then "broadcast").
 use std::hint::spin_loop;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -81,6 +86,14 @@ fn main() {
     };
     let steps: u64 = a.get(2).map_or(200, |s| s.parse().expect("STEPS"));
     let blocks: usize = a.get(3).map_or(100, |s| s.parse().expect("BLOCKS"));
+    let team = match a.get(4).map(String::as_str) {
+        None => false,
+        Some("team") => true,
+        Some(other) => {
+            eprintln!("domain_timing: the fourth argument may only be `team`, not {other:?}");
+            std::process::exit(2);
+        }
+    };
     let text = format!(
         "[preparation]\nmethod = \"file\"\nfile = {:?}\n[[stage]]\ngamma0 = 1e-2\nomega = 1e-4\ncycles = 1\n",
         std::fs::canonicalize(path).expect("packing")
@@ -106,7 +119,11 @@ fn main() {
         Stepper::Sllod(SllodLeapfrog::new()),
         Stepper::Sllod(SllodLeapfrog::new()),
     ];
-    let names = ["domains", "stealing"];
+    let names = if team {
+        ["team", "broadcast"]
+    } else {
+        ["domains", "stealing"]
+    };
     let mut k = 0u64;
     let mut rows: Vec<([f64; 2], [f64; 2])> = Vec::new();
     for b in 0..blocks {
@@ -114,14 +131,14 @@ fn main() {
         let mut us = [0.0; 2];
         for v in 0..2 {
             lat[v] = probe();
-            par::set_domain_mode(Some(if v == 0 {
+            par::set_domain_mode(Some(if v == 0 || team {
                 par::DomainMode::Always
             } else {
                 par::DomainMode::Never
             }));
             let (eng, st) = (&mut engs[v], &mut sts[v]);
             let t = Instant::now();
-            on_pool(|| {
+            let body = || {
                 for s in k..k + steps {
                     eng.detail = if s % 100 == 0 {
                         Detail::Full
@@ -130,7 +147,12 @@ fn main() {
                     };
                     st.step(eng, &sched, s).expect("step");
                 }
-            });
+            };
+            if team && v == 0 {
+                par::on_team(body);
+            } else {
+                on_pool(body);
+            }
             us[v] = t.elapsed().as_secs_f64() * 1e6 / steps as f64;
             println!("{b} {} {:.0} {:.1}", names[v], lat[v], us[v]);
         }
@@ -169,9 +191,13 @@ fn main() {
             .count();
         let f = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.1}"));
         println!(
-            "{class}: domains {} us/step, stealing {} us/step, stealing/domains over {pairs} pairs {}",
+            "{class}: {} {} us/step, {} {} us/step, {}/{} over {pairs} pairs {}",
+            names[0],
             f(pick(0)),
+            names[1],
             f(pick(1)),
+            names[1],
+            names[0],
             ratio.map_or("-".to_string(), |x| format!("{x:.3}"))
         );
     }

@@ -23,6 +23,10 @@
 //! copied once per step through buffers written and read in order (`forces::domain`),
 //! as LAMMPS' MPI ranks exchange their ghost atoms. Results do not change: the same
 //! operations on the same values, partials combined in chunk order.
+//!
+//! **Teams.** A domain loop is one `rayon::broadcast`, between which rayon's idle threads
+//! sleep; a run instead holds the pool's threads for its whole length ([`on_team`]), the
+//! other threads spinning for the loops thread 0 hands them, as MPI ranks poll.
 
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -234,11 +238,12 @@ pub fn broadcast_loops() -> u64 {
 /// between, whatever work-stealing jobs the pool has (`rayon::yield_now`: the neighbour
 /// build still splits). Why: between two `rayon::broadcast`s an idle rayon thread spins a
 /// little and then sleeps on a futex, and waking it is an inter-processor interrupt to a
-/// halted vCPU, which the host serves in microseconds to tens of them, worse when the two
-/// vCPUs sit far apart: a two-thread `sllod` run at N = 16000 made 1.2 voluntary context
-/// switches per step at near placement and 2.9 where it started far (BENCHMARKS.md §1,
-/// "Teams"). LAMMPS' MPI ranks never sleep: they poll. A team does the same, so it is used
-/// only where no thread waits for a time slice (as the domains: [`domains`]).
+/// halted vCPU: a two-thread `sllod` run at N = 16000 made 1.2 voluntary context switches
+/// per step at near placement and 2.9 where it started far, and in a team a two-thread
+/// step was 1.07–1.12× as fast at near placement and 1.07–1.22× at far (BENCHMARKS.md §1,
+/// "far placement throughout, and teams"). LAMMPS' MPI ranks never sleep: they poll. A
+/// team does the same, so it is used only where no thread waits for a time slice (as the
+/// domains: [`domains`]).
 struct Team {
     size: usize,
     /// Bumped once per handed loop; a helper runs each value once.
