@@ -298,9 +298,12 @@ impl Team {
         self.epoch.fetch_add(1, Ordering::Release);
         mark_worker();
         let mine = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(0)));
+        let mut idle = Backoff::default();
         while self.done.load(Ordering::Acquire) < self.size - 1 {
-            if rayon::yield_now() != Some(rayon::Yield::Executed) {
-                std::hint::spin_loop();
+            if rayon::yield_now() == Some(rayon::Yield::Executed) {
+                idle = Backoff::default();
+            } else {
+                idle.wait();
             }
         }
         if let Some(p) = self.panic.lock().unwrap_or_else(|e| e.into_inner()).take() {
@@ -314,10 +317,12 @@ impl Team {
     /// A helper's life: run every handed loop once, steal work in between, until stopped.
     fn help(&self, d: usize) {
         let mut seen = 0u64;
+        let mut idle = Backoff::default();
         loop {
             let e = self.epoch.load(Ordering::Acquire);
             if e != seen {
                 seen = e;
+                idle = Backoff::default();
                 if d < self.nd.load(Ordering::Relaxed) {
                     // SAFETY: the epoch was bumped after `job` was written (Acquire above);
                     // thread 0 waits for this helper's acknowledgement below.
@@ -334,9 +339,31 @@ impl Team {
                 self.done.fetch_add(1, Ordering::Release);
             } else if self.stop.load(Ordering::Acquire) {
                 return;
-            } else if rayon::yield_now() != Some(rayon::Yield::Executed) {
-                std::hint::spin_loop();
+            } else if rayon::yield_now() == Some(rayon::Yield::Executed) {
+                idle = Backoff::default();
+            } else {
+                idle.wait();
             }
+        }
+    }
+}
+
+/// How a team thread waits: it spins for the gaps between the loops of a step (a few
+/// hundred µs at most), then offers its CPU to the OS at every turn, in case something
+/// else on the machine needs it (the test suite runs several runs at once), and after a
+/// long idle (a run writing its outputs) sleeps 50 µs a turn.
+#[derive(Default)]
+struct Backoff(u32);
+
+impl Backoff {
+    fn wait(&mut self) {
+        self.0 = self.0.saturating_add(1);
+        if self.0 < 1 << 12 {
+            std::hint::spin_loop();
+        } else if self.0 < 1 << 16 {
+            std::thread::yield_now();
+        } else {
+            std::thread::sleep(std::time::Duration::from_micros(50));
         }
     }
 }
