@@ -29,7 +29,7 @@
 //! other threads spinning for the loops thread 0 hands them, as MPI ranks poll.
 
 use std::ops::Range;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
 
 use rayon::iter::MinLen;
@@ -95,7 +95,7 @@ pub fn workers_seen() -> u32 {
 pub fn reset_workers_seen() {
     WORKERS.store(0, Ordering::Relaxed);
     DOMAIN_LOOPS.store(0, Ordering::Relaxed);
-    TEAM_LOOPS_MISSED.store(0, Ordering::Relaxed);
+    BROADCAST_LOOPS.store(0, Ordering::Relaxed);
 }
 
 /// Run `f` on a worker thread of the global pool (inline if already on one).
@@ -151,6 +151,12 @@ pub fn set_domain_mode(mode: Option<DomainMode>) {
     MODE.store(v, Ordering::Relaxed);
 }
 
+/// The CPUs available to the process (read once).
+fn cpus() -> usize {
+    static CPUS: OnceLock<usize> = OnceLock::new();
+    *CPUS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
 /// Most domains a loop runs on: a larger pool runs this many, the other threads idle in
 /// those loops. Fixed, so that the per-step domain lists ([`Domains`], [`Parts`]) live on
 /// the stack: a step allocates nothing (tests/allocation.rs).
@@ -177,12 +183,10 @@ impl std::ops::Deref for Domains {
 /// [`DomainMode::Auto`], or [`DomainMode::Never`]) means the loops keep work stealing, or
 /// run inline where too small to split.
 pub fn domains(nchunks: usize) -> Domains {
-    static CPUS: OnceLock<usize> = OnceLock::new();
-    let cpus = *CPUS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let threads = rayon::current_num_threads();
     let wanted = match domain_mode() {
         DomainMode::Always => threads,
-        DomainMode::Auto if threads <= cpus => threads,
+        DomainMode::Auto if threads <= cpus() => threads,
         _ => 1,
     };
     let nd = wanted.min(nchunks / MIN_TASK_CHUNKS).clamp(1, MAX_DOMAINS);
@@ -212,7 +216,7 @@ pub fn on_domains(nd: usize, f: impl Fn(usize) + Sync) {
             return;
         }
     }
-    TEAM_LOOPS_MISSED.fetch_add(1, Ordering::Relaxed);
+    BROADCAST_LOOPS.fetch_add(1, Ordering::Relaxed);
     rayon::broadcast(|ctx| {
         if ctx.index() < nd {
             mark_worker();
@@ -223,12 +227,12 @@ pub fn on_domains(nd: usize, f: impl Fn(usize) + Sync) {
 
 /// Domain loops run by `rayon::broadcast` (not by a team) since the last
 /// [`reset_workers_seen`].
-static TEAM_LOOPS_MISSED: AtomicU64 = AtomicU64::new(0);
+static BROADCAST_LOOPS: AtomicU64 = AtomicU64::new(0);
 
 /// How many domain loops since the last [`reset_workers_seen`] were one `rayon::broadcast`
 /// each, not handed to a team ([`on_team`]): for the tests.
 pub fn broadcast_loops() -> u64 {
-    TEAM_LOOPS_MISSED.load(Ordering::Relaxed)
+    BROADCAST_LOOPS.load(Ordering::Relaxed)
 }
 
 // ---------------------------------------------------------------------------- teams
@@ -240,7 +244,7 @@ pub fn broadcast_loops() -> u64 {
 /// little and then sleeps on a futex, and waking it is an inter-processor interrupt to a
 /// halted vCPU: a two-thread `sllod` run at N = 16000 made 1.2 voluntary context switches
 /// per step at near placement and 2.9 where it started far, and in a team a two-thread
-/// step was 1.07–1.12× as fast at near placement and 1.07–1.22× at far (BENCHMARKS.md §1,
+/// step was 1.07–1.12× as fast at near placement and 1.07–1.23× at far (BENCHMARKS.md §1,
 /// "far placement throughout, and teams"). LAMMPS' MPI ranks never sleep: they poll. A
 /// team does the same, so it is used only where no thread waits for a time slice (as the
 /// domains: [`domains`]).
@@ -249,14 +253,14 @@ struct Team {
     /// Bumped once per handed loop; a helper runs each value once.
     epoch: AtomicU64,
     /// The loop handed out: its domain count and `f`, valid while `done < size − 1`.
-    nd: std::sync::atomic::AtomicUsize,
+    nd: AtomicUsize,
     job: std::cell::UnsafeCell<Option<JobPtr>>,
     /// Helpers that finished the current loop.
-    done: std::sync::atomic::AtomicUsize,
+    done: AtomicUsize,
     /// Set while thread 0 hands a loop out, so that a loop started inside it (by a job it
     /// runs while it waits) goes to `rayon::broadcast` instead of overwriting `job`.
-    busy: std::sync::atomic::AtomicBool,
-    stop: std::sync::atomic::AtomicBool,
+    busy: AtomicBool,
+    stop: AtomicBool,
     panic: Mutex<Option<Box<dyn std::any::Any + Send>>>,
 }
 
@@ -348,8 +352,9 @@ impl Team {
     }
 }
 
-/// How a team thread waits: it spins for the gaps between the loops of a step (a few
-/// hundred µs at most), then offers its CPU to the OS at every turn, in case something
+/// How a team thread waits: it spins 4096 turns (meant for the short gaps between the
+/// loops of a step; how long the turns take was not measured), then offers its CPU to the
+/// OS at every turn, in case something
 /// else on the machine needs it (the test suite runs several runs at once), and after a
 /// long idle (a run writing its outputs) sleeps 50 µs a turn.
 #[derive(Default)]
@@ -371,9 +376,7 @@ impl Backoff {
 /// Whether a pool of `threads` may hold a team: several threads, no more than the CPUs,
 /// and domains not switched off.
 fn team_fits(threads: usize) -> bool {
-    static CPUS: OnceLock<usize> = OnceLock::new();
-    let cpus = *CPUS.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    threads > 1 && threads <= cpus && domain_mode() != DomainMode::Never
+    threads > 1 && threads <= cpus() && domain_mode() != DomainMode::Never
 }
 
 /// Run `f` as a team on the global pool ([`Team`]) when called from outside it and the
@@ -407,11 +410,11 @@ fn team_region<R: Send, F: FnOnce() -> R + Send>(
     let team = Team {
         size,
         epoch: AtomicU64::new(0),
-        nd: std::sync::atomic::AtomicUsize::new(0),
+        nd: AtomicUsize::new(0),
         job: std::cell::UnsafeCell::new(None),
-        done: std::sync::atomic::AtomicUsize::new(0),
-        busy: std::sync::atomic::AtomicBool::new(false),
-        stop: std::sync::atomic::AtomicBool::new(false),
+        done: AtomicUsize::new(0),
+        busy: AtomicBool::new(false),
+        stop: AtomicBool::new(false),
         panic: Mutex::new(None),
     };
     let body = Mutex::new(Some(f));
@@ -452,9 +455,9 @@ pub fn domains_seen() -> bool {
     domain_loops() != 0
 }
 
-/// How many loops ran on domains since the last [`reset_workers_seen`]: each is one
-/// `rayon::broadcast`, whose list of per-thread jobs is the one heap allocation a step on
-/// domains makes (tests/allocation.rs).
+/// How many loops ran on domains since the last [`reset_workers_seen`], in a team or not.
+/// Outside a team each is one `rayon::broadcast`, whose list of per-thread jobs is the one
+/// heap allocation a step on domains makes there (tests/allocation.rs).
 pub fn domain_loops() -> u64 {
     DOMAIN_LOOPS.load(Ordering::Relaxed)
 }
