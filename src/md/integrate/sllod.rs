@@ -72,6 +72,17 @@ impl SllodLeapfrog {
         self.next = None;
     }
 
+    /// The last drift's largest displacement if it was measured for step `n` on `eng`'s
+    /// current list and image offset ([`NextTest`]); `None` makes the rebuild test sweep.
+    fn given(&self, eng: &Engine, n: u64) -> Option<f64> {
+        self.next.and_then(|t| {
+            (t.step == n
+                && t.generation == eng.nl.generation()
+                && t.offset_bits == eng.sys.space.offset.to_bits())
+            .then_some(t.max_disp2)
+        })
+    }
+
     /// Advance the engine from step `n` to `n + 1` under `sched`, with global drag `drag`
     /// (units 1/τ; zero during shear). Returns the observables at t_n.
     pub fn step(
@@ -85,12 +96,8 @@ impl SllodLeapfrog {
         let nf = n as f64;
         let [g_n, rate_n, _] = sched.eval(nf);
         eng.set_strain(g_n);
-        let given = self.next.take().and_then(|t| {
-            (t.step == n
-                && t.generation == eng.nl.generation()
-                && t.offset_bits == eng.sys.space.offset.to_bits())
-            .then_some(t.max_disp2)
-        });
+        let given = self.given(eng, n);
+        self.next = None;
         eng.refresh_neighbors_given(given)?;
         let stream = if n == 0 {
             rate_n
@@ -261,7 +268,9 @@ mod tests {
         let (mut sa, mut sb) = (SllodLeapfrog::new(), SllodLeapfrog::new());
         let mut used = 0;
         for n in 0..300 {
-            used += sa.next.is_some_and(|t| t.step == n) as u32;
+            // The step sets the offset for γ_n before it asks; the last drift left it so.
+            a.set_strain(sched.strain(n as f64));
+            used += sa.given(&a, n).is_some() as u32;
             sa.step(&mut a, &sched, n, 0.0).expect("step");
             sb.forget();
             sb.step(&mut b, &sched, n, 0.0).expect("step");
@@ -282,9 +291,10 @@ mod tests {
             "the list was rebuilt often: {}",
             a.nl.builds
         );
-        assert!(
-            used >= 290,
-            "the drift's displacement was used at {used} of 300 steps"
+        // Every step after the first takes the drift's maximum, builds or not.
+        assert_eq!(
+            used, 299,
+            "the drift's displacement was taken at {used} of 299 steps"
         );
         // A grain moved by a whole skin: the test must see it after `forget`.
         let builds = a.nl.builds;
