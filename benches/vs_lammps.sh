@@ -14,8 +14,8 @@
 #                            gran/hooke/omp (-sf omp)       (1 rank x 1 and 2 threads)
 #   LAMMPS "same-physics"  the project's deck (pair granular + fix addforce SLLOD body force)
 #   granshear              sllod and lammps integrators, 1 and 2 threads,
-# and, at the largest N, Hertz (pair granular hertz, lean, against granshear sllod) and a
-# large-strain case (gamma0 = 1, LAMMPS flip yes) with neighbour rebuild counts.
+# and, at the largest N, Hertz (pair granular hertz, lean and same-physics, against granshear
+# sllod) and a large-strain case (gamma0 = 1, LAMMPS flip yes) with neighbour rebuild counts.
 # REPEAT runs of every code, alternating; every timed run lasts at least MIN_S seconds (the
 # number of cycles is raised for later repeats when a run was shorter, and the short run is
 # not counted). LAMMPS time: its "Loop time" (setup excluded); granshear time: shear_s of
@@ -70,7 +70,7 @@ load() { cut -d' ' -f1 /proc/loadavg; }
 declare -A est=(
     [granular_np1]=3.0e6 [granular_np2]=5.5e6 [granhooke_np1]=5e6 [granhooke_np2]=9e6
     [granhooke_omp1]=5e6 [granhooke_omp2]=9e6 [same_np1]=2.8e6 [same_np2]=5e6
-    [hertz_granular_np1]=2.5e6 [hertz_granular_np2]=4.5e6
+    [hertz_granular_np1]=2.5e6 [hertz_granular_np2]=4.5e6 [hertz_same_np1]=2.3e6
     [gs_sllod_t1]=9e6 [gs_sllod_t2]=14e6 [gs_lammps_t1]=8e6 [gs_lammps_t2]=12e6
     [gs_hertz_sllod_t1]=7e6 [gs_hertz_sllod_t2]=11e6
     [big_granular_np1]=2.5e6 [big_granhooke_np1]=4e6 [big_gs_sllod_t1]=7e6 [big_gs_lammps_t1]=6e6
@@ -102,10 +102,10 @@ run_one() {
     l0=$(load)
     lat0=$("$LAT")
     case $key in
-    *granular_np* | *granhooke_np* | granhooke_omp* | same_np*)
+    *granular_np* | *granhooke_np* | granhooke_omp* | *same_np*)
         local np=${key##*np} sf="" coeffs=coeffs.in body=no
         [[ $key == *omp* ]] && np=1
-        [[ $key == same_* ]] && body=yes
+        [[ $key == *same_* ]] && body=yes
         [[ $key == *granhooke* ]] && coeffs=coeffs_granhooke.in
         [[ $law == hertz ]] && coeffs=$HERTZ_COEFFS
         local threads=1
@@ -163,7 +163,7 @@ for n in $SIZES; do
     if [[ $n == "$FULL_AT" ]]; then
         keys=${KEYS_FULL:-granular_np1 granular_np2 granhooke_np1 granhooke_np2 granhooke_omp1 granhooke_omp2
               same_np1 gs_sllod_t1 gs_sllod_t2 gs_lammps_t1
-              hertz_granular_np1 gs_hertz_sllod_t1
+              hertz_granular_np1 hertz_same_np1 gs_hertz_sllod_t1
               big_granular_np1 big_granhooke_np1 big_gs_sllod_t1 big_gs_lammps_t1}
     fi
     if [[ -z ${REPORT_ONLY:-} ]]; then
@@ -195,7 +195,8 @@ done
 {
     echo "<!-- written by benches/vs_lammps.sh; do not edit by hand -->"
     echo "Measured $(date -u '+%Y-%m-%d %H:%M UTC') on $(nproc) cores ($(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)),"
-    echo "$(head -1 "$work/n$(echo $SIZES | awk '{print $1}')/lmp/log.granular_np1" | sed 's/^LAMMPS/LAMMPS/'), granshear $("$GS" --version | awk '{print $2}') ($(git rev-parse --short HEAD)$(git diff --quiet || echo ', uncommitted changes'))."
+    # (awk reads to the end: an early exit would break lmp's pipe under pipefail)
+    echo "LAMMPS ($("$LMP" -h | awk '/^Large-scale/ && !d { sub(/.*Simulator - /, ""); print; d = 1 }')), granshear $("$GS" --version | awk '{print $2}') ($(git rev-parse --short HEAD)$(git diff --quiet || echo ', uncommitted changes'))."
     echo "Median of the alternating runs (the steps column lists each run), each ≥ $MIN_S s; spread = (max − min)/median; load = 1-min load average before each run (2 cores, shared); core-to-core = one-way latency in ns before/after each run (examples/core_latency.rs), a two-worker run is *near* when both are below $NEAR_NS ns, *far* when both are at or above it, *mixed* otherwise.${WAIT_FAR:+ Each two-worker run waited up to $WAIT_FAR s for far placement before it started (WAIT_FAR).}"
     echo
     awk -F'\t' -v full="$FULL_AT" -v near_ns="$NEAR_NS" '
@@ -214,6 +215,7 @@ done
         if (k == "gs_lammps_t2") return "granshear lammps integrator, 2 threads"
         if (k == "hertz_granular_np1") return "Hertz: LAMMPS lean, pair granular hertz, 1 rank"
         if (k == "hertz_granular_np2") return "Hertz: LAMMPS lean, pair granular hertz, 2 ranks"
+        if (k == "hertz_same_np1") return "Hertz: LAMMPS same-physics deck, 1 rank"
         if (k == "gs_hertz_sllod_t1") return "Hertz: granshear sllod, 1 thread"
         if (k == "gs_hertz_sllod_t2") return "Hertz: granshear sllod, 2 threads"
         if (k == "big_granular_np1") return "gamma0 = 1: LAMMPS lean, pair granular, 1 rank"
@@ -329,6 +331,10 @@ done
             "LAMMPS lean gran/hooke:$d/an_granhooke_np1/cycles.csv" \
             "granshear lammps integrator, no body force:$d/out_check/cycles.csv" \
             "granshear sllod:$d/out_gs_sllod_t1/cycles.csv"; do
+            if [[ ! -f ${pair#*:} ]]; then # a run with fewer keys (KEYS_FULL) has no such row
+                echo "| $n | ${pair%%:*} | – (not in this run) | – | – | – |"
+                continue
+            fi
             read -r g p < <(gp "${pair#*:}")
             awk -v n="$n" -v c="${pair%%:*}" -v g="$g" -v p="$p" -v g0="$g0" -v p0="$p0" \
                 'function a(x) { return x < 0 ? -x : x }
