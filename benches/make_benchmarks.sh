@@ -25,7 +25,7 @@
 #   vs_base_follow_16000.md, vs_lammps_follow_16000.md, vs_lammps_follow_big_16000.md (the
 #   lammps integrator's list following LAMMPS' wraps, 13a40b7 and 01348f1, on "B"),
 #   vs_lammps_hertz_16000.md, vs_lammps_follow_small.md (01348f1 on "B"); vs_lammps_domains_16000.md and _rerun.md,
-#   domain_timing_16000.md (the fixed domains of 756be3c/bb6967a on "B"); vs_lammps_final.md, vs_lammps_final_far_16000.md, vs_lammps_final_hertz_16000.md,
+#   domain_timing_16000.md (the fixed domains of 756be3c/bb6967a on "B"); vs_lammps_final.md, vs_lammps_final_far_16000.md, vs_lammps_final_hertz_16000.md, vs_lammps_final_hertz2_16000.md,
 #   profile_final_16000.md, fire_vs_lammps_final_16000.md (every target with the final code
 #   a1b7998 on "B", §1 "Latest"); profile_follow_4000.md
 #   (INTEGRATORS=lammps benches/profile.sh 3cce589=... aad34e9=..., quoted in §4, not pasted)
@@ -53,7 +53,7 @@ if [[ $paste_only == no ]]; then
     benches/cache.sh "$head"
     benches/integrators.sh
 fi
-for name in vs_lammps vs_lammps_16000_rerun vs_lammps_amd_16000 vs_lammps_amd_16000_omp vs_lammps_amd_small vs_base vs_base_build vs_base_slots profile profile_build profile_build_16000 profile_slots profile_slots_16000 fire_vs_lammps fire_vs_lammps_16000 fire_vs_lammps_amd_4000 fire_vs_lammps_amd_16000 vs_base_avx512_16000 vs_base_avx512_4000 vs_lammps_avx512_16000 vs_lammps_avx512_16000_rerun vs_lammps_placement_16000 vs_lammps_placement_16000_rerun vs_lammps_gather_16000 vs_lammps_gather_16000_rerun vs_lammps_gather_16000_third vs_lammps_scan_16000 vs_lammps_scan_small vs_lammps_sort_16000 integrators_sort_16000 vs_base_follow_16000 vs_lammps_follow_16000 vs_lammps_follow_big_16000 vs_lammps_hertz_16000 vs_lammps_follow_small vs_lammps_domains_16000 vs_lammps_domains_16000_rerun domain_timing_16000 vs_lammps_far_16000 vs_lammps_far_16000_rerun domain_timing_team_16000 vs_lammps_team_16000 vs_lammps_team_16000_rerun vs_lammps_final vs_lammps_final_far_16000 vs_lammps_final_hertz_16000 profile_final_16000 fire_vs_lammps_final_16000 integrators_16000 profile_gather_16000 fire_vs_lammps_avx512_16000 cache; do
+for name in vs_lammps vs_lammps_16000_rerun vs_lammps_amd_16000 vs_lammps_amd_16000_omp vs_lammps_amd_small vs_base vs_base_build vs_base_slots profile profile_build profile_build_16000 profile_slots profile_slots_16000 fire_vs_lammps fire_vs_lammps_16000 fire_vs_lammps_amd_4000 fire_vs_lammps_amd_16000 vs_base_avx512_16000 vs_base_avx512_4000 vs_lammps_avx512_16000 vs_lammps_avx512_16000_rerun vs_lammps_placement_16000 vs_lammps_placement_16000_rerun vs_lammps_gather_16000 vs_lammps_gather_16000_rerun vs_lammps_gather_16000_third vs_lammps_scan_16000 vs_lammps_scan_small vs_lammps_sort_16000 integrators_sort_16000 vs_base_follow_16000 vs_lammps_follow_16000 vs_lammps_follow_big_16000 vs_lammps_hertz_16000 vs_lammps_follow_small vs_lammps_domains_16000 vs_lammps_domains_16000_rerun domain_timing_16000 vs_lammps_far_16000 vs_lammps_far_16000_rerun domain_timing_team_16000 vs_lammps_team_16000 vs_lammps_team_16000_rerun vs_lammps_final vs_lammps_final_far_16000 vs_lammps_final_hertz_16000 vs_lammps_final_hertz2_16000 profile_final_16000 fire_vs_lammps_final_16000 integrators_16000 profile_gather_16000 fire_vs_lammps_avx512_16000 cache; do
     f=benches/results/$name.md
     [[ -f $f ]] || continue
     awk -v name="$name" -v file="$f" '

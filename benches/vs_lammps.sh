@@ -163,7 +163,7 @@ for n in $SIZES; do
     if [[ $n == "$FULL_AT" ]]; then
         keys=${KEYS_FULL:-granular_np1 granular_np2 granhooke_np1 granhooke_np2 granhooke_omp1 granhooke_omp2
               same_np1 gs_sllod_t1 gs_sllod_t2 gs_lammps_t1
-              hertz_granular_np1 hertz_same_np1 gs_hertz_sllod_t1
+              hertz_granular_np1 hertz_granular_np2 hertz_same_np1 gs_hertz_sllod_t1 gs_hertz_sllod_t2
               big_granular_np1 big_granhooke_np1 big_gs_sllod_t1 big_gs_lammps_t1}
     fi
     if [[ -z ${REPORT_ONLY:-} ]]; then
@@ -280,11 +280,11 @@ done
             printf "| %s%s | %s | %.1f | %.3f | %.1f%% | %.2f | %s | %s | %s | %s |\n", label(k), tnote, st[order[i]], median(secs[order[i]]), med[n, k] / 1e6, 100 * spread(rate[order[i]], med[n, k]), median(builds[order[i]]), ld[order[i]], lat[order[i]], r1, r2
         }
         n = full
-        if ((n, "gs_sllod_t2") in med) {
+        if (((n, "gs_sllod_t2") in med) || ((n, "gs_hertz_sllod_t2") in med)) {
             best = med[n, "granular_np2"] + 0; bk = "pair granular, 2 ranks"
             if (med[n, "granhooke_np2"] > best) { best = med[n, "granhooke_np2"]; bk = "gran/hooke, 2 ranks" }
             if (med[n, "granhooke_omp2"] > best) { best = med[n, "granhooke_omp2"]; bk = "gran/hooke/omp, 1 rank x 2 threads" }
-            printf "\n**Targets at N = %d (lean LAMMPS):** 1 thread / pair granular 1 rank = %s (target ≥ 5); 1 thread / gran/hooke 1 rank = %s (target ≥ 3); 2 threads / best LAMMPS on 2 (%s) = %s (target ≥ 3); Hertz 1 thread / pair granular hertz 1 rank = %s (target ≥ 5); lammps integrator / sllod (1 thread) = %s (target ≥ 0.87); granshear 2-thread scaling %s, LAMMPS pair granular 2-rank scaling %s, gran/hooke %s.\n", n, ratio(med[n, "gs_sllod_t1"], med[n, "granular_np1"]), ratio(med[n, "gs_sllod_t1"], med[n, "granhooke_np1"]), bk, ratio(med[n, "gs_sllod_t2"], best), ratio(med[n, "gs_hertz_sllod_t1"], med[n, "hertz_granular_np1"]), ratio(med[n, "gs_lammps_t1"], med[n, "gs_sllod_t1"]), ratio(med[n, "gs_sllod_t2"], med[n, "gs_sllod_t1"]), ratio(med[n, "granular_np2"], med[n, "granular_np1"]), ratio(med[n, "granhooke_np2"], med[n, "granhooke_np1"])
+            printf "\n**Targets at N = %d (lean LAMMPS):** 1 thread / pair granular 1 rank = %s (target ≥ 5); 1 thread / gran/hooke 1 rank = %s (target ≥ 3); 2 threads / best LAMMPS on 2 (%s) = %s (target ≥ 3); Hertz 1 thread / pair granular hertz 1 rank = %s (target ≥ 5); Hertz 2 threads / pair granular hertz 2 ranks = %s (target ≥ 3); lammps integrator / sllod (1 thread) = %s (target ≥ 0.87); granshear 2-thread scaling %s, LAMMPS pair granular 2-rank scaling %s, gran/hooke %s.\n", n, ratio(med[n, "gs_sllod_t1"], med[n, "granular_np1"]), ratio(med[n, "gs_sllod_t1"], med[n, "granhooke_np1"]), bk, ratio(med[n, "gs_sllod_t2"], best), ratio(med[n, "gs_hertz_sllod_t1"], med[n, "hertz_granular_np1"]), ratio(med[n, "gs_hertz_sllod_t2"], med[n, "hertz_granular_np2"]), ratio(med[n, "gs_lammps_t1"], med[n, "gs_sllod_t1"]), ratio(med[n, "gs_sllod_t2"], med[n, "gs_sllod_t1"]), ratio(med[n, "granular_np2"], med[n, "granular_np1"]), ratio(med[n, "granhooke_np2"], med[n, "granhooke_np1"])
         }
         # two-worker medians by placement, and the 2-thread target within each placement
         line = ""
