@@ -38,6 +38,20 @@ pub trait StrainPath {
     }
 }
 
+/// Add the tensor `a ⊗ b` to the first six entries of `k` in the order of
+/// [`StepObs::kinetic`] and `PairSums::virial` (xx, yy, zz, xy, xz, yz), each entry one
+/// product and one add, as the integrators' chunk sums have always formed them (same bits).
+#[inline(always)]
+fn add_outer<const N: usize>(k: &mut [f64; N], a: &[f64; 3], b: &[f64; 3]) {
+    const { assert!(N >= 6) };
+    k[0] += a[0] * b[0];
+    k[1] += a[1] * b[1];
+    k[2] += a[2] * b[2];
+    k[3] += a[0] * b[1];
+    k[4] += a[0] * b[2];
+    k[5] += a[1] * b[2];
+}
+
 /// No strain at all (relaxation in a fixed box).
 #[derive(Debug, Clone, Copy)]
 pub struct AtRest {

@@ -30,7 +30,7 @@
 use crate::md::engine::DashpotVelocity;
 use rayon::prelude::*;
 
-use super::{StepObs, StrainPath};
+use super::{add_outer, StepObs, StrainPath};
 use crate::md::engine::Engine;
 use crate::md::neighbor::{NeighborError, NeighborList};
 use crate::md::par::{self, CHUNK};
@@ -132,12 +132,7 @@ impl SllodLeapfrog {
                 0.5 * (old[1] + py),
                 0.5 * (old[2] + pz),
             ];
-            k[0] += h[0] * h[0];
-            k[1] += h[1] * h[1];
-            k[2] += h[2] * h[2];
-            k[3] += h[0] * h[1];
-            k[4] += h[0] * h[2];
-            k[5] += h[1] * h[2];
+            add_outer(k, &h, &h);
             let y_new = r[1] + dt * py * inv_m;
             r[0] += dt * px * inv_m + dg_drift * 0.5 * (r[1] + y_new);
             r[1] = y_new;

@@ -37,7 +37,7 @@
 use crate::md::engine::DashpotVelocity;
 use rayon::prelude::*;
 
-use super::{StepObs, StrainPath};
+use super::{add_outer, StepObs, StrainPath};
 use crate::md::engine::Engine;
 use crate::md::forces::touching;
 use crate::md::neighbor::slot_parts;
@@ -216,13 +216,7 @@ impl TrapezoidLeapfrog {
                 let mut w = [0.0; 6];
                 for (p, &f) in pc.iter().zip(sc) {
                     let fv = [-f * p.n[0], -f * p.n[1], -f * p.n[2]];
-                    let r = p.rij;
-                    w[0] += r[0] * fv[0];
-                    w[1] += r[1] * fv[1];
-                    w[2] += r[2] * fv[2];
-                    w[3] += r[0] * fv[1];
-                    w[4] += r[0] * fv[2];
-                    w[5] += r[1] * fv[2];
+                    add_outer(&mut w, &p.rij, &fv);
                 }
                 *v = w;
             });
@@ -263,12 +257,7 @@ impl TrapezoidLeapfrog {
                         0.5 * (old[1] + p[1]),
                         0.5 * (old[2] + p[2]),
                     ];
-                    k[0] += h[0] * h[0];
-                    k[1] += h[1] * h[1];
-                    k[2] += h[2] * h[2];
-                    k[3] += h[0] * h[1];
-                    k[4] += h[0] * h[2];
-                    k[5] += h[1] * h[2];
+                    add_outer(&mut k, &h, &h);
                     let y_new = r[1] + dt * p[1] * inv_m;
                     r[0] += dt * p[0] * inv_m + dg_drift * 0.5 * (r[1] + y_new);
                     r[1] = y_new;
